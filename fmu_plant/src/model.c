@@ -1,0 +1,379 @@
+/* Pure model logic of the HovercraftPlant FMU; see model.h. */
+#include "model.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+typedef enum { TYPE_REAL, TYPE_BOOL } VarType;
+typedef enum { CAUS_INDEPENDENT, CAUS_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_LOCAL } VarCausality;
+
+#define REAL TYPE_REAL
+#define BOOL TYPE_BOOL
+#define INDEPENDENT CAUS_INDEPENDENT
+#define PARAMETER CAUS_PARAMETER
+#define INPUT CAUS_INPUT
+#define OUTPUT CAUS_OUTPUT
+#define LOCAL CAUS_LOCAL
+
+typedef struct {
+    const char *name;
+    VarType type;
+    VarCausality causality;
+    double start;
+    const char *unit;
+} VarInfo;
+
+static const VarInfo VARS[VR_COUNT] = {
+#define ACV_VAR_INFO(vr_name, vr, name, type, caus, variability, initial, start, unit, der, desc) \
+    {name, type, caus, start, unit},
+    MODEL_VARIABLES(ACV_VAR_INFO)
+#undef ACV_VAR_INFO
+};
+
+/* The states (x, y, theta, u, v, r) in the order of the ModelStructure derivatives, and the
+ * parameters that give their initial values. */
+static const unsigned int STATE_VR[NUM_STATES] = {VR_x, VR_y, VR_theta, VR_u, VR_v, VR_r};
+static const unsigned int START_VR[NUM_STATES] = {VR_x0, VR_y0, VR_theta0, VR_u0, VR_v0, VR_r0};
+static const unsigned int DERIVATIVE_VR[NUM_STATES] = {VR_x_dot, VR_y_dot, VR_r, VR_u_dot, VR_v_dot, VR_r_dot};
+
+static const char *state_name(int state) {
+    switch (state) {
+        case STATE_INSTANTIATED: return "Instantiated";
+        case STATE_INITIALIZATION: return "InitializationMode";
+        case STATE_EVENT: return "EventMode";
+        case STATE_CONTINUOUS_TIME: return "ContinuousTimeMode";
+        case STATE_STEP: return "StepMode";
+        case STATE_TERMINATED: return "Terminated";
+        case STATE_ERROR: return "Error";
+        default: return "unknown";
+    }
+}
+
+void model_log(ModelInstance *M, ModelStatus status, const char *fmt, ...) {
+    const char *category;
+    va_list args;
+    if (!M->logger) return;
+    if (status < MODEL_WARNING && !M->logging_on) return;
+    category = status >= MODEL_ERROR ? "logStatusError" : status == MODEL_WARNING ? "logStatusWarning" : "logEvents";
+    va_start(args, fmt);
+    vsnprintf(M->message, sizeof(M->message), fmt, args);
+    va_end(args);
+    M->logger(M, status, category, M->message);
+}
+
+ModelStatus model_fail(ModelInstance *M) {
+    M->d.state = STATE_ERROR;
+    return MODEL_ERROR;
+}
+
+ModelStatus model_check_state(ModelInstance *M, int mask, const char *function) {
+    if (M->d.state & mask) return MODEL_OK;
+    model_log(M, MODEL_ERROR, "%s must not be called in state %s", function, state_name(M->d.state));
+    return model_fail(M);
+}
+
+void model_reset(ModelInstance *M) {
+    unsigned int i;
+    for (i = 0; i < VR_COUNT; i++) M->d.v[i] = VARS[i].start;
+    for (i = 0; i < NUM_STATES; i++) M->d.v[STATE_VR[i]] = M->d.v[START_VR[i]];
+    M->d.outputs_valid = 0;
+    M->d.state = STATE_INSTANTIATED;
+}
+
+/* sign(z) of eq. (3), or its smooth stand-in tanh(z/eps) when eps > 0. */
+static double coulomb_sign(double z, double eps) {
+    if (eps > 0.0) return tanh(z / eps);
+    return (double)((z > 0.0) - (z < 0.0));
+}
+
+static double clamp(double z, double lo, double hi) { return z < lo ? lo : (z > hi ? hi : z); }
+
+void model_derivatives(const double *v, const double s[NUM_STATES], double ds[NUM_STATES]) {
+    const double theta = s[2], u = s[3], vv = s[4], r = s[5];
+    const double eps = v[VR_sign_eps];
+    double T = v[VR_T], delta = v[VR_delta];
+    double fu, fv, c, sn;
+    if (v[VR_limits] != 0.0) {
+        T = clamp(T, v[VR_T_min], v[VR_T_max]);
+        delta = clamp(delta, -v[VR_delta_max], v[VR_delta_max]);
+    }
+    c = cos(theta);
+    sn = sin(theta);
+    fu = v[VR_b_f] * T * cos(delta);
+    fv = v[VR_b_f] * T * sin(delta);
+    ds[0] = c * u - sn * vv;
+    ds[1] = sn * u + c * vv;
+    ds[2] = r;
+    ds[3] = (-v[VR_d_us] * coulomb_sign(u, eps) - v[VR_d_u] * u + fu + v[VR_F_wu]) / v[VR_m] + vv * r;
+    ds[4] = (-v[VR_d_vs] * coulomb_sign(vv, eps) - v[VR_d_v] * vv + fv + v[VR_F_wv]) / v[VR_m] - u * r;
+    ds[5] = (-v[VR_d_rs] * coulomb_sign(r, eps) - v[VR_d_r] * r - v[VR_a] * fv + v[VR_M_wr]) / v[VR_J];
+}
+
+static void load_states(const ModelData *d, double s[NUM_STATES]) {
+    int i;
+    for (i = 0; i < NUM_STATES; i++) s[i] = d->v[STATE_VR[i]];
+}
+
+static void store_states(ModelData *d, const double s[NUM_STATES]) {
+    int i;
+    for (i = 0; i < NUM_STATES; i++) d->v[STATE_VR[i]] = s[i];
+    d->outputs_valid = 0;
+}
+
+/* Derived outputs: world velocities, body accelerations (for a simulated IMU), event indicators. */
+static void update_outputs(ModelData *d) {
+    double s[NUM_STATES], ds[NUM_STATES];
+    if (d->outputs_valid) return;
+    load_states(d, s);
+    model_derivatives(d->v, s, ds);
+    d->v[VR_x_dot] = ds[0];
+    d->v[VR_y_dot] = ds[1];
+    d->v[VR_u_dot] = ds[3];
+    d->v[VR_v_dot] = ds[4];
+    d->v[VR_r_dot] = ds[5];
+    d->v[VR_z_u] = d->v[VR_d_us] > 0.0 ? s[3] : 1.0;
+    d->v[VR_z_v] = d->v[VR_d_vs] > 0.0 ? s[4] : 1.0;
+    d->v[VR_z_r] = d->v[VR_d_rs] > 0.0 ? s[5] : 1.0;
+    d->outputs_valid = 1;
+}
+
+static ModelStatus check_vr(ModelInstance *M, unsigned int vr, VarType type, const char *what) {
+    if (vr >= VR_COUNT) {
+        model_log(M, MODEL_ERROR, "unknown value reference %u", vr);
+        return model_fail(M);
+    }
+    if (VARS[vr].type != type) {
+        model_log(M, MODEL_ERROR, "variable %s (value reference %u) is not a %s", VARS[vr].name, vr, what);
+        return model_fail(M);
+    }
+    return MODEL_OK;
+}
+
+ModelStatus model_get_real(ModelInstance *M, unsigned int vr, double *value) {
+    if (check_vr(M, vr, TYPE_REAL, "Float64 / Real") != MODEL_OK) return MODEL_ERROR;
+    update_outputs(&M->d);
+    *value = M->d.v[vr];
+    return MODEL_OK;
+}
+
+ModelStatus model_get_boolean(ModelInstance *M, unsigned int vr, int *value) {
+    if (check_vr(M, vr, TYPE_BOOL, "Boolean") != MODEL_OK) return MODEL_ERROR;
+    *value = M->d.v[vr] != 0.0;
+    return MODEL_OK;
+}
+
+/* Where a variable may be set: parameters before initialization ends, inputs from then on. */
+static ModelStatus check_settable(ModelInstance *M, unsigned int vr) {
+    const VarInfo *info = &VARS[vr];
+    if (info->causality == CAUS_PARAMETER) {
+        if (M->d.state & (STATE_INSTANTIATED | STATE_INITIALIZATION)) return MODEL_OK;
+        model_log(M, MODEL_ERROR, "parameter %s is fixed and cannot be set in state %s", info->name,
+                  state_name(M->d.state));
+        return model_fail(M);
+    }
+    if (info->causality == CAUS_INPUT) {
+        if (M->d.state & (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_RUNNING)) return MODEL_OK;
+        model_log(M, MODEL_ERROR, "input %s cannot be set in state %s", info->name, state_name(M->d.state));
+        return model_fail(M);
+    }
+    model_log(M, MODEL_ERROR, "variable %s is an %s and cannot be set", info->name,
+              info->causality == CAUS_OUTPUT ? "output" : info->causality == CAUS_LOCAL ? "internal variable" : "independent variable");
+    return model_fail(M);
+}
+
+/* Range of each parameter, checked as it is set (the message names it, its unit and the value). */
+static ModelStatus check_range(ModelInstance *M, unsigned int vr, double value) {
+    const VarInfo *info = &VARS[vr];
+    const char *rule = NULL;
+    if (!isfinite(value)) {
+        model_log(M, MODEL_ERROR, "%s must be finite, got %g", info->name, value);
+        return model_fail(M);
+    }
+    switch (vr) {
+        case VR_m: case VR_J: case VR_b_f: case VR_h: case VR_delta_max:
+            if (!(value > 0.0)) rule = "> 0";
+            break;
+        case VR_d_u: case VR_d_v: case VR_d_r: case VR_d_us: case VR_d_vs: case VR_d_rs: case VR_sign_eps:
+            if (!(value >= 0.0)) rule = ">= 0";
+            break;
+        default:
+            break;
+    }
+    if (rule) {
+        model_log(M, MODEL_ERROR, "%s must be %s %s, got %g", info->name, rule, info->unit, value);
+        return model_fail(M);
+    }
+    return MODEL_OK;
+}
+
+ModelStatus model_set_real(ModelInstance *M, unsigned int vr, double value) {
+    int i;
+    if (check_vr(M, vr, TYPE_REAL, "Float64 / Real") != MODEL_OK) return MODEL_ERROR;
+    if (check_settable(M, vr) != MODEL_OK) return MODEL_ERROR;
+    if (check_range(M, vr, value) != MODEL_OK) return MODEL_ERROR;
+    M->d.v[vr] = value;
+    for (i = 0; i < NUM_STATES; i++) {
+        if (START_VR[i] == vr) M->d.v[STATE_VR[i]] = value;  /* initial state follows its parameter */
+    }
+    M->d.outputs_valid = 0;
+    return MODEL_OK;
+}
+
+ModelStatus model_set_boolean(ModelInstance *M, unsigned int vr, int value) {
+    if (check_vr(M, vr, TYPE_BOOL, "Boolean") != MODEL_OK) return MODEL_ERROR;
+    if (check_settable(M, vr) != MODEL_OK) return MODEL_ERROR;
+    M->d.v[vr] = value ? 1.0 : 0.0;
+    M->d.outputs_valid = 0;
+    return MODEL_OK;
+}
+
+ModelStatus model_exit_initialization(ModelInstance *M) {
+    const double *v = M->d.v;
+    if (v[VR_limits] != 0.0 && !(v[VR_T_max] > v[VR_T_min])) {
+        model_log(M, MODEL_ERROR, "T_max (%g N) must be greater than T_min (%g N) when actuator_limits is on",
+                  v[VR_T_max], v[VR_T_min]);
+        return model_fail(M);
+    }
+    M->d.state = M->type == INTERFACE_CO_SIMULATION ? STATE_STEP : STATE_EVENT;
+    return MODEL_OK;
+}
+
+static void rk4_step(const double *v, double s[NUM_STATES], double h) {
+    double k1[NUM_STATES], k2[NUM_STATES], k3[NUM_STATES], k4[NUM_STATES], tmp[NUM_STATES];
+    int i;
+    model_derivatives(v, s, k1);
+    for (i = 0; i < NUM_STATES; i++) tmp[i] = s[i] + 0.5 * h * k1[i];
+    model_derivatives(v, tmp, k2);
+    for (i = 0; i < NUM_STATES; i++) tmp[i] = s[i] + 0.5 * h * k2[i];
+    model_derivatives(v, tmp, k3);
+    for (i = 0; i < NUM_STATES; i++) tmp[i] = s[i] + h * k3[i];
+    model_derivatives(v, tmp, k4);
+    for (i = 0; i < NUM_STATES; i++) s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+static ModelStatus check_states_finite(ModelInstance *M, const double s[NUM_STATES], double t) {
+    int i;
+    for (i = 0; i < NUM_STATES; i++) {
+        if (!isfinite(s[i])) {
+            model_log(M, MODEL_ERROR, "state %s became non-finite at t = %.9g s", VARS[STATE_VR[i]].name, t);
+            return model_fail(M);
+        }
+    }
+    return MODEL_OK;
+}
+
+ModelStatus model_do_step(ModelInstance *M, double t, double dt) {
+    const double h = M->d.v[VR_h];
+    const double now = M->d.v[VR_time];
+    double s[NUM_STATES], n_real, rest;
+    long k, n;
+    if (!isfinite(t) || !isfinite(dt) || dt < 0.0) {
+        model_log(M, MODEL_ERROR, "communication step from t = %g by %g s is not a finite, non-negative step", t, dt);
+        return model_fail(M);
+    }
+    if (fabs(t - now) > 1e-9 * fmax(1.0, fabs(now))) {
+        model_log(M, MODEL_ERROR, "currentCommunicationPoint %.17g s differs from the FMU time %.17g s", t, now);
+        return model_fail(M);
+    }
+    n_real = floor(dt / h * (1.0 + 1e-12));
+    if (n_real > 1e9) {
+        model_log(M, MODEL_ERROR, "communication step %g s needs more than 1e9 internal steps of h_internal = %g s", dt, h);
+        return model_fail(M);
+    }
+    n = (long)n_real;
+    load_states(&M->d, s);
+    for (k = 0; k < n; k++) rk4_step(M->d.v, s, h);
+    rest = dt - (double)n * h;  /* exact last partial step */
+    if (rest > 1e-12 * h) rk4_step(M->d.v, s, rest);
+    if (check_states_finite(M, s, t + dt) != MODEL_OK) return MODEL_ERROR;
+    store_states(&M->d, s);
+    M->d.v[VR_time] = t + dt;  /* t0 + k*h from the importer, never accumulated here */
+    return MODEL_OK;
+}
+
+ModelStatus model_set_time(ModelInstance *M, double t) {
+    if (!isfinite(t)) {
+        model_log(M, MODEL_ERROR, "time must be finite, got %g", t);
+        return model_fail(M);
+    }
+    M->d.v[VR_time] = t;
+    return MODEL_OK;
+}
+
+static ModelStatus check_count(ModelInstance *M, size_t n, size_t expected, const char *what) {
+    if (n == expected) return MODEL_OK;
+    model_log(M, MODEL_ERROR, "expected %u %s, got %u", (unsigned)expected, what, (unsigned)n);
+    return model_fail(M);
+}
+
+ModelStatus model_set_states(ModelInstance *M, const double *x, size_t n) {
+    if (check_count(M, n, NUM_STATES, "continuous states") != MODEL_OK) return MODEL_ERROR;
+    if (check_states_finite(M, x, M->d.v[VR_time]) != MODEL_OK) return MODEL_ERROR;
+    store_states(&M->d, x);
+    return MODEL_OK;
+}
+
+ModelStatus model_get_states(ModelInstance *M, double *x, size_t n) {
+    if (check_count(M, n, NUM_STATES, "continuous states") != MODEL_OK) return MODEL_ERROR;
+    load_states(&M->d, x);
+    return MODEL_OK;
+}
+
+ModelStatus model_get_derivatives(ModelInstance *M, double *dx, size_t n) {
+    int i;
+    if (check_count(M, n, NUM_STATES, "state derivatives") != MODEL_OK) return MODEL_ERROR;
+    update_outputs(&M->d);
+    for (i = 0; i < NUM_STATES; i++) dx[i] = M->d.v[DERIVATIVE_VR[i]];
+    return MODEL_OK;
+}
+
+ModelStatus model_get_event_indicators(ModelInstance *M, double *z, size_t n) {
+    if (check_count(M, n, NUM_EVENT_INDICATORS, "event indicators") != MODEL_OK) return MODEL_ERROR;
+    update_outputs(&M->d);
+    z[0] = M->d.v[VR_z_u];
+    z[1] = M->d.v[VR_z_v];
+    z[2] = M->d.v[VR_z_r];
+    return MODEL_OK;
+}
+
+ModelStatus model_get_nominals(ModelInstance *M, double *nominals, size_t n) {
+    size_t i;
+    if (check_count(M, n, NUM_STATES, "nominals") != MODEL_OK) return MODEL_ERROR;
+    for (i = 0; i < n; i++) nominals[i] = 1.0;
+    return MODEL_OK;
+}
+
+/* Serialized FMU state: magic, format version, payload size, then the ModelData bytes. */
+#define STATE_MAGIC "ACVPLNT"
+#define STATE_FORMAT 1u
+#define HEADER_SIZE 16u
+
+size_t model_serialized_size(void) { return HEADER_SIZE + sizeof(ModelData); }
+
+void model_serialize(const ModelData *d, unsigned char *buffer) {
+    const unsigned int format = STATE_FORMAT, payload = (unsigned int)sizeof(ModelData);
+    memset(buffer, 0, HEADER_SIZE);
+    memcpy(buffer, STATE_MAGIC, 8);
+    memcpy(buffer + 8, &format, 4);
+    memcpy(buffer + 12, &payload, 4);
+    memcpy(buffer + HEADER_SIZE, d, sizeof(ModelData));
+}
+
+ModelStatus model_deserialize(ModelInstance *M, const unsigned char *buffer, size_t size, ModelData *d) {
+    unsigned int format, payload;
+    if (size != model_serialized_size() || memcmp(buffer, STATE_MAGIC, 8) != 0) {
+        model_log(M, MODEL_ERROR, "serialized FMU state of %u bytes is not a HovercraftPlant state", (unsigned)size);
+        return model_fail(M);
+    }
+    memcpy(&format, buffer + 8, 4);
+    memcpy(&payload, buffer + 12, 4);
+    if (format != STATE_FORMAT || payload != sizeof(ModelData)) {
+        model_log(M, MODEL_ERROR, "serialized FMU state has format %u and %u bytes, expected format %u and %u bytes",
+                  format, payload, STATE_FORMAT, (unsigned)sizeof(ModelData));
+        return model_fail(M);
+    }
+    memcpy(d, buffer + HEADER_SIZE, sizeof(ModelData));
+    return MODEL_OK;
+}
