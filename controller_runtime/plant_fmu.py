@@ -7,6 +7,7 @@ allocation. Any FMI error becomes :class:`FmuError` carrying the FMU's own log m
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import shutil
 from collections.abc import Mapping
@@ -55,9 +56,14 @@ class PlantFMU:
             self._fmu = FMU3Slave(**common)
             self._fmu.instantiate(logMessage=self._on_log3)
         else:
-            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
             from fmpy import calloc, free
+            from fmpy.fmi2 import (
+                FMU2Slave,
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackFunctions,
+                fmi2CallbackLoggerTYPE,
+            )
             from fmpy.logging import addLoggerProxy
 
             self._fmu = FMU2Slave(**common)
@@ -102,10 +108,10 @@ class PlantFMU:
             self._step = f["fmi2DoStep"]
 
     # -- logging ----------------------------------------------------------------------------
-    def _on_log3(self, env, status, category, message) -> None:  # noqa: ARG002
+    def _on_log3(self, env, status, category, message) -> None:
         self.messages.append(message.decode("utf-8", "replace"))
 
-    def _on_log2(self, env, instance_name, status, category, message) -> None:  # noqa: ARG002
+    def _on_log2(self, env, instance_name, status, category, message) -> None:
         self.messages.append(message.decode("utf-8", "replace"))
 
     def last_message(self) -> str:
@@ -212,10 +218,8 @@ class PlantFMU:
 
     def close(self) -> None:
         if self._fmu is not None:
-            try:
+            with contextlib.suppress(Exception):  # already in error or terminated: freeing is still right
                 self._fmu.terminate()
-            except Exception:  # already in error or terminated: freeing is still right
-                pass
             self._fmu.freeInstance()
             self._fmu = None
         shutil.rmtree(self._unzipdir, ignore_errors=True)

@@ -153,7 +153,8 @@ def fmi2_model_description() -> str:
     ident = cfg["MODEL_IDENTIFIER"]
     caps = {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"}
     me = ET.SubElement(root, "ModelExchange", modelIdentifier=ident, completedIntegratorStepNotNeeded="true", **caps)
-    cs = ET.SubElement(root, "CoSimulation", modelIdentifier=ident, canHandleVariableCommunicationStepSize="true", **caps)
+    cs = ET.SubElement(root, "CoSimulation", modelIdentifier=ident, canHandleVariableCommunicationStepSize="true",
+                       **caps)
     for interface in (me, cs):
         files = ET.SubElement(interface, "SourceFiles")
         for name in SOURCES[2]:

@@ -6,7 +6,7 @@
 #define ACV_CONFIG_H
 
 #define MODEL_IDENTIFIER "HovercraftPlant"
-#define INSTANTIATION_TOKEN "{b5ec8537-1452-4e61-9df8-5b8e55e5fb4f}"
+#define INSTANTIATION_TOKEN "{b5ec8537-1452-4e61-9df8-5b8e55e5fb50}"
 #define MODEL_VERSION "1.0.0"
 
 #endif

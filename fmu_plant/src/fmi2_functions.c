@@ -247,11 +247,11 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
     BEGIN(fmi2NewDiscreteStates, STATE_EVENT)
-    /* The Coulomb terms use the current sign of u, v and r: no discrete state to update. */
+    /* The discrete states are the friction modes of u, v and r. */
+    eventInfo->valuesOfContinuousStatesChanged = model_event_update(M) ? fmi2True : fmi2False;
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
-    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
     eventInfo->nextEventTimeDefined = fmi2False;
     eventInfo->nextEventTime = 0.0;
     return fmi2OK;

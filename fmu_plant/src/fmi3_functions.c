@@ -449,12 +449,11 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
     BEGIN(fmi3UpdateDiscreteStates, STATE_EVENT)
-    /* The Coulomb terms depend on the current sign of u, v and r directly: an event restarts the
-     * integrator at the discontinuity and needs no discrete state of its own. */
+    /* The discrete states are the friction modes of u, v and r. */
+    *valuesOfContinuousStatesChanged = model_event_update(M) ? fmi3True : fmi3False;
     *discreteStatesNeedUpdate = fmi3False;
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
-    *valuesOfContinuousStatesChanged = fmi3False;
     *nextEventTimeDefined = fmi3False;
     *nextEventTime = 0.0;
     return fmi3OK;

@@ -78,37 +78,105 @@ void model_reset(ModelInstance *M) {
     unsigned int i;
     for (i = 0; i < VR_COUNT; i++) M->d.v[i] = VARS[i].start;
     for (i = 0; i < NUM_STATES; i++) M->d.v[STATE_VR[i]] = M->d.v[START_VR[i]];
+    M->d.mode[0] = M->d.mode[1] = M->d.mode[2] = 0;
     M->d.outputs_valid = 0;
     M->d.state = STATE_INSTANTIATED;
 }
 
-/* sign(z) of eq. (3), or its smooth stand-in tanh(z/eps) when eps > 0. */
-static double coulomb_sign(double z, double eps) {
-    if (eps > 0.0) return tanh(z / eps);
-    return (double)((z > 0.0) - (z < 0.0));
-}
-
 static double clamp(double z, double lo, double hi) { return z < lo ? lo : (z > hi ? hi : z); }
 
-void model_derivatives(const double *v, const double s[NUM_STATES], double ds[NUM_STATES]) {
-    const double theta = s[2], u = s[3], vv = s[4], r = s[5];
-    const double eps = v[VR_sign_eps];
-    double T = v[VR_T], delta = v[VR_delta];
-    double fu, fv, c, sn;
+/* The friction modes of the Coulomb terms d*sign(z) of eq. (3), z = u, v, r.
+ * While z moves, its mode is sign(z) and held fixed over an integration step, so RK4 integrates a
+ * smooth right-hand side; the step is cut where z crosses zero (co-simulation) or the importer's
+ * solver stops at the event indicator (model exchange). [choice] At z = 0, sign(0) is set-valued
+ * (Filippov): the friction takes the value in [-d, d] that opposes the other forces, so the
+ * vehicle stays at rest (mode 0) when pushed with less than d and slides off at once otherwise. */
+static const unsigned int COULOMB_VR[3] = {VR_d_us, VR_d_vs, VR_d_rs};
+static const int FRICTION_STATE[3] = {3, 4, 5};
+
+/* All forces on (u, v, r) but the Coulomb terms, in force (moment) units; m*v*r and -m*u*r are
+ * the body-frame terms v*r and -u*r of eq. (3) multiplied through by m. */
+static void other_forces(const double *v, const double s[NUM_STATES], double f[3]) {
+    const double u = s[3], vv = s[4], r = s[5];
+    double T = v[VR_T], delta = v[VR_delta], fv;
     if (v[VR_limits] != 0.0) {
         T = clamp(T, v[VR_T_min], v[VR_T_max]);
         delta = clamp(delta, -v[VR_delta_max], v[VR_delta_max]);
     }
-    c = cos(theta);
-    sn = sin(theta);
-    fu = v[VR_b_f] * T * cos(delta);
     fv = v[VR_b_f] * T * sin(delta);
-    ds[0] = c * u - sn * vv;
-    ds[1] = sn * u + c * vv;
-    ds[2] = r;
-    ds[3] = (-v[VR_d_us] * coulomb_sign(u, eps) - v[VR_d_u] * u + fu + v[VR_F_wu]) / v[VR_m] + vv * r;
-    ds[4] = (-v[VR_d_vs] * coulomb_sign(vv, eps) - v[VR_d_v] * vv + fv + v[VR_F_wv]) / v[VR_m] - u * r;
-    ds[5] = (-v[VR_d_rs] * coulomb_sign(r, eps) - v[VR_d_r] * r - v[VR_a] * fv + v[VR_M_wr]) / v[VR_J];
+    f[0] = -v[VR_d_u] * u + v[VR_b_f] * T * cos(delta) + v[VR_F_wu] + v[VR_m] * vv * r;
+    f[1] = -v[VR_d_v] * vv + fv + v[VR_F_wv] - v[VR_m] * u * r;
+    f[2] = -v[VR_d_r] * r - v[VR_a] * fv + v[VR_M_wr];
+}
+
+static int uses_modes(const double *v, int i) { return v[VR_sign_eps] == 0.0 && v[COULOMB_VR[i]] > 0.0; }
+
+/* Mode at z = 0: the direction the other forces push, or 0 (at rest) below the friction level. */
+static int mode_at_rest(double d, double f_other) { return f_other > d ? 1 : (f_other < -d ? -1 : 0); }
+
+static double friction(const double *v, int i, double z, double f_other, int mode) {
+    const double d = v[COULOMB_VR[i]];
+    if (v[VR_sign_eps] > 0.0) return d * tanh(z / v[VR_sign_eps]);
+    if (mode != 0) return d * mode;
+    return clamp(f_other, -d, d);
+}
+
+void model_derivatives(const double *v, const int mode[3], const double s[NUM_STATES], double ds[NUM_STATES]) {
+    double f[3];
+    const double c = cos(s[2]), sn = sin(s[2]);
+    int i;
+    other_forces(v, s, f);
+    ds[0] = c * s[3] - sn * s[4];
+    ds[1] = sn * s[3] + c * s[4];
+    ds[2] = s[5];
+    for (i = 0; i < 3; i++)
+        ds[3 + i] = (f[i] - friction(v, i, s[3 + i], f[i], mode[i])) / (i < 2 ? v[VR_m] : v[VR_J]);
+}
+
+/* Event indicators: positive while every friction mode holds, crossing zero where one ends. */
+static void mode_indicators(const double *v, const int mode[3], const double s[NUM_STATES], double g[3]) {
+    double f[3];
+    int i;
+    other_forces(v, s, f);
+    for (i = 0; i < 3; i++) {
+        if (!uses_modes(v, i)) g[i] = 1.0;
+        else if (mode[i] != 0) g[i] = mode[i] * s[FRICTION_STATE[i]];
+        else g[i] = v[COULOMB_VR[i]] - fabs(f[i]);
+    }
+}
+
+/* Re-derive the modes where an indicator reached zero: a moving z that reached 0 is set to 0 and
+ * gets its mode at rest; a z at rest pushed past d slides. Returns whether a state was changed. */
+static int update_modes(const double *v, int mode[3], double s[NUM_STATES]) {
+    double g[3], f[3];
+    int i, changed = 0;
+    mode_indicators(v, mode, s, g);
+    for (i = 0; i < 3; i++) {
+        const int k = FRICTION_STATE[i];
+        if (!uses_modes(v, i)) {
+            mode[i] = s[k] > 0.0 ? 1 : (s[k] < 0.0 ? -1 : 0);
+            continue;
+        }
+        if (g[i] > 0.0) continue;
+        if (mode[i] != 0) {
+            changed |= s[k] != 0.0;
+            s[k] = 0.0;
+        }
+        other_forces(v, s, f);
+        mode[i] = mode_at_rest(v[COULOMB_VR[i]], f[i]);
+    }
+    return changed;
+}
+
+/* Modes from scratch (initialization): sign(z) where z moves, the rule at rest where z = 0. */
+static void initial_modes(const double *v, const double s[NUM_STATES], int mode[3]) {
+    double f[3];
+    int i;
+    other_forces(v, s, f);
+    for (i = 0; i < 3; i++) {
+        const double z = s[FRICTION_STATE[i]];
+        mode[i] = z > 0.0 ? 1 : (z < 0.0 ? -1 : mode_at_rest(v[COULOMB_VR[i]], f[i]));
+    }
 }
 
 static void load_states(const ModelData *d, double s[NUM_STATES]) {
@@ -124,18 +192,19 @@ static void store_states(ModelData *d, const double s[NUM_STATES]) {
 
 /* Derived outputs: world velocities, body accelerations (for a simulated IMU), event indicators. */
 static void update_outputs(ModelData *d) {
-    double s[NUM_STATES], ds[NUM_STATES];
+    double s[NUM_STATES], ds[NUM_STATES], g[3];
     if (d->outputs_valid) return;
     load_states(d, s);
-    model_derivatives(d->v, s, ds);
+    model_derivatives(d->v, d->mode, s, ds);
+    mode_indicators(d->v, d->mode, s, g);
     d->v[VR_x_dot] = ds[0];
     d->v[VR_y_dot] = ds[1];
     d->v[VR_u_dot] = ds[3];
     d->v[VR_v_dot] = ds[4];
     d->v[VR_r_dot] = ds[5];
-    d->v[VR_z_u] = d->v[VR_d_us] > 0.0 ? s[3] : 1.0;
-    d->v[VR_z_v] = d->v[VR_d_vs] > 0.0 ? s[4] : 1.0;
-    d->v[VR_z_r] = d->v[VR_d_rs] > 0.0 ? s[5] : 1.0;
+    d->v[VR_z_u] = g[0];
+    d->v[VR_z_v] = g[1];
+    d->v[VR_z_r] = g[2];
     d->outputs_valid = 1;
 }
 
@@ -236,21 +305,65 @@ ModelStatus model_exit_initialization(ModelInstance *M) {
                   v[VR_T_max], v[VR_T_min]);
         return model_fail(M);
     }
+    {
+        double st[NUM_STATES];
+        load_states(&M->d, st);
+        initial_modes(M->d.v, st, M->d.mode);
+    }
+    M->d.outputs_valid = 0;
     M->d.state = M->type == INTERFACE_CO_SIMULATION ? STATE_STEP : STATE_EVENT;
     return MODEL_OK;
 }
 
-static void rk4_step(const double *v, double s[NUM_STATES], double h) {
+static void rk4_step(const double *v, const int mode[3], const double s0[NUM_STATES], double h,
+                     double s[NUM_STATES]) {
     double k1[NUM_STATES], k2[NUM_STATES], k3[NUM_STATES], k4[NUM_STATES], tmp[NUM_STATES];
     int i;
-    model_derivatives(v, s, k1);
-    for (i = 0; i < NUM_STATES; i++) tmp[i] = s[i] + 0.5 * h * k1[i];
-    model_derivatives(v, tmp, k2);
-    for (i = 0; i < NUM_STATES; i++) tmp[i] = s[i] + 0.5 * h * k2[i];
-    model_derivatives(v, tmp, k3);
-    for (i = 0; i < NUM_STATES; i++) tmp[i] = s[i] + h * k3[i];
-    model_derivatives(v, tmp, k4);
-    for (i = 0; i < NUM_STATES; i++) s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    model_derivatives(v, mode, s0, k1);
+    for (i = 0; i < NUM_STATES; i++) tmp[i] = s0[i] + 0.5 * h * k1[i];
+    model_derivatives(v, mode, tmp, k2);
+    for (i = 0; i < NUM_STATES; i++) tmp[i] = s0[i] + 0.5 * h * k2[i];
+    model_derivatives(v, mode, tmp, k3);
+    for (i = 0; i < NUM_STATES; i++) tmp[i] = s0[i] + h * k3[i];
+    model_derivatives(v, mode, tmp, k4);
+    for (i = 0; i < NUM_STATES; i++) s[i] = s0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+static int mode_ends(const double *v, const int mode[3], const double s[NUM_STATES]) {
+    double g[3];
+    mode_indicators(v, mode, s, g);
+    return g[0] < 0.0 || g[1] < 0.0 || g[2] < 0.0;
+}
+
+#define MAX_MODE_CHANGES 64   /* per internal step: more means friction chatter */
+#define BISECTIONS 60
+
+/* One internal step of length h with the friction modes held; where a mode ends inside the step
+ * the crossing is found by bisection, the modes re-derived there, and the rest of the step taken. */
+static int integrate_step(ModelData *d, double s[NUM_STATES], double h) {
+    double trial[NUM_STATES], lo, hi, mid;
+    int changes, k;
+    for (changes = 0; changes < MAX_MODE_CHANGES; changes++) {
+        rk4_step(d->v, d->mode, s, h, trial);
+        if (!mode_ends(d->v, d->mode, trial)) {
+            memcpy(s, trial, sizeof(trial));
+            return 1;
+        }
+        lo = 0.0;
+        hi = h;
+        for (k = 0; k < BISECTIONS && hi - lo > 1e-15 * h; k++) {
+            mid = 0.5 * (lo + hi);
+            rk4_step(d->v, d->mode, s, mid, trial);
+            if (mode_ends(d->v, d->mode, trial)) hi = mid;
+            else lo = mid;
+        }
+        rk4_step(d->v, d->mode, s, hi, trial);  /* just past the crossing */
+        memcpy(s, trial, sizeof(trial));
+        update_modes(d->v, d->mode, s);
+        h -= hi;
+        if (h <= 0.0) return 1;
+    }
+    return 0;
 }
 
 static ModelStatus check_states_finite(ModelInstance *M, const double s[NUM_STATES], double t) {
@@ -269,6 +382,7 @@ ModelStatus model_do_step(ModelInstance *M, double t, double dt) {
     const double now = M->d.v[VR_time];
     double s[NUM_STATES], n_real, rest;
     long k, n;
+    int ok = 1;
     if (!isfinite(t) || !isfinite(dt) || dt < 0.0) {
         model_log(M, MODEL_ERROR, "communication step from t = %g by %g s is not a finite, non-negative step", t, dt);
         return model_fail(M);
@@ -284,13 +398,28 @@ ModelStatus model_do_step(ModelInstance *M, double t, double dt) {
     }
     n = (long)n_real;
     load_states(&M->d, s);
-    for (k = 0; k < n; k++) rk4_step(M->d.v, s, h);
+    update_modes(M->d.v, M->d.mode, s);  /* new inputs may have pushed a vehicle at rest past d */
+    for (k = 0; k < n && ok; k++) ok = integrate_step(&M->d, s, h);
     rest = dt - (double)n * h;  /* exact last partial step */
-    if (rest > 1e-12 * h) rk4_step(M->d.v, s, rest);
+    if (ok && rest > 1e-12 * h) ok = integrate_step(&M->d, s, rest);
+    if (!ok) {
+        model_log(M, MODEL_ERROR, "Coulomb friction changed mode more than %d times in one internal step near t = %.9g s",
+                  MAX_MODE_CHANGES, t);
+        return model_fail(M);
+    }
     if (check_states_finite(M, s, t + dt) != MODEL_OK) return MODEL_ERROR;
     store_states(&M->d, s);
     M->d.v[VR_time] = t + dt;  /* t0 + k*h from the importer, never accumulated here */
     return MODEL_OK;
+}
+
+int model_event_update(ModelInstance *M) {
+    double s[NUM_STATES];
+    int changed;
+    load_states(&M->d, s);
+    changed = update_modes(M->d.v, M->d.mode, s);
+    store_states(&M->d, s);
+    return changed;
 }
 
 ModelStatus model_set_time(ModelInstance *M, double t) {

@@ -33,6 +33,7 @@ typedef enum {
  * and written byte for byte by serialization (no pointers, so a restored copy is always valid). */
 typedef struct {
     double v[VR_COUNT];   /* every variable by value reference; Booleans as 0.0 / 1.0 */
+    int mode[3];          /* friction modes of u, v, r: sign of the motion, 0 = at rest */
     int outputs_valid;    /* derived outputs (x_dot ... r_dot, z_*) match states and inputs */
     int state;            /* a ModelState */
 } ModelData;
@@ -87,9 +88,13 @@ ModelStatus model_get_derivatives(ModelInstance *M, double *dx, size_t n);
 ModelStatus model_get_event_indicators(ModelInstance *M, double *z, size_t n);
 ModelStatus model_get_nominals(ModelInstance *M, double *nominals, size_t n);
 
-/* Eq. (3): state derivative for the states s = (x, y, theta, u, v, r), with the parameters and
- * inputs taken from v (indexed by value reference). */
-void model_derivatives(const double *v, const double s[NUM_STATES], double ds[NUM_STATES]);
+/* Model exchange event mode: re-derive the friction modes whose indicator reached zero (a moving
+ * u, v or r that reached 0 is set to exactly 0). Returns whether a state value was changed. */
+int model_event_update(ModelInstance *M);
+
+/* Eq. (3): state derivative for the states s = (x, y, theta, u, v, r) with the friction modes
+ * held, parameters and inputs taken from v (indexed by value reference). */
+void model_derivatives(const double *v, const int mode[3], const double s[NUM_STATES], double ds[NUM_STATES]);
 
 /* FMU state serialization: a fixed header followed by the ModelData bytes. */
 size_t model_serialized_size(void);

@@ -54,9 +54,9 @@ X(VR_T_max,   35, "T_max",    REAL, PARAMETER,   FIXED,      EXACT,      2.0,   
 X(VR_delta_max, 36, "delta_max", REAL, PARAMETER, FIXED,     EXACT,      0.5,    "rad",    NO_VR,    "Largest rudder angle when actuator_limits is on") \
 X(VR_sign_eps, 37, "sign_epsilon", REAL, PARAMETER, FIXED,   EXACT,      0.0,    "",       NO_VR,    "Width of tanh(z/eps) standing in for sign(z) in the Coulomb terms; 0 = exact sign") \
 X(VR_h,       38, "h_internal", REAL, PARAMETER, FIXED,      EXACT,      1e-4,   "s",      NO_VR,    "Largest internal RK4 step in co-simulation") \
-X(VR_z_u,     39, "z_u",      REAL, LOCAL,       CONTINUOUS, CALCULATED, 1.0,    "m/s",    NO_VR,    "Event indicator of sign(u): u when d_us > 0, else 1") \
-X(VR_z_v,     40, "z_v",      REAL, LOCAL,       CONTINUOUS, CALCULATED, 1.0,    "m/s",    NO_VR,    "Event indicator of sign(v): v when d_vs > 0, else 1") \
-X(VR_z_r,     41, "z_r",      REAL, LOCAL,       CONTINUOUS, CALCULATED, 1.0,    "rad/s",  NO_VR,    "Event indicator of sign(r): r when d_rs > 0, else 1")
+X(VR_z_u,     39, "z_u",      REAL, LOCAL,       CONTINUOUS, CALCULATED, 1.0,    "",       NO_VR,    "Friction-mode indicator of u: mode*u while it moves, d_us - |other forces| at rest; 1 without Coulomb friction") \
+X(VR_z_v,     40, "z_v",      REAL, LOCAL,       CONTINUOUS, CALCULATED, 1.0,    "",       NO_VR,    "Friction-mode indicator of v: mode*v while it moves, d_vs - |other forces| at rest; 1 without Coulomb friction") \
+X(VR_z_r,     41, "z_r",      REAL, LOCAL,       CONTINUOUS, CALCULATED, 1.0,    "",       NO_VR,    "Friction-mode indicator of r: mode*r while it moves, d_rs - |other forces| at rest; 1 without Coulomb friction")
 
 #define NO_VR (-1)
 
