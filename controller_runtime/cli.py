@@ -6,9 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-
-class UserError(Exception):
-    """A mistake of the user (a bad option, a bad file): printed without a traceback, exit 2."""
+from controller_runtime.errors import UserError
 
 
 def _fmu_build(args: argparse.Namespace) -> int:

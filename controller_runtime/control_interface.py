@@ -1,0 +1,57 @@
+"""What every controller of the project is: a step function
+``(t, measured state, reference sample) -> (T, delta, diagnostics)`` with preallocated state,
+deterministic and resettable, so the runtime, the HIL bridge and ``acv replay --verify`` can
+drive any of them the same way."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Protocol
+
+
+class Diagnostics:
+    """Per-step internals a controller exposes (one instance, overwritten by each step)."""
+
+    __slots__ = ("T_eq", "T_raw", "delta_eq", "delta_raw", "delta_clipped", "e_u", "e_v", "s1", "s2",
+                 "thrust_clipped", "u_d", "v_d", "x_d", "x_e", "y_d", "y_e")
+
+    def __init__(self) -> None:
+        self.x_d = self.y_d = self.u_d = self.v_d = self.x_e = self.y_e = 0.0
+        self.e_u = self.e_v = self.s1 = self.s2 = 0.0
+        self.T_eq = self.delta_eq = self.T_raw = self.delta_raw = 0.0
+        self.thrust_clipped = self.delta_clipped = False
+
+    def as_dict(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self.__slots__}
+
+
+class Controller(Protocol):
+    name: str
+    dt: float
+
+    def reset(self) -> None: ...
+
+    def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]: ...
+
+    def describe(self) -> dict[str, Any]: ...
+
+
+def sig(z: float, power: float) -> float:
+    """sig^g(z) = sign(z)*|z|^g, the real odd power of SPEC's notation (never z**g on z < 0)."""
+    return math.copysign(abs(z) ** power, z) if z != 0.0 else 0.0
+
+
+def sign(z: float) -> float:
+    return 1.0 if z > 0.0 else (-1.0 if z < 0.0 else 0.0)
+
+
+def allocate(fx: float, fy: float, b_f: float, allocation: str) -> tuple[float, float]:
+    """(T, delta) with b_f*T*cos(delta) = fx and b_f*T*sin(delta) = fy, SPEC section 5 [choice]:
+    'paper' keeps cos(delta) >= 0 and lets T be negative (the paper's arcsin branch);
+    'vectored' keeps T >= 0 with delta = atan2(fy, fx)."""
+    magnitude = math.hypot(fx, fy) / b_f
+    if allocation == "vectored":
+        return magnitude, math.atan2(fy, fx)
+    if fx == 0.0:
+        return magnitude, math.copysign(math.pi / 2, fy) if fy != 0.0 else 0.0
+    return math.copysign(magnitude, fx), math.atan(fy / fx)

@@ -1,0 +1,82 @@
+"""PID on the velocity errors: the model-free baseline behind the same interface as the
+sliding-mode controllers (same guidance (4)-(9), same allocation of SPEC section 5)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from controller_runtime.control_interface import Diagnostics, allocate
+from controller_runtime.errors import ConfigError
+from controller_runtime.guidance import Guidance, GuidanceGains
+from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
+
+
+@dataclass(frozen=True)
+class PIDParams:
+    """Force commands F = -(kp*e + ki*int(e) + kd*de/dt) per body axis, in N per m/s."""
+
+    kp: float = 3.0
+    ki: float = 1.0
+    kd: float = 0.0
+    allocation: str = "paper"
+    guidance: GuidanceGains = field(default_factory=GuidanceGains)
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd"):
+            value = getattr(self, name)
+            if not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+                raise ConfigError(f"controller.{name} must be a finite number >= 0, got {value!r}")
+        if self.kp == 0:
+            raise ConfigError("controller.kp must be > 0")
+        if self.allocation not in ("paper", "vectored"):
+            raise ConfigError(f"controller.allocation must be paper or vectored, got {self.allocation!r}")
+
+
+class PIDController:
+    name = "pid"
+
+    def __init__(self, params: PIDParams | None = None, dt: float = 1e-3, model: VehicleModel | None = None,
+                 limits: ActuatorLimits | None = None) -> None:
+        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"controller period dt must be > 0 s, got {dt!r}")
+        self.params = params or PIDParams()
+        self.dt = float(dt)
+        self.model = model or VehicleModel()
+        self.limits = limits or ActuatorLimits()
+        self.guidance = Guidance(self.params.guidance)
+        self.diag = Diagnostics()
+        self.reset()
+
+    def reset(self) -> None:
+        self.i1 = self.i2 = 0.0
+        self.prev = None
+
+    def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
+        x, y, theta, u, v, r = state
+        g = self.guidance
+        g.update(x, y, theta, u, v, r, ref)
+        e_u, e_v = u - g.u_d, v - g.v_d
+        p, dt = self.params, self.dt
+        de_u, de_v = (0.0, 0.0) if self.prev is None else ((e_u - self.prev[0]) / dt, (e_v - self.prev[1]) / dt)
+        self.prev = (e_u, e_v)
+        fx = -(p.kp * e_u + p.ki * self.i1 + p.kd * de_u)
+        fy = -(p.kp * e_v + p.ki * self.i2 + p.kd * de_v)
+        t_cmd, d_cmd = allocate(fx, fy, self.model.b_f, p.allocation)
+        thrust, delta, t_clip, d_clip = self.limits.apply(t_cmd, d_cmd)
+        if not t_clip:
+            self.i1 += dt * e_u
+        if not d_clip:
+            self.i2 += dt * e_v
+        d = self.diag
+        d.x_d, d.y_d, d.u_d, d.v_d = ref[0], ref[1], g.u_d, g.v_d
+        d.x_e, d.y_e, d.e_u, d.e_v = g.x_e, g.y_e, e_u, e_v
+        d.s1, d.s2 = e_u + p.ki / p.kp * self.i1, e_v + p.ki / p.kp * self.i2  # the PI "surface"
+        d.T_eq, d.delta_eq, d.T_raw, d.delta_raw = t_cmd, d_cmd, t_cmd, d_cmd
+        d.thrust_clipped, d.delta_clipped = t_clip, d_clip
+        return thrust, delta, d
+
+    def describe(self) -> dict[str, Any]:
+        return {"type": self.name, "dt": self.dt, **asdict(self.params), "model": asdict(self.model),
+                "limits": asdict(self.limits)}
