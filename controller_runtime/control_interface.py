@@ -12,8 +12,24 @@ from typing import Any, Protocol
 class Diagnostics:
     """Per-step internals a controller exposes (one instance, overwritten by each step)."""
 
-    __slots__ = ("T_eq", "T_raw", "delta_eq", "delta_raw", "delta_clipped", "e_u", "e_v", "s1", "s2",
-                 "thrust_clipped", "u_d", "v_d", "x_d", "x_e", "y_d", "y_e")
+    __slots__ = (
+        "T_eq",
+        "T_raw",
+        "delta_clipped",
+        "delta_eq",
+        "delta_raw",
+        "e_u",
+        "e_v",
+        "s1",
+        "s2",
+        "thrust_clipped",
+        "u_d",
+        "v_d",
+        "x_d",
+        "x_e",
+        "y_d",
+        "y_e",
+    )
 
     def __init__(self) -> None:
         self.x_d = self.y_d = self.u_d = self.v_d = self.x_e = self.y_e = 0.0
@@ -45,13 +61,29 @@ def sign(z: float) -> float:
     return 1.0 if z > 0.0 else (-1.0 if z < 0.0 else 0.0)
 
 
-def allocate(fx: float, fy: float, b_f: float, allocation: str) -> tuple[float, float]:
-    """(T, delta) with b_f*T*cos(delta) = fx and b_f*T*sin(delta) = fy, SPEC section 5 [choice]:
-    'paper' keeps cos(delta) >= 0 and lets T be negative (the paper's arcsin branch);
-    'vectored' keeps T >= 0 with delta = atan2(fy, fx)."""
+ALLOCATIONS = ("paper", "vectored", "heading")
+
+
+def allocate(fx: float, fy: float, b_f: float, allocation: str, r: float = 0.0, bearing: float = 0.0,
+             heading_gain: float = 1.0, yaw_damping: float = 0.2, turn_thrust: float = 0.5) -> tuple[float, float]:
+    """(T, delta) for the body force (fx, fy) of (17)-(18).
+
+    'paper' and 'vectored' (SPEC section 5 [choice]) meet b_f*T*cos(delta) = fx and
+    b_f*T*sin(delta) = fy exactly: 'paper' keeps cos(delta) >= 0 and lets T be negative (the
+    paper's arcsin branch); 'vectored' keeps T >= 0 with delta = atan2(fy, fx).
+
+    'heading' [choice, vehicle mode] is for a craft whose thrust cannot reverse and whose rudder
+    mostly turns it, where sway is not a channel of its own: the thrust is the surge force fx
+    (never negative), plus up to `turn_thrust` N while the desired velocity lies behind the beam
+    so the rudder has flow to turn with; the rudder turns the nose toward `bearing`, the
+    direction of the desired velocity (u_d, v_d) in the body frame (positive delta turns the
+    craft clockwise, SPEC section 1), with yaw-rate damping. fy is not used."""
     magnitude = math.hypot(fx, fy) / b_f
     if allocation == "vectored":
         return magnitude, math.atan2(fy, fx)
+    if allocation == "heading":
+        thrust = max(fx / b_f, 0.0) + turn_thrust * 0.5 * (1.0 - math.cos(bearing))
+        return thrust, -heading_gain * bearing + yaw_damping * r
     if fx == 0.0:
         return magnitude, math.copysign(math.pi / 2, fy) if fy != 0.0 else 0.0
     return math.copysign(magnitude, fx), math.atan(fy / fx)

@@ -8,8 +8,14 @@ from typing import Any
 from controller_runtime.errors import ConfigError
 from controller_runtime.guidance import GuidanceGains
 from controller_runtime.pid import PIDController, PIDParams
-from controller_runtime.sliding_mode import (BoundaryLayerParams, BoundaryLayerSMC, FiniteTimeParams, FiniteTimeTSMC,
-                                             FxTSMC, FxTSMCParams)
+from controller_runtime.sliding_mode import (
+    BoundaryLayerParams,
+    BoundaryLayerSMC,
+    FiniteTimeParams,
+    FiniteTimeTSMC,
+    FxTSMC,
+    FxTSMCParams,
+)
 from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
 
 CONTROLLERS = {

@@ -7,7 +7,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from controller_runtime.control_interface import Diagnostics, allocate
+from controller_runtime.control_interface import ALLOCATIONS, Diagnostics, allocate
 from controller_runtime.errors import ConfigError
 from controller_runtime.guidance import Guidance, GuidanceGains
 from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
@@ -30,8 +30,8 @@ class PIDParams:
                 raise ConfigError(f"controller.{name} must be a finite number >= 0, got {value!r}")
         if self.kp == 0:
             raise ConfigError("controller.kp must be > 0")
-        if self.allocation not in ("paper", "vectored"):
-            raise ConfigError(f"controller.allocation must be paper or vectored, got {self.allocation!r}")
+        if self.allocation not in ALLOCATIONS:
+            raise ConfigError(f"controller.allocation must be one of {', '.join(ALLOCATIONS)}, got {self.allocation!r}")
 
 
 class PIDController:
@@ -63,7 +63,7 @@ class PIDController:
         self.prev = (e_u, e_v)
         fx = -(p.kp * e_u + p.ki * self.i1 + p.kd * de_u)
         fy = -(p.kp * e_v + p.ki * self.i2 + p.kd * de_v)
-        t_cmd, d_cmd = allocate(fx, fy, self.model.b_f, p.allocation)
+        t_cmd, d_cmd = allocate(fx, fy, self.model.b_f, p.allocation, r, math.atan2(g.v_d, g.u_d))
         thrust, delta, t_clip, d_clip = self.limits.apply(t_cmd, d_cmd)
         if not t_clip:
             self.i1 += dt * e_u
@@ -74,7 +74,7 @@ class PIDController:
         d.x_e, d.y_e, d.e_u, d.e_v = g.x_e, g.y_e, e_u, e_v
         d.s1, d.s2 = e_u + p.ki / p.kp * self.i1, e_v + p.ki / p.kp * self.i2  # the PI "surface"
         d.T_eq, d.delta_eq, d.T_raw, d.delta_raw = t_cmd, d_cmd, t_cmd, d_cmd
-        d.thrust_clipped, d.delta_clipped = t_clip, d_clip
+        d.thrust_clipped, d.delta_clipped = t_clip != 0, d_clip != 0
         return thrust, delta, d
 
     def describe(self) -> dict[str, Any]:

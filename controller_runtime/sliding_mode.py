@@ -13,12 +13,10 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from controller_runtime.control_interface import Diagnostics, allocate, sig, sign
+from controller_runtime.control_interface import ALLOCATIONS, Diagnostics, allocate, sig, sign
 from controller_runtime.errors import ConfigError
 from controller_runtime.guidance import Guidance, GuidanceGains
 from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
-
-ALLOCATIONS = ("paper", "vectored")
 
 
 def _check_positive(prefix: str, **values: float) -> None:
@@ -38,7 +36,9 @@ class FxTSMCParams:
 
     k_T [N] and k_delta [rad] are the switching gains of (19)-(20) [choice: 10 is the thrust gain];
     gamma and sigma shape the sigmoid (21); lam is the table's lambda = 0.9, which no surviving
-    equation uses: recorded, unused. allocation: 'paper' (signed T) or 'vectored' (T >= 0)."""
+    equation uses: recorded, unused. allocation: 'paper' (signed T), 'vectored' (T >= 0) or
+    'heading' (T >= 0, rudder turns the craft; see control_interface.allocate), which alone uses
+    heading_gain [rad/rad], yaw_damping [rad per rad/s] and turn_thrust [N]."""
 
     p: int = 2
     q: int = 3
@@ -52,6 +52,9 @@ class FxTSMCParams:
     sigma: float = 1.0
     lam: float = 0.9
     allocation: str = "paper"
+    heading_gain: float = 1.0
+    yaw_damping: float = 0.2
+    turn_thrust: float = 0.5
     guidance: GuidanceGains = field(default_factory=GuidanceGains)
 
     def __post_init__(self) -> None:
@@ -123,6 +126,10 @@ class SlidingModeController:
         self.limits = limits or ActuatorLimits()
         self.guidance = Guidance(params.guidance)
         self.diag = Diagnostics()
+        self._sway_channel = params.allocation != "heading"  # the heading allocation has no sway channel
+        self._heading_gain = float(getattr(params, "heading_gain", 1.0))
+        self._yaw_damping = float(getattr(params, "yaw_damping", 0.2))
+        self._turn_thrust = float(getattr(params, "turn_thrust", 0.5))
         self.reset()
 
     def reset(self) -> None:
@@ -154,20 +161,23 @@ class SlidingModeController:
         # eqs. (17)-(18): the forces that make dS/dt follow the reaching law, solved jointly
         fx = md.d_us * sign(u) + md.d_u * u - md.m * v * r + md.m * g.ud_dot - md.m * (ge_u + self.reaching(s1))
         fy = md.d_vs * sign(v) + md.d_v * v + md.m * u * r + md.m * g.vd_dot - md.m * (ge_v + self.reaching(s2))
-        t_eq, d_eq = allocate(fx, fy, md.b_f, self.params.allocation)
+        p = self.params
+        t_eq, d_eq = allocate(fx, fy, md.b_f, p.allocation, r, math.atan2(g.v_d, g.u_d), self._heading_gain,
+                              self._yaw_damping, self._turn_thrust)
         t_r, d_r = self.switching(s1, s2)  # eqs. (19)-(20)
         thrust, delta, t_clip, d_clip = self.limits.apply(t_eq + t_r, d_eq + d_r)
-        # integrators of (12), forward Euler over the control period; each is held while the
-        # actuator that drives its surface is clipped (conditional integration against wind-up)
-        if not t_clip:
+        # integrators of (12), forward Euler over the control period. Against wind-up, each is
+        # held while its actuator is clipped and integrating would push it further: a larger S
+        # lowers the force of (17)-(18), so T and delta fall as S rises.
+        if not (t_clip > 0 > ge_u or t_clip < 0 < ge_u):
             self.i1 += self.dt * ge_u
-        if not d_clip:
+        if self._sway_channel and not (d_clip > 0 > ge_v or d_clip < 0 < ge_v):
             self.i2 += self.dt * ge_v
         d = self.diag
         d.x_d, d.y_d, d.u_d, d.v_d = ref[0], ref[1], g.u_d, g.v_d
         d.x_e, d.y_e, d.e_u, d.e_v, d.s1, d.s2 = g.x_e, g.y_e, e_u, e_v, s1, s2
         d.T_eq, d.delta_eq, d.T_raw, d.delta_raw = t_eq, d_eq, t_eq + t_r, d_eq + d_r
-        d.thrust_clipped, d.delta_clipped = t_clip, d_clip
+        d.thrust_clipped, d.delta_clipped = t_clip != 0, d_clip != 0
         return thrust, delta, d
 
     def describe(self) -> dict[str, Any]:

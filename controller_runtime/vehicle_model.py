@@ -64,10 +64,12 @@ class ActuatorLimits:
         if not (math.isfinite(self.delta_max) and 0 < self.delta_max <= math.pi / 2):
             raise ConfigError(f"actuator limit delta_max must be in (0, pi/2] rad, got {self.delta_max}")
 
-    def apply(self, thrust: float, delta: float) -> tuple[float, float, bool, bool]:
-        """(T, delta) after the limits, and whether each was clipped."""
+    def apply(self, thrust: float, delta: float) -> tuple[float, float, int, int]:
+        """(T, delta) after the limits, and for each the side it was clipped at: +1 above,
+        -1 below, 0 not clipped."""
         if not self.enabled:
-            return thrust, delta, False, False
-        t_clip = min(max(thrust, 0.0), self.T_max)
-        d_clip = min(max(delta, -self.delta_max), self.delta_max)
-        return t_clip, d_clip, t_clip != thrust, d_clip != delta
+            return thrust, delta, 0, 0
+        t_side = 1 if thrust > self.T_max else (-1 if thrust < 0.0 else 0)
+        d_side = 1 if delta > self.delta_max else (-1 if delta < -self.delta_max else 0)
+        return (min(max(thrust, 0.0), self.T_max), min(max(delta, -self.delta_max), self.delta_max),
+                t_side, d_side)

@@ -1,0 +1,64 @@
+"""A single-producer, single-consumer ring of float64 rows in shared memory: the control loop
+writes a row with one slice assignment and bumps a counter; the log writer, in another
+process, drains it. No lock, no pickling, no system call on the producer's side."""
+
+from __future__ import annotations
+
+from multiprocessing import shared_memory
+
+import numpy as np
+
+_HEADER = 3  # int64 slots: written rows, read rows, closed flag
+
+
+class TickRing:
+    """`capacity` rows of `width` float64. Create in the producer; attach by name in the consumer."""
+
+    def __init__(self, width: int, capacity: int = 1 << 16, name: str | None = None) -> None:
+        size = _HEADER * 8 + capacity * width * 8
+        self.owner = name is None
+        self.shm = shared_memory.SharedMemory(name=name, create=self.owner, size=size if self.owner else 0)
+        self.width, self.capacity = width, capacity
+        self.header = np.ndarray((_HEADER,), dtype=np.int64, buffer=self.shm.buf)
+        self.rows = np.ndarray((capacity, width), dtype=np.float64, buffer=self.shm.buf, offset=_HEADER * 8)
+        if self.owner:
+            self.header[:] = 0
+
+    @property
+    def name(self) -> str:
+        return self.shm.name
+
+    # -- producer -----------------------------------------------------------------------------
+    def free(self) -> int:
+        return self.capacity - int(self.header[0] - self.header[1])
+
+    def push(self, row) -> bool:
+        """Append one row; False when the consumer is a full ring behind (nothing written)."""
+        header = self.header
+        written = int(header[0])
+        if written - int(header[1]) >= self.capacity:
+            return False
+        self.rows[written % self.capacity] = row
+        header[0] = written + 1  # published after the row is in place
+        return True
+
+    def close(self) -> None:
+        self.header[2] = 1
+
+    # -- consumer -----------------------------------------------------------------------------
+    @property
+    def closed(self) -> bool:
+        return bool(self.header[2])
+
+    def pop_all(self) -> np.ndarray:
+        """Copy of every row written since the last call (possibly none), oldest first."""
+        written, read = int(self.header[0]), int(self.header[1])
+        out = self.rows[np.arange(read, written) % self.capacity]
+        self.header[1] = written
+        return out
+
+    def release(self) -> None:
+        del self.header, self.rows
+        self.shm.close()
+        if self.owner:
+            self.shm.unlink()
