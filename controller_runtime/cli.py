@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -23,6 +24,43 @@ def _fmu_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sim(args: argparse.Namespace) -> int:
+    from controller_runtime.bounds import theorem3_bound
+    from controller_runtime.cosim import run_cosim
+    from controller_runtime.log_reader import read_run
+    from controller_runtime.metrics import run_metrics
+    from controller_runtime.report import summary_lines
+    from controller_runtime.scenario import load_scenario, with_overrides
+
+    scenario = with_overrides(load_scenario(args.scenario, args.config), args.duration, args.rate)
+    result = run_cosim(scenario, Path(args.out) if args.out else None, realtime=args.realtime,
+                       progress=sys.stderr.isatty())
+    record = read_run(result.log_path)
+    metrics = run_metrics(record.ticks)
+    controller = scenario.build_controller()
+    bound = theorem3_bound(controller.params) if controller.name == "fxtsmc" else None
+    sim_time = result.ticks / scenario.rate
+    run = {"overruns": sum(t["overruns"] for t in result.tasks.values()),
+           "missed_cycles": result.cycles.get("missed_cycles", 0),
+           "lateness_max_us": result.cycles.get("lateness_max_us", 0.0),
+           "compute_mean_us": result.tasks["controller"]["compute_mean_us"], "wall_s": result.wall_s,
+           "real_time_factor": sim_time / result.wall_s if result.wall_s > 0 else math.inf}
+    print(f"acv sim: scenario {scenario.name} ({scenario.description}); {controller.name} at {scenario.rate:g} Hz, "
+          f"{'wall clock, ' + result.scheduler if args.realtime else 'simulated clock'}")
+    print("\n".join(summary_lines(metrics, bound, run)))
+    if result.log.get("dropped"):
+        print(f"  warning: {result.log['dropped']} ticks were dropped by a full log ring", file=sys.stderr)
+    if args.plot:
+        from controller_runtime.plots import plot_run
+
+        paths = plot_run(record.ticks, args.plot, title=scenario.name)
+        print(f"figures: {len(paths)} PNGs in {Path(args.plot).resolve()}")
+    print(f"log: {result.log_path.resolve()}")
+    if result.status != "completed":
+        print(f"acv sim: {result.message}", file=sys.stderr)
+    return result.exit_code
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="acv", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -34,6 +72,16 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--out", help="output directory (default: build/fmu of the checkout)")
     build.add_argument("--force", action="store_true", help="rebuild even when the sources have not changed")
     build.set_defaults(func=_fmu_build)
+
+    sim = sub.add_parser("sim", help="co-simulate the controller with the plant FMU and log the run to MCAP")
+    sim.add_argument("--scenario", default="paper", help="built-in scenario (paper, vehicle, ...)")
+    sim.add_argument("--config", help="scenario TOML file (instead of --scenario)")
+    sim.add_argument("--duration", type=float, help="override the scenario's duration [s]")
+    sim.add_argument("--rate", type=float, help="override the controller rate [Hz]")
+    sim.add_argument("--realtime", action="store_true", help="pace the loop on the wall clock")
+    sim.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>.mcap)")
+    sim.add_argument("--plot", metavar="DIR", help="write the paper's figures 3-7, the path and the commands")
+    sim.set_defaults(func=_sim)
     return parser
 
 

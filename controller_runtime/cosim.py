@@ -179,7 +179,10 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
         status, message = "diverged", f"diverged: {exc}"
     except FmuError as exc:
         status = "diverged"
-        message = f"diverged: tick {executive.stats.cycles // divider}: the plant FMU stopped: {exc}"
+        message = f"diverged: tick {(executive.stats.cycles - 1) // divider}: the plant FMU stopped: {exc}"
+    except ArithmeticError as exc:  # OverflowError in the controller's powers of a runaway error
+        status = "diverged"
+        message = f"diverged: tick {(executive.stats.cycles - 1) // divider}: controller arithmetic failed ({exc})"
     finally:
         wall = time.perf_counter() - t0
         if status != "completed":
