@@ -16,6 +16,11 @@ def _fmt(value: Any, unit: str = "") -> str:
     return f"{text} {unit}".strip()
 
 
+RUN_ROWS = (("overruns", "overruns (all tasks)", ""), ("missed_cycles", "missed cycles", ""),
+            ("lateness_max_us", "max lateness", "us"), ("compute_mean_us", "controller mean", "us"),
+            ("wall_s", "wall time", "s"), ("real_time_factor", "real-time factor", "x"))
+
+
 def summary_lines(metrics: dict[str, Any], bound_s: float | None, run: dict[str, Any] | None = None) -> list[str]:
     """Rows of (quantity, value, paper bound)."""
     rows: list[tuple[str, str, str]] = []
@@ -35,9 +40,7 @@ def summary_lines(metrics: dict[str, Any], bound_s: float | None, run: dict[str,
         ("peak rudder", _fmt(metrics.get("peak_rudder_rad", math.nan), "rad"), ""),
     ]
     if run:
-        for key, label, unit in (("overruns", "overruns (all tasks)", ""), ("missed_cycles", "missed cycles", ""),
-                                 ("lateness_max_us", "max lateness", "us"), ("compute_mean_us", "controller mean", "us"),
-                                 ("wall_s", "wall time", "s"), ("real_time_factor", "real-time factor", "x")):
+        for key, label, unit in RUN_ROWS:
             if key in run:
                 rows.append((label, _fmt(run[key], unit), ""))
     width = max(len(r[0]) for r in rows)

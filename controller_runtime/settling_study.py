@@ -4,6 +4,7 @@ velocity errors and surfaces have stayed settled for `hold_s`."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 from dataclasses import dataclass
@@ -85,7 +86,7 @@ def table(rows: list[tuple[str, list[SettlingRun]]], bins: list[float]) -> list[
     """Median and max settling time per decade of initial error, one column per controller."""
     head = "".join(f"{name + ' median / max [s]':>34}" for name, _ in rows)
     lines = [f"  {'initial error [m/s]':<22}{'runs':>6}{head}"]
-    for lo, hi in zip(bins, bins[1:], strict=False):
+    for lo, hi in itertools.pairwise(bins):
         cells, count = [], 0
         for _, runs in rows:
             sel = sorted(r.settling_s for r in runs if lo <= r.initial_error < hi)

@@ -121,7 +121,7 @@ def test_equivalent_control_makes_the_surfaces_follow_the_reaching_law():
     ref = [0.0] * 6
     make_reference({"type": "paper"}).sample(0.8, ref)
     thrust, delta, d = ctrl.step(0.8, state, ref)
-    x, y, th, u, v, r = state
+    _x, _y, _th, u, v, r = state
     fx, fy = model.b_f * thrust * math.cos(delta), model.b_f * thrust * math.sin(delta)
     u_dot = (-model.d_us * math.copysign(1, u) - model.d_u * u + fx) / model.m + v * r  # eq. (3)
     v_dot = (-model.d_vs * math.copysign(1, v) - model.d_v * v + fy) / model.m - u * r
