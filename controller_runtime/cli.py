@@ -48,6 +48,8 @@ def _sim(args: argparse.Namespace) -> int:
     print(f"acv sim: scenario {scenario.name} ({scenario.description}); {controller.name} at {scenario.rate:g} Hz, "
           f"{'wall clock, ' + result.scheduler if args.realtime else 'simulated clock'}")
     print("\n".join(summary_lines(metrics, bound, run)))
+    if result.log.get("error"):
+        print(f"acv sim: warning: {result.log['error']}", file=sys.stderr)
     if result.log.get("dropped"):
         print(f"  warning: {result.log['dropped']} ticks were dropped by a full log ring", file=sys.stderr)
     if args.plot:
@@ -92,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f"acv {args.command}: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"acv {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

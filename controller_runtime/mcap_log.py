@@ -179,7 +179,7 @@ def _writer_main(spec: LogSpec, ring_name: str, width: int, capacity: int, event
     ticks = extra = 0
     last_flush = time.monotonic()
     show_progress = spec.progress_total > 0 and sys.stderr.isatty()
-    orphaned = False
+    orphaned = stop_requested = False
     while True:
         rows = ring.pop_all()
         for row in rows:
@@ -189,13 +189,15 @@ def _writer_main(spec: LogSpec, ring_name: str, width: int, capacity: int, event
                 tf = json.dumps(frame_transform(ns, row[1], row[2], row[3])).encode()
                 writer.add_message(ch.json["/tf"], ns, tf, ns, sequence=ticks)
             ticks += 1
-        drained_events = False
-        while True:
+        while not stop_requested:
             try:
-                topic, ns, payload = events.get_nowait()
+                item = events.get_nowait()
             except queue.Empty:
                 break
-            drained_events = True
+            if item is None:  # the control process is done: everything it sent came before this
+                stop_requested = True
+                break
+            topic, ns, payload = item
             if topic in ch.extra:
                 writer.add_message(ch.extra[topic], ns, payload, ns, sequence=extra)
                 extra += 1
@@ -209,7 +211,7 @@ def _writer_main(spec: LogSpec, ring_name: str, width: int, capacity: int, event
                 _progress(ticks, spec.progress_total)
         if os.getppid() != parent_pid:
             orphaned = True  # the control process died: keep what it published, then finish
-        if (ring.closed or orphaned) and not len(rows) and not drained_events:
+        if (stop_requested or orphaned) and not len(rows) and not ring.pending():
             break
         if not len(rows):
             time.sleep(0.005)
@@ -256,6 +258,8 @@ class RunLog:
             return
         self.stalls += 1
         while not ring.push(self.row):
+            if not self.proc.is_alive():
+                raise RuntimeError(f"the log writer process died (exit code {self.proc.exitcode})")
             time.sleep(0.0005)
 
     def event(self, t: float, level: str, message: str) -> None:
@@ -270,10 +274,15 @@ class RunLog:
         if self.result is not None:
             return self.result
         self.ring.close()
-        try:
-            self.result = self._done.get(timeout=timeout)
-        except queue.Empty:
-            self.result = {"ticks": -1, "extra": -1, "orphaned": False}
+        self._events.put(None)
+        deadline = time.monotonic() + timeout
+        while self.result is None:
+            try:
+                self.result = self._done.get(timeout=0.1)
+            except queue.Empty:
+                if not self.proc.is_alive() or time.monotonic() > deadline:
+                    self.result = {"ticks": -1, "extra": -1, "orphaned": False,
+                                   "error": f"the log writer ended without finishing (exit code {self.proc.exitcode})"}
         self.result["dropped"] = self.dropped
         self.result["stalls"] = self.stalls
         self.proc.join(timeout=5)

@@ -4,9 +4,13 @@ process, drains it. No lock, no pickling, no system call on the producer's side.
 
 from __future__ import annotations
 
+import itertools
+import os
 from multiprocessing import shared_memory
 
 import numpy as np
+
+_serial = itertools.count()
 
 _HEADER = 3  # int64 slots: written rows, read rows, closed flag
 
@@ -17,6 +21,8 @@ class TickRing:
     def __init__(self, width: int, capacity: int = 1 << 16, name: str | None = None) -> None:
         size = _HEADER * 8 + capacity * width * 8
         self.owner = name is None
+        if self.owner:  # a name that says whose it is, so a killed run's segment can be found and removed
+            name = f"acv_ring_{os.getpid()}_{next(_serial)}"
         self.shm = shared_memory.SharedMemory(name=name, create=self.owner, size=size if self.owner else 0)
         self.width, self.capacity = width, capacity
         self.header = np.ndarray((_HEADER,), dtype=np.int64, buffer=self.shm.buf)
@@ -56,6 +62,10 @@ class TickRing:
         out = self.rows[np.arange(read, written) % self.capacity]
         self.header[1] = written
         return out
+
+    def pending(self) -> int:
+        """Rows written and not yet popped."""
+        return int(self.header[0] - self.header[1])
 
     def release(self) -> None:
         del self.header, self.rows

@@ -1,0 +1,193 @@
+"""The MCAP log of `acv sim`, read with decoders the project did not write (mcap-ros2-support's
+CDR decoder, jsonschema), and the command's behaviour on Ctrl-C, on kill -9 and on bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from controller_runtime.cosim import run_cosim
+from controller_runtime.errors import UserError
+from controller_runtime.log_reader import read_run
+from controller_runtime.mcap_log import TICK_FIELDS
+from controller_runtime.plant_fmu import PlantFMU
+from controller_runtime.scenario import load_scenario, with_overrides
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def paper_log(tmp_path_factory, fmu3):
+    scenario = with_overrides(load_scenario("paper"), duration=2.0)
+    path = tmp_path_factory.mktemp("log") / "paper.mcap"
+    result = run_cosim(scenario, path, fmu_path=fmu3)
+    assert result.status == "completed"
+    return scenario, path
+
+
+def test_every_message_decodes_with_standard_decoders(paper_log):
+    _, path = paper_log
+    counts: dict[str, int] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        schemas = {ch.topic: summary.schemas[ch.schema_id] for ch in summary.channels.values()}
+        for schema, channel, message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.message_encoding == "json":
+                jsonschema.validate(json.loads(message.data), json.loads(schema.data))
+        f.seek(0)
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        decoded = [m for _, _, _, m in reader.iter_decoded_messages(topics=["/acv/tick"])]
+    assert counts["/acv/tick"] == 2000
+    assert 0 < counts["/tf"] <= 2000 / 20 + 1  # at most 50 Hz
+    assert counts["/acv/reference_path"] == 1
+    assert schemas["/tf"].name == "foxglove.FrameTransform"
+    assert schemas["/acv/reference_path"].name == "foxglove.SceneUpdate"
+    assert schemas["/acv/tick"].encoding == "ros2msg"
+    assert [f for f in dir(decoded[0]) if f in TICK_FIELDS] and all(hasattr(decoded[0], f) for f in TICK_FIELDS)
+    ours = read_run(path).ticks
+    for i in (0, 1, 999, 1999):
+        assert [getattr(decoded[i], f) for f in TICK_FIELDS] == [float(ours[f][i]) for f in TICK_FIELDS]
+
+
+def test_tick_log_holds_exactly_what_the_controller_computed_and_sent(paper_log, fmu3):
+    scenario, path = paper_log
+    ticks = read_run(path).ticks
+    # (1) a fresh controller fed the logged states reproduces every logged command bit for bit
+    controller, reference = scenario.build_controller(), scenario.build_reference()
+    ref = [0.0] * 6
+    for row in ticks:
+        reference.sample(row["t"], ref)
+        thrust, delta, d = controller.step(row["t"], [row[f] for f in ("x", "y", "theta", "u", "v", "r")], ref)
+        assert (thrust, delta) == (row["thrust"], row["delta"])
+        assert (d.s1, d.s2, d.e_u, d.x_d) == (row["s1"], row["s2"], row["e_u"], row["x_d"])
+    # (2) the logged commands, sent open loop to a fresh FMU, reproduce every logged state
+    with PlantFMU(fmu3, scenario.plant_parameters()) as plant:
+        for k, row in enumerate(ticks):
+            assert list(plant.read_outputs())[:6] == [row[f] for f in ("x", "y", "theta", "u", "v", "r")]
+            plant.set_inputs(row["thrust"], row["delta"])
+            plant.advance_to((k + 1) * (1.0 / scenario.plant_rate))  # the runtime's own t0 + k*h
+
+
+def test_metadata_and_attachments_describe_the_run(paper_log, fmu3):
+    scenario, path = paper_log
+    record = read_run(path)
+    meta = record.metadata["acv.run"]
+    resolved = json.loads(meta["scenario"])
+    assert resolved["name"] == "paper" and resolved["duration"] == 2.0
+    assert resolved["controller"]["type"] == "fxtsmc" and resolved["controller"]["alpha"] == 4.0
+    assert meta["fmu_instantiation_token"].startswith("{") and meta["fmpy_version"]
+    assert meta["git_revision"]
+    assert record.attachments["paper.toml"].decode() == scenario.source
+    assert record.attachments[fmu3.name] == fmu3.read_bytes()
+    tf = record.json_messages("/tf")[10]
+    yaw = 2 * math.atan2(tf["rotation"]["z"], tf["rotation"]["w"])
+    row = record.ticks[record.tick_log_ns == tf["timestamp"]["sec"] * 10**9 + tf["timestamp"]["nsec"]][0]
+    assert math.remainder(yaw - row["theta"], 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+    assert (tf["translation"]["x"], tf["translation"]["y"]) == (row["x"], row["y"])
+
+
+def _acv(*args: str, **kwargs) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", *args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def _read_if_ready(path: Path):
+    try:
+        return read_run(path)
+    except UserError:  # not written far enough yet
+        return None
+
+
+def _wait_for_ticks(path: Path, ticks: int = 200, timeout: float = 30.0) -> None:
+    """Until the log's flushed chunks hold `ticks` ticks (the loop is running)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        record = _read_if_ready(path) if path.exists() else None
+        if record is not None and record.ticks.size >= ticks:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{path} never held {ticks} ticks")
+
+
+def test_bad_scenario_file_names_its_key(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "bad"\n[initial]\nx = 1.0\nz = 2.0\n')
+    proc = _acv("sim", "--config", str(bad), "--out", str(tmp_path / "x.mcap"))
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert "initial.z" in err and "Traceback" not in err
+    bad.write_text('[controller]\nalpha = -4.0\n')
+    proc = _acv("sim", "--config", str(bad))
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and "controller.alpha" in err and "Traceback" not in err
+    bad.write_text('duration = "ten"\n')
+    proc = _acv("sim", "--config", str(bad))
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and "duration" in err
+
+
+def test_ctrl_c_leaves_a_finished_log(tmp_path):
+    path = tmp_path / "interrupted.mcap"
+    proc = _acv("sim", "--realtime", "--duration", "30", "--out", str(path))
+    _wait_for_ticks(path)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()  # a finished file has its summary
+    assert summary is not None
+    record = read_run(path)
+    assert record.complete
+    assert 500 < record.ticks.size < 30_000
+    assert any("interrupted" in m["message"] for m in record.json_messages("/acv/log"))
+
+
+def test_killed_run_loses_at_most_its_last_second(tmp_path):
+    path = tmp_path / "killed.mcap"
+    proc = _acv("sim", "--realtime", "--duration", "30", "--out", str(path), start_new_session=True)
+    _wait_for_ticks(path)
+    time.sleep(1.5)
+    killed_ns = time.time_ns()
+    os.killpg(proc.pid, signal.SIGKILL)  # the control process and its log writer, at once
+    proc.wait(timeout=30)
+    for leaked in Path("/dev/shm").glob(f"acv_ring_{proc.pid}_*"):  # nobody was left to unlink it
+        leaked.unlink()
+    record = read_run(path)
+    assert not record.complete
+    assert record.ticks.size > 0
+    start_ns = record.tick_log_ns[0] - round(record.ticks["t"][0] * 1e9)
+    run_time_at_kill = (killed_ns - start_ns) / 1e9
+    lost = run_time_at_kill - record.ticks["t"][-1]
+    assert lost < 1.0 + 0.25, f"lost {lost:.3f} s of a {run_time_at_kill:.3f} s run"
+    assert np.all(np.diff(record.ticks["t"]) > 0)
+
+
+def test_writer_finishes_the_log_when_the_control_process_dies(tmp_path):
+    path = tmp_path / "orphan.mcap"
+    proc = _acv("sim", "--realtime", "--duration", "30", "--out", str(path))
+    _wait_for_ticks(path)
+    os.kill(proc.pid, signal.SIGKILL)  # the control process alone
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        record = _read_if_ready(path)
+        if record is not None and record.complete:
+            break
+        time.sleep(0.1)
+    assert record is not None and record.complete and record.ticks.size >= 200
