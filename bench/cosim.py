@@ -36,7 +36,8 @@ def closed_loop(tmp: Path, fmu: Path) -> tuple[float, np.ndarray]:
 
 
 def fmpy_open_loop(fmu: Path, ticks: np.ndarray) -> float:
-    table = np.zeros(ticks.size, dtype=[("time", float), ("T", float), ("delta", float)])
+    names = ("T", "delta", "F_wu", "F_wv", "M_wr")
+    table = np.zeros(ticks.size, dtype=[("time", float)] + [(n, float) for n in names])
     table["time"], table["T"], table["delta"] = ticks["t"], ticks["thrust"], ticks["delta"]
     t0 = time.perf_counter()
     simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=10.0, output_interval=1e-3, input=table,
@@ -61,9 +62,10 @@ def main() -> None:
         tmp = Path(tmp_name)
         closed, ticks = min(closed_loop(tmp, fmu) for _ in range(args.repeat))
         open_loop = min(fmpy_open_loop(fmu, ticks) for _ in range(args.repeat))
-        print("(1) paper scenario, 10 s at 1 kHz (best of %d)" % args.repeat)
+        print(f"(1) paper scenario, 10 s at 1 kHz (best of {args.repeat})")
         print(f"    acv closed loop, full MCAP logging  {closed:7.3f} s wall   real-time factor {10 / closed:6.1f}")
-        print(f"    fmpy simulate_fmu, open loop        {open_loop:7.3f} s wall   real-time factor {10 / open_loop:6.1f}")
+        rtf = 10 / open_loop
+        print(f"    fmpy simulate_fmu, open loop        {open_loop:7.3f} s wall   real-time factor {rtf:6.1f}")
         print(f"    ratio closed / open loop: {closed / open_loop:.2f}  (goal <= 1.0)")
         print(f"(2) wall clock, 1 kHz for {args.wall_seconds:g} s with logging")
         w = wall_clock(tmp, fmu, args.wall_seconds)

@@ -18,7 +18,14 @@ import fmpy
 
 from controller_runtime import __version__
 from controller_runtime.errors import DivergenceError
-from controller_runtime.executive import Executive, SimulatedClock, Task, WallClock, request_realtime_priority
+from controller_runtime.executive import (
+    Executive,
+    SimulatedClock,
+    Task,
+    WallClock,
+    pin_control_cpu,
+    request_realtime_priority,
+)
 from controller_runtime.mcap_log import TICK_FIELDS, LogSpec, RunLog
 from controller_runtime.plant_fmu import FmuError, PlantFMU
 from controller_runtime.scenario import Scenario
@@ -86,7 +93,12 @@ def reference_path(scenario: Scenario) -> list[tuple[float, float]]:
 
 
 def check_state(k: int, t: float, out, limits) -> None:
-    """Divergence of the plant: a non-finite or runaway state stops the run, naming tick and signal."""
+    """Divergence of the plant: a non-finite or runaway state stops the run, naming tick and signal.
+    (The fast path is one chained comparison, which NaN fails like any runaway value.)"""
+    p, s = limits.max_position, limits.max_speed
+    if (abs(out[0]) <= p and abs(out[1]) <= p and abs(out[3]) <= s and abs(out[4]) <= s
+            and abs(out[5]) <= limits.max_yaw_rate and abs(out[2]) < math.inf):
+        return
     for i, (name, bound) in enumerate((("x", limits.max_position), ("y", limits.max_position),
                                        ("theta", math.inf), ("u", limits.max_speed), ("v", limits.max_speed),
                                        ("r", limits.max_yaw_rate))):
@@ -97,6 +109,8 @@ def check_state(k: int, t: float, out, limits) -> None:
 
 
 def check_command(k: int, t: float, thrust: float, delta: float, limits) -> None:
+    if abs(thrust) <= limits.max_thrust and abs(delta) < math.inf:
+        return
     for name, value, bound in (("thrust", thrust, limits.max_thrust), ("delta", delta, math.inf)):
         if not math.isfinite(value) or abs(value) > bound:
             raise DivergenceError(f"tick {k} (t = {t:.3f} s): command {name} = {value:.6g} "
@@ -109,6 +123,9 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
     fmu_path = fmu_path or ensure_fmu(scenario.fmu.fmi)
     log_path = Path(out) if out else default_log_path(scenario.name)
     scheduler = request_realtime_priority() if realtime else "simulated clock: no pacing"
+    control_cpu, helper_cpus = pin_control_cpu() if realtime else (None, set())
+    if control_cpu is not None:
+        scheduler += f", control loop on CPU {control_cpu}, log writer on CPUs {sorted(helper_cpus)}"
     clock = WallClock() if realtime else SimulatedClock()
     controller = scenario.build_controller()
     reference = scenario.build_reference()
@@ -123,7 +140,8 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
                    attachments=[(scenario.source_name or f"{scenario.name}.toml", "application/toml",
                                  scenario.source.encode()),
                                 (fmu_path.name, "application/zip", fmu_path.read_bytes())],
-                   reference_path=reference_path(scenario), progress_total=scenario.ticks if progress else 0)
+                   reference_path=reference_path(scenario), progress_total=scenario.ticks if progress else 0,
+                   writer_cpus=helper_cpus)
     log = RunLog(spec, realtime=realtime)
     if realtime and not scheduler.startswith("SCHED_FIFO"):
         log.event(0.0, "warning", scheduler)

@@ -8,6 +8,7 @@ Everything the loop touches is allocated before it starts; the loop itself does 
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import sys
@@ -88,6 +89,17 @@ def request_realtime_priority(priority: int = 50) -> str:
     return f"SCHED_FIFO {priority}"
 
 
+def pin_control_cpu() -> tuple[int | None, set[int]]:
+    """Pin this process to the last allowed CPU; returns it and the CPUs left for helpers."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None, set()
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return None, set()
+    os.sched_setaffinity(0, {cpus[-1]})
+    return cpus[-1], set(cpus[:-1])
+
+
 @dataclass
 class CycleStats:
     """Lateness of every cycle start (preallocated), and the cycles missed entirely."""
@@ -100,6 +112,7 @@ class CycleStats:
 
     def __post_init__(self) -> None:
         self.lateness_ns = np.zeros(self.capacity, dtype=np.int64)
+        self.lateness_ns.fill(0)  # touch every page now, not on the loop's first pass
 
     def report(self) -> dict[str, float]:
         lat = self.lateness_ns[: min(self.cycles, self.capacity)] / 1e3
@@ -130,15 +143,26 @@ class Executive:
     def run(self, cycles: int) -> int:
         """Run up to `cycles` cycles; returns how many ran. Exceptions from tasks propagate
         (after the cycle counters are updated) so the caller can finish its log."""
+        gc_was_enabled = gc.isenabled()
+        gc.freeze()  # everything allocated so far is never scanned again
+        gc.disable()  # no collector pauses inside the loop; what the loop allocates is freed by refcount
+        if self.clock.realtime:
+            sys.setswitchinterval(2e-4)  # bound how long another thread can hold the GIL
+        self.clock.start(self.period_ns)
+        try:
+            return self._loop(cycles)
+        finally:
+            if gc_was_enabled:
+                gc.enable()
+            gc.unfreeze()
+
+    def _loop(self, cycles: int) -> int:
         tasks = self.tasks
         clock = self.clock
         stats = self.stats
         lateness = stats.lateness_ns
         period = self.period_ns
         cap = stats.capacity
-        clock.start(period)
-        if clock.realtime:
-            sys.setswitchinterval(2e-4)  # bound how long another thread can hold the GIL
         k = 0
         while k < cycles and not self._stop:
             late = clock.wait(k)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from mcap.writer import CompressionType, Writer
 
 from controller_runtime.tick_ring import TickRing
 
@@ -133,6 +134,7 @@ class LogSpec:
     reference_path: list[tuple[float, float]] = field(default_factory=list)
     extra_channels: list[tuple[str, str, str, str]] = field(default_factory=list)  # topic, schema, encoding, def
     progress_total: int = 0  # > 0: draw a progress bar on a terminal's stderr, from this process
+    writer_cpus: set[int] = field(default_factory=set)  # CPUs for the writer process (empty: any)
 
 
 class _Channels:
@@ -161,9 +163,9 @@ def _progress(done: int, total: int) -> None:
 def _writer_main(spec: LogSpec, ring_name: str, width: int, capacity: int, events: mp.Queue, done: mp.Queue,
                  parent_pid: int) -> None:
     """Body of the writer process: drain ticks and events into the MCAP file until told to stop."""
-    from mcap.writer import CompressionType, Writer
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the control process's to handle
+    if spec.writer_cpus:  # keep off the control loop's core
+        os.sched_setaffinity(0, spec.writer_cpus)
     ring = TickRing(width, capacity, name=ring_name)
     stream = open(spec.path, "wb")  # noqa: SIM115 - closed below, after finish()
     writer = Writer(stream, chunk_size=256 * 1024, compression=CompressionType.LZ4)
@@ -175,6 +177,8 @@ def _writer_main(spec: LogSpec, ring_name: str, width: int, capacity: int, event
     if spec.reference_path:
         data = json.dumps(scene_line(spec.start_ns, spec.reference_path)).encode()
         writer.add_message(ch.json["/acv/reference_path"], spec.start_ns, data, spec.start_ns)
+    writer.flush()
+    done.put("ready")  # the control loop starts only now, not while this process is starting
     tf_every = max(1, math.ceil(1.0 / (TF_MAX_HZ * spec.tick_period_s)))
     ticks = extra = 0
     last_flush = time.monotonic()
@@ -234,7 +238,7 @@ class RunLog:
         self.realtime = realtime
         self.width = len(TICK_FIELDS)
         self.ring = TickRing(self.width)
-        self.row = np.zeros(self.width)
+        self.row = [0.0] * self.width  # filled by the control task, copied into the ring by push()
         ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         self._events = ctx.Queue()
         self._done = ctx.Queue()
@@ -243,9 +247,23 @@ class RunLog:
                                 args=(spec, self.ring.name, self.width, self.ring.capacity, self._events,
                                       self._done, os.getpid()))
         self.proc.start()
+        self._ready = False
+        if realtime:  # on the wall clock, start the loop only once the writer's start-up burst is over
+            self._wait_ready()
         self.stalls = 0  # pushes that waited for the writer (simulated clock)
         self.dropped = 0  # rows lost because the writer fell a whole ring behind (wall clock)
         self.result: dict | None = None
+
+    def _wait_ready(self) -> None:
+        try:
+            ready = self._done.get(timeout=60)
+        except queue.Empty:
+            ready = None
+        if ready != "ready":
+            self.proc.terminate()
+            self.ring.release()
+            raise RuntimeError(f"the log writer did not start (exit code {self.proc.exitcode})")
+        self._ready = True
 
     def push(self) -> None:
         """Publish `self.row`. As fast as possible, a full ring waits for the writer; on the
@@ -279,6 +297,9 @@ class RunLog:
         while self.result is None:
             try:
                 self.result = self._done.get(timeout=0.1)
+                if self.result == "ready":
+                    self.result = None
+                    continue
             except queue.Empty:
                 if not self.proc.is_alive() or time.monotonic() > deadline:
                     self.result = {"ticks": -1, "extra": -1, "orphaned": False,

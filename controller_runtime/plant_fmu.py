@@ -102,6 +102,7 @@ class PlantFMU:
             self._step = f["fmi3DoStep"]
             self._flags = [ctypes.c_bool() for _ in range(3)]
             self._last_time = ctypes.c_double()
+            self._step_out = (*(ctypes.byref(f) for f in self._flags), ctypes.byref(self._last_time))
         else:
             self._set = f["fmi2SetReal"]
             self._get = f["fmi2GetReal"]
@@ -167,9 +168,7 @@ class PlantFMU:
     def do_step(self, dt: float) -> None:
         """Advance the plant by dt from its current time."""
         if self.fmi_version == 3:
-            fl = self._flags
-            status = self._step(self._instance, self.time, dt, True, ctypes.byref(fl[0]), ctypes.byref(fl[1]),
-                                ctypes.byref(fl[2]), ctypes.byref(self._last_time))
+            status = self._step(self._instance, self.time, dt, True, *self._step_out)
         else:
             status = self._step(self._instance, self.time, dt, 1)
         if status > 1:

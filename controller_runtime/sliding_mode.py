@@ -205,7 +205,10 @@ class FxTSMC(SlidingModeController):
         super().__init__(params, dt, model, limits)
 
     def integrand(self, e: float) -> float:
-        return self._a * sig(e, self._g1) + self._b * sig(e, self._g2)
+        """g(e) = alpha sig^{m/n}(e) + beta sig^{p/q}(e), with one sign for both odd powers."""
+        mag = abs(e)
+        g = self._a * mag**self._g1 + self._b * mag**self._g2
+        return g if e >= 0.0 else -g
 
     reaching = integrand  # eq. (13) uses the same g on S
 

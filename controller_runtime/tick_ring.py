@@ -4,6 +4,7 @@ process, drains it. No lock, no pickling, no system call on the producer's side.
 
 from __future__ import annotations
 
+import ctypes
 import itertools
 import os
 from multiprocessing import shared_memory
@@ -27,6 +28,10 @@ class TickRing:
         self.width, self.capacity = width, capacity
         self.header = np.ndarray((_HEADER,), dtype=np.int64, buffer=self.shm.buf)
         self.rows = np.ndarray((capacity, width), dtype=np.float64, buffer=self.shm.buf, offset=_HEADER * 8)
+        # ctypes views for the producer: element and slice stores from Python floats and lists
+        # cost a fraction of NumPy's per-call overhead
+        self._counts = (ctypes.c_int64 * _HEADER).from_buffer(self.shm.buf)
+        self._flat = (ctypes.c_double * (capacity * width)).from_buffer(self.shm.buf, _HEADER * 8)
         if self.owner:
             self.header[:] = 0
 
@@ -38,14 +43,15 @@ class TickRing:
     def free(self) -> int:
         return self.capacity - int(self.header[0] - self.header[1])
 
-    def push(self, row) -> bool:
+    def push(self, row: list[float]) -> bool:
         """Append one row; False when the consumer is a full ring behind (nothing written)."""
-        header = self.header
-        written = int(header[0])
-        if written - int(header[1]) >= self.capacity:
+        counts = self._counts
+        written = counts[0]
+        if written - counts[1] >= self.capacity:
             return False
-        self.rows[written % self.capacity] = row
-        header[0] = written + 1  # published after the row is in place
+        start = (written % self.capacity) * self.width
+        self._flat[start:start + self.width] = row
+        counts[0] = written + 1  # published after the row is in place
         return True
 
     def close(self) -> None:
@@ -68,7 +74,7 @@ class TickRing:
         return int(self.header[0] - self.header[1])
 
     def release(self) -> None:
-        del self.header, self.rows
+        del self.header, self.rows, self._counts, self._flat
         self.shm.close()
         if self.owner:
             self.shm.unlink()

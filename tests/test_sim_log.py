@@ -127,16 +127,16 @@ def test_bad_scenario_file_names_its_key(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "bad"\n[initial]\nx = 1.0\nz = 2.0\n')
     proc = _acv("sim", "--config", str(bad), "--out", str(tmp_path / "x.mcap"))
-    out, err = proc.communicate(timeout=60)
+    _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 2
     assert "initial.z" in err and "Traceback" not in err
     bad.write_text('[controller]\nalpha = -4.0\n')
     proc = _acv("sim", "--config", str(bad))
-    out, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 2 and "controller.alpha" in err and "Traceback" not in err
     bad.write_text('duration = "ten"\n')
     proc = _acv("sim", "--config", str(bad))
-    out, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 2 and "duration" in err
 
 
@@ -146,7 +146,7 @@ def test_ctrl_c_leaves_a_finished_log(tmp_path):
     _wait_for_ticks(path)
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     with open(path, "rb") as f:
