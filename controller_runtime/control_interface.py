@@ -6,7 +6,12 @@ drive any of them the same way."""
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 from typing import Any, Protocol
+
+from controller_runtime.errors import ConfigError
+from controller_runtime.guidance import Guidance
+from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
 
 
 class Diagnostics:
@@ -50,6 +55,38 @@ class Controller(Protocol):
     def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]: ...
 
     def describe(self) -> dict[str, Any]: ...
+
+
+class GuidedController:
+    """What the controllers share: the control period, the nominal model of eq. (3), the actuator
+    limits, the guidance law (4)-(9) and the diagnostics. Subclasses define reset() and step()."""
+
+    name = "controller"
+
+    def __init__(self, params: Any, dt: float, model: VehicleModel | None = None,
+                 limits: ActuatorLimits | None = None) -> None:
+        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"controller period dt must be > 0 s, got {dt!r}")
+        self.params = params
+        self.dt = float(dt)
+        self.model = model or VehicleModel()
+        self.limits = limits or ActuatorLimits()
+        self.guidance = Guidance(params.guidance)
+        self.diag = Diagnostics()
+
+    def record(self, ref: list[float], e_u: float, e_v: float, s1: float, s2: float, t_eq: float, d_eq: float,
+               t_raw: float, d_raw: float, t_clip: int, d_clip: int) -> Diagnostics:
+        """Fill the diagnostics of this step (guidance values are read from self.guidance)."""
+        g, d = self.guidance, self.diag
+        d.x_d, d.y_d, d.u_d, d.v_d = ref[0], ref[1], g.u_d, g.v_d
+        d.x_e, d.y_e, d.e_u, d.e_v, d.s1, d.s2 = g.x_e, g.y_e, e_u, e_v, s1, s2
+        d.T_eq, d.delta_eq, d.T_raw, d.delta_raw = t_eq, d_eq, t_raw, d_raw
+        d.thrust_clipped, d.delta_clipped = t_clip != 0, d_clip != 0
+        return d
+
+    def describe(self) -> dict[str, Any]:
+        return {"type": self.name, "dt": self.dt, **asdict(self.params), "model": asdict(self.model),
+                "limits": asdict(self.limits)}
 
 
 def sig(z: float, power: float) -> float:

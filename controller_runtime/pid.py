@@ -4,12 +4,11 @@ sliding-mode controllers (same guidance (4)-(9), same allocation of SPEC section
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from dataclasses import dataclass, field
 
-from controller_runtime.control_interface import ALLOCATIONS, Diagnostics, allocate
+from controller_runtime.control_interface import ALLOCATIONS, Diagnostics, GuidedController, allocate
 from controller_runtime.errors import ConfigError
-from controller_runtime.guidance import Guidance, GuidanceGains
+from controller_runtime.guidance import GuidanceGains
 from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
 
 
@@ -34,19 +33,12 @@ class PIDParams:
             raise ConfigError(f"controller.allocation must be one of {', '.join(ALLOCATIONS)}, got {self.allocation!r}")
 
 
-class PIDController:
+class PIDController(GuidedController):
     name = "pid"
 
     def __init__(self, params: PIDParams | None = None, dt: float = 1e-3, model: VehicleModel | None = None,
                  limits: ActuatorLimits | None = None) -> None:
-        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-            raise ConfigError(f"controller period dt must be > 0 s, got {dt!r}")
-        self.params = params or PIDParams()
-        self.dt = float(dt)
-        self.model = model or VehicleModel()
-        self.limits = limits or ActuatorLimits()
-        self.guidance = Guidance(self.params.guidance)
-        self.diag = Diagnostics()
+        super().__init__(params or PIDParams(), dt, model, limits)
         self.reset()
 
     def reset(self) -> None:
@@ -69,14 +61,5 @@ class PIDController:
             self.i1 += dt * e_u
         if not d_clip:
             self.i2 += dt * e_v
-        d = self.diag
-        d.x_d, d.y_d, d.u_d, d.v_d = ref[0], ref[1], g.u_d, g.v_d
-        d.x_e, d.y_e, d.e_u, d.e_v = g.x_e, g.y_e, e_u, e_v
-        d.s1, d.s2 = e_u + p.ki / p.kp * self.i1, e_v + p.ki / p.kp * self.i2  # the PI "surface"
-        d.T_eq, d.delta_eq, d.T_raw, d.delta_raw = t_cmd, d_cmd, t_cmd, d_cmd
-        d.thrust_clipped, d.delta_clipped = t_clip != 0, d_clip != 0
-        return thrust, delta, d
-
-    def describe(self) -> dict[str, Any]:
-        return {"type": self.name, "dt": self.dt, **asdict(self.params), "model": asdict(self.model),
-                "limits": asdict(self.limits)}
+        s1, s2 = e_u + p.ki / p.kp * self.i1, e_v + p.ki / p.kp * self.i2  # the PI "surface"
+        return thrust, delta, self.record(ref, e_u, e_v, s1, s2, t_cmd, d_cmd, t_cmd, d_cmd, t_clip, d_clip)

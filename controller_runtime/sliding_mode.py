@@ -10,12 +10,12 @@ solved jointly for (T_eq, delta_eq) -> reaching terms (19)-(21) -> actuator limi
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
-from controller_runtime.control_interface import ALLOCATIONS, Diagnostics, allocate, sig, sign
+from controller_runtime.control_interface import ALLOCATIONS, Diagnostics, GuidedController, allocate, sig, sign
 from controller_runtime.errors import ConfigError
-from controller_runtime.guidance import Guidance, GuidanceGains
+from controller_runtime.guidance import GuidanceGains
 from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
 
 
@@ -110,7 +110,7 @@ class BoundaryLayerParams:
         _check_allocation("controller", self.allocation)
 
 
-class SlidingModeController:
+class SlidingModeController(GuidedController):
     """Shared machinery; subclasses give the surface integrand, the reaching law and the switching
     terms. Scalar math in plain Python floats: faster than NumPy for six numbers."""
 
@@ -118,14 +118,7 @@ class SlidingModeController:
 
     def __init__(self, params: Any, dt: float, model: VehicleModel | None = None,
                  limits: ActuatorLimits | None = None) -> None:
-        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-            raise ConfigError(f"controller period dt must be > 0 s, got {dt!r}")
-        self.params = params
-        self.dt = float(dt)
-        self.model = model or VehicleModel()
-        self.limits = limits or ActuatorLimits()
-        self.guidance = Guidance(params.guidance)
-        self.diag = Diagnostics()
+        super().__init__(params, dt, model, limits)
         self._sway_channel = params.allocation != "heading"  # the heading allocation has no sway channel
         self._heading_gain = float(getattr(params, "heading_gain", 1.0))
         self._yaw_damping = float(getattr(params, "yaw_damping", 0.2))
@@ -173,16 +166,7 @@ class SlidingModeController:
             self.i1 += self.dt * ge_u
         if self._sway_channel and not (d_clip > 0 > ge_v or d_clip < 0 < ge_v):
             self.i2 += self.dt * ge_v
-        d = self.diag
-        d.x_d, d.y_d, d.u_d, d.v_d = ref[0], ref[1], g.u_d, g.v_d
-        d.x_e, d.y_e, d.e_u, d.e_v, d.s1, d.s2 = g.x_e, g.y_e, e_u, e_v, s1, s2
-        d.T_eq, d.delta_eq, d.T_raw, d.delta_raw = t_eq, d_eq, t_eq + t_r, d_eq + d_r
-        d.thrust_clipped, d.delta_clipped = t_clip != 0, d_clip != 0
-        return thrust, delta, d
-
-    def describe(self) -> dict[str, Any]:
-        return {"type": self.name, "dt": self.dt, **asdict(self.params), "model": asdict(self.model),
-                "limits": asdict(self.limits)}
+        return thrust, delta, self.record(ref, e_u, e_v, s1, s2, t_eq, d_eq, t_eq + t_r, d_eq + d_r, t_clip, d_clip)
 
 
 def sgm(s: float, gamma: float, sigma: float) -> float:
