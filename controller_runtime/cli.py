@@ -63,6 +63,69 @@ def _sim(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
+def _host_port(text: str, default_port: int) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host:
+        host, port = text, str(default_port)
+    try:
+        return host, int(port)
+    except ValueError:
+        raise UserError(f"--listen must be HOST:PORT, got {text!r}") from None
+
+
+def _sitl_physics(args: argparse.Namespace) -> int:
+    import time
+
+    from controller_runtime.cosim import default_log_path, run_metadata
+    from controller_runtime.mcap_log import LogSpec, RunLog
+    from controller_runtime.scenario import load_scenario
+    from fmu_plant.build import ensure_fmu
+    from hil.calibration import ActuatorCalibration, ChannelCalibration
+    from hil.sitl_physics import SERVO_MSGDEF, SitlPhysics, encode_servo_cdr, serve
+
+    scenario = load_scenario(args.scenario, args.config)
+    host, port = _host_port(args.listen, 9002)
+    calibration = ActuatorCalibration(T_max=scenario.limits.T_max, delta_max=scenario.limits.delta_max,
+                                      steering=ChannelCalibration(channel=args.steering_channel),
+                                      throttle=ChannelCalibration(channel=args.throttle_channel))
+    fmu = ensure_fmu(scenario.fmu.fmi)
+    out = Path(args.out) if args.out else default_log_path(scenario.name, "sitl")
+    spec = LogSpec(path=out, start_ns=time.time_ns(), tick_period_s=1 / 50,
+                   metadata=run_metadata(scenario, "sitl", "driven by SITL frames",
+                                         {"calibration": repr(calibration)}),
+                   attachments=[(scenario.source_name, "application/toml", scenario.source.encode())],
+                   extra_channels=[("/sitl/servo", "acv_msgs/msg/SitlServo", "cdr", SERVO_MSGDEF)])
+    log = RunLog(spec, realtime=True)
+    physics = SitlPhysics(fmu, scenario, calibration)
+
+    def on_step(frame, t, thrust, delta, outputs) -> None:
+        row = log.row
+        row[:] = [0.0] * len(row)
+        row[0] = t
+        row[1:7] = outputs[0:6]
+        row[17], row[18] = thrust, delta
+        log.push()
+        log.frame("/sitl/servo", spec.start_ns + round(t * 1e9), encode_servo_cdr(frame))
+
+    physics.on_step = on_step
+    print(f"acv sitl-physics: listening on {host}:{port} for ArduPilot SITL (--model JSON), "
+          f"steering channel {args.steering_channel}, throttle channel {args.throttle_channel}; Ctrl-C stops")
+    try:
+        counters = serve(physics, host, port, duration=args.duration)
+    except KeyboardInterrupt:
+        counters = physics.counters
+    except OSError as exc:
+        raise UserError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
+    finally:
+        physics.close()
+        log.close()
+    print(f"frames {counters.frames}, replies {counters.replies}, resends {counters.resends}, restarts "
+          f"{counters.restarts}, rate changes {counters.rate_changes}, lost {counters.lost_frames}, "
+          f"refused {counters.refused or 0}")
+    print(f"log: {out.resolve()}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="acv", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -84,6 +147,16 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>.mcap)")
     sim.add_argument("--plot", metavar="DIR", help="write the paper's figures 3-7, the path and the commands")
     sim.set_defaults(func=_sim)
+
+    sitl = sub.add_parser("sitl-physics", help="answer ArduPilot SITL's JSON physics backend with the plant FMU")
+    sitl.add_argument("--listen", default="127.0.0.1:9002", help="UDP HOST:PORT (default 127.0.0.1:9002)")
+    sitl.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
+    sitl.add_argument("--config", help="scenario TOML file (instead of --scenario)")
+    sitl.add_argument("--steering-channel", type=int, default=1, help="servo channel of the steering (default 1)")
+    sitl.add_argument("--throttle-channel", type=int, default=3, help="servo channel of the throttle (default 3)")
+    sitl.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    sitl.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-sitl.mcap)")
+    sitl.set_defaults(func=_sitl_physics)
     return parser
 
 

@@ -1,0 +1,1 @@
+"""Hardware-in-the-loop: MAVLink and ArduPilot SITL links for the hovercraft controller."""

@@ -1,0 +1,184 @@
+"""The hovercraft FMU as external physics for ArduPilot SITL's JSON backend (`--model JSON`).
+
+SITL sends its servo outputs as little-endian binary frames to UDP 9002: `<HHI16H` (magic
+18458) or `<HHI32H` (magic 29569): magic, frame rate [Hz], frame count, PWM [us]. Each new frame
+advances the plant by its frame period and is answered, to the sender, with one JSON object on
+its own line: timestamp, IMU gyro and specific force (body FRD), NED position and velocity, and
+attitude, converted from SPEC's frames by hil.frames.
+
+Lockstep: a repeated frame count is a resend, answered again without advancing; a lower one is
+a SITL restart and resets the plant; a change of frame rate is followed from that frame on.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import struct
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from controller_runtime.plant_fmu import PlantFMU
+from controller_runtime.scenario import Scenario
+from hil.calibration import ActuatorCalibration
+from hil.frames import imu_frd, spec_to_ned
+
+MAGIC_16, MAGIC_32 = 18458, 29569
+FORMATS = {MAGIC_16: struct.Struct("<HHI16H"), MAGIC_32: struct.Struct("<HHI32H")}
+SERVO_MSGDEF = "uint16 frame_rate\nuint32 frame_count\nuint16[] pwm\n"
+
+
+class PacketError(ValueError):
+    """A datagram that is not a SITL servo frame; the message says why."""
+
+
+@dataclass(frozen=True)
+class ServoFrame:
+    frame_rate: int
+    frame_count: int
+    pwm: tuple[int, ...]
+
+
+def parse_servo_packet(data: bytes) -> ServoFrame:
+    if len(data) < 2:
+        raise PacketError(f"short packet: {len(data)} bytes")
+    (magic,) = struct.unpack_from("<H", data)
+    fmt = FORMATS.get(magic)
+    if fmt is None:
+        raise PacketError(f"bad magic {magic} (expected {MAGIC_16} or {MAGIC_32})")
+    if len(data) != fmt.size:
+        kind = "short" if len(data) < fmt.size else "oversized"
+        raise PacketError(f"{kind} packet: {len(data)} bytes for magic {magic} (expected {fmt.size})")
+    _, rate, count, *pwm = fmt.unpack(data)
+    if rate == 0:
+        raise PacketError("frame rate 0")
+    return ServoFrame(rate, count, tuple(pwm))
+
+
+def encode_servo_cdr(frame: ServoFrame) -> bytes:
+    """CDR (little endian) of SERVO_MSGDEF, for the log's /sitl/servo channel."""
+    n = len(frame.pwm)
+    return struct.pack(f"<4sH2xII{n}H", b"\x00\x01\x00\x00", frame.frame_rate, frame.frame_count, n, *frame.pwm)
+
+
+@dataclass
+class Counters:
+    frames: int = 0
+    replies: int = 0
+    resends: int = 0
+    restarts: int = 0
+    rate_changes: int = 0
+    lost_frames: int = 0
+    refused: dict[str, int] = field(default_factory=dict)
+
+    def refuse(self, reason: str) -> None:
+        key = reason.split(":")[0].split(" (")[0]
+        self.refused[key] = self.refused.get(key, 0) + 1
+
+
+class SitlPhysics:
+    """Transport-free core: `handle(datagram)` returns the reply line, or None for a refused one."""
+
+    def __init__(self, fmu_path: Path, scenario: Scenario, calibration: ActuatorCalibration) -> None:
+        self.fmu_path = fmu_path
+        self.scenario = scenario
+        self.calibration = calibration
+        self.counters = Counters()
+        self.plant: PlantFMU | None = None
+        self.on_step = None  # callback(frame, t, thrust, delta, outputs) after each advance
+        self._reset()
+
+    def _reset(self) -> None:
+        if self.plant is not None:
+            self.plant.close()
+        self.plant = PlantFMU(self.fmu_path, self.scenario.plant_parameters(), instance_name="sitl")
+        self.last_count: int | None = None
+        self.rate: int | None = None
+        self.t_rate0 = 0.0  # time at which the current frame rate began
+        self.k = 0  # frames since then: t = t_rate0 + k / rate, never accumulated
+        self.time = 0.0
+        self.thrust = self.delta = 0.0
+        self.last_reply: bytes | None = None
+
+    def close(self) -> None:
+        if self.plant is not None:
+            self.plant.close()
+            self.plant = None
+
+    def handle(self, data: bytes) -> bytes | None:
+        try:
+            frame = parse_servo_packet(data)
+        except PacketError as exc:
+            self.counters.refuse(str(exc))
+            return None
+        c = self.counters
+        c.frames += 1
+        if self.last_count is not None and frame.frame_count == self.last_count and self.last_reply is not None:
+            c.resends += 1
+            return self._reply_again()
+        if self.last_count is not None and frame.frame_count < self.last_count:
+            c.restarts += 1
+            self._reset()
+        if self.rate is not None and frame.frame_rate != self.rate:
+            c.rate_changes += 1
+            self.t_rate0, self.k = self.time, 0
+        self.rate = frame.frame_rate
+        steps = 0 if self.last_count is None else frame.frame_count - self.last_count
+        if steps > 1:
+            c.lost_frames += steps - 1
+        self._apply(frame)
+        if steps:  # the first frame after a (re)start only sets the commands: the reply is t = 0
+            self.k += steps
+            self.time = self.t_rate0 + self.k / self.rate
+            self.plant.advance_to(self.time)
+        self.last_count = frame.frame_count
+        out = self.plant.read_outputs()
+        if self.on_step is not None:
+            self.on_step(frame, self.time, self.thrust, self.delta, out)
+        self.last_reply = self._reply(out)
+        c.replies += 1
+        return self.last_reply
+
+    def _reply_again(self) -> bytes:
+        self.counters.replies += 1
+        return self.last_reply
+
+    def _apply(self, frame: ServoFrame) -> None:
+        cal = self.calibration
+        steer = frame.pwm[cal.steering.channel - 1]
+        throttle = frame.pwm[cal.throttle.channel - 1]
+        self.thrust, self.delta = cal.pwm_to_command(steer, throttle)
+        self.plant.set_inputs(self.thrust, self.delta)
+
+    def _reply(self, out) -> bytes:
+        x, y, theta, u, v, r, _, _, u_dot, v_dot, _ = out
+        ned = spec_to_ned(x, y, theta, u, v, r)
+        gyro, accel = imu_frd(u, v, r, u_dot, v_dot)
+        message = {"timestamp": self.time, "imu": {"gyro": list(gyro), "accel_body": list(accel)},
+                   "position": [ned.north, ned.east, 0.0], "velocity": [ned.vn, ned.ve, 0.0],
+                   "attitude": [0.0, 0.0, ned.yaw]}
+        return ("\n" + json.dumps(message) + "\n").encode()
+
+
+def serve(physics: SitlPhysics, host: str, port: int, duration: float | None = None,
+          stop=lambda: False, ready=None) -> Counters:
+    """Answer SITL on UDP until `duration` seconds pass or `stop()` is true."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind((host, port))
+    sock.settimeout(0.2)
+    if ready is not None:
+        ready(sock.getsockname())
+    t_end = None if duration is None else time.monotonic() + duration
+    try:
+        while not stop() and (t_end is None or time.monotonic() < t_end):
+            try:
+                data, addr = sock.recvfrom(65536)
+            except TimeoutError:
+                continue
+            reply = physics.handle(data)
+            if reply is not None:
+                sock.sendto(reply, addr)
+    finally:
+        sock.close()
+    return physics.counters

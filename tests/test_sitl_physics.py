@@ -1,0 +1,176 @@
+"""`acv sitl-physics` against SITL's side played by the test: packets built from the protocol
+description (libraries/SITL/examples/JSON/readme.md of ArduPilot), over real UDP on loopback.
+(ArduPilot SITL itself cannot be built here: no network beyond the package registries.)"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from controller_runtime.log_reader import read_run
+from controller_runtime.plant_fmu import PlantFMU
+from controller_runtime.scenario import load_scenario
+from hil.calibration import ActuatorCalibration, ChannelCalibration
+from hil.frames import GRAVITY
+from hil.sitl_physics import SitlPhysics, serve
+
+ROOT = Path(__file__).resolve().parent.parent
+REQUIRED = ("timestamp", "imu", "position", "velocity", "attitude")
+
+
+def servo_packet(count: int, rate: int = 400, steer: int = 1500, throttle: int = 1500, wide: bool = False) -> bytes:
+    pwm = [1500] * (32 if wide else 16)
+    pwm[0], pwm[2] = steer, throttle
+    fmt = "<HHI32H" if wide else "<HHI16H"
+    return struct.pack(fmt, 29569 if wide else 18458, rate, count, *pwm)
+
+
+@pytest.fixture
+def server(fmu3):
+    scenario = load_scenario("vehicle")
+    cal = ActuatorCalibration(T_max=scenario.limits.T_max, delta_max=scenario.limits.delta_max)
+    physics = SitlPhysics(fmu3, scenario, cal)
+    stop = threading.Event()
+    address: list = []
+    bound = threading.Event()
+    thread = threading.Thread(target=serve, args=(physics, "127.0.0.1", 0),
+                              kwargs={"stop": stop.is_set, "ready": lambda a: (address.append(a), bound.set())})
+    thread.start()
+    assert bound.wait(10)
+    sitl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sitl.settimeout(2.0)
+
+    def exchange(packet: bytes) -> dict | None:
+        sitl.sendto(packet, address[0])
+        try:
+            data = sitl.recv(65536)
+        except TimeoutError:
+            return None
+        text = data.decode()
+        assert text.startswith("\n") and text.endswith("\n")  # one JSON object on its own line
+        return json.loads(text)
+
+    yield physics, exchange, scenario
+    stop.set()
+    thread.join(5)
+    sitl.close()
+    physics.close()
+
+
+def test_bad_packets_are_refused_and_counted(server):
+    physics, exchange, _ = server
+    sitl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    good = servo_packet(1)
+    bad = [struct.pack("<HHI16H", 1234, 400, 1, *[1500] * 16), good[:20], good + b"\0\0", b"\x1a",
+           servo_packet(1, wide=True)[:40]]
+    for packet in bad:
+        assert exchange(packet) is None
+    c = physics.counters
+    assert c.frames == 0 and c.replies == 0
+    assert sum(c.refused.values()) == len(bad)
+    assert c.refused["bad magic 1234"] == 1
+    assert exchange(good) is not None  # still serving
+    sitl.close()
+
+
+def test_replies_carry_every_required_field(server):
+    _, exchange, _ = server
+    for packet in (servo_packet(1), servo_packet(2, wide=True)):
+        reply = exchange(packet)
+        assert set(REQUIRED) <= set(reply)
+        assert len(reply["imu"]["gyro"]) == 3 and len(reply["imu"]["accel_body"]) == 3
+        assert len(reply["position"]) == 3 and len(reply["velocity"]) == 3 and len(reply["attitude"]) == 3
+
+
+def test_physics_advances_one_frame_per_new_frame_count(server):
+    physics, exchange, _ = server
+    stamps = [exchange(servo_packet(n, rate=400, throttle=1800))["timestamp"] for n in (5, 6, 7)]
+    assert stamps == [0.0, 1 / 400, 2 / 400]
+    again = exchange(servo_packet(7, rate=400, throttle=1800))  # a resend: no advance
+    assert again["timestamp"] == 2 / 400 and physics.counters.resends == 1
+    later = exchange(servo_packet(8, rate=200, throttle=1800))  # the frame rate changes: followed
+    assert later["timestamp"] == pytest.approx(2 / 400 + 1 / 200, abs=1e-15)
+    assert physics.counters.rate_changes == 1
+    restart = exchange(servo_packet(1, rate=400))  # a lower count: SITL restarted, so does the plant
+    assert restart["timestamp"] == 0.0 and physics.counters.restarts == 1
+    x0, y0 = load_scenario("vehicle").initial[:2]
+    assert restart["position"][:2] == [y0, x0]
+
+
+def test_constant_throttle_gives_the_fmu_trajectory(server, fmu3):
+    _, exchange, scenario = server
+    frames, rate, throttle, steer = 400, 400, 1750, 1600
+    replies = [exchange(servo_packet(n, rate=rate, steer=steer, throttle=throttle)) for n in range(frames + 1)]
+    cal = ActuatorCalibration(T_max=scenario.limits.T_max, delta_max=scenario.limits.delta_max)
+    thrust, delta = cal.pwm_to_command(steer, throttle)
+    assert thrust == pytest.approx(0.5 * scenario.limits.T_max) and delta == pytest.approx(0.2 * 0.5)
+    with PlantFMU(fmu3, scenario.plant_parameters()) as plant:
+        for k, reply in enumerate(replies):
+            out = plant.read_outputs()
+            assert reply["position"][:2] == [out[1], out[0]]  # north = y, east = x
+            assert reply["velocity"][:2] == [out[7], out[6]]
+            plant.set_inputs(thrust, delta)
+            plant.advance_to((k + 1) / rate)
+    assert math.hypot(*replies[-1]["position"][:2]) > 0.01  # it moved
+
+
+def test_accelerometer_at_rest_reads_minus_g_on_z(server):
+    _, exchange, _ = server
+    reply = exchange(servo_packet(1))
+    reply = exchange(servo_packet(2))
+    assert reply["imu"]["accel_body"] == [0.0, 0.0, -GRAVITY]
+    assert reply["imu"]["gyro"] == [0.0, 0.0, 0.0]
+
+
+def test_acv_sitl_physics_command_answers_and_logs(tmp_path):
+    out = tmp_path / "sitl.mcap"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "sitl-physics", "--listen",
+                             f"127.0.0.1:{port}", "--duration", "5", "--out", str(out)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sitl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sitl.settimeout(0.5)
+    replies = []
+    deadline = time.monotonic() + 20
+    n = 0
+    while len(replies) < 100 and time.monotonic() < deadline:
+        sitl.sendto(servo_packet(n, rate=50, throttle=1700), ("127.0.0.1", port))
+        try:
+            replies.append(json.loads(sitl.recv(65536)))
+            n += 1
+        except (TimeoutError, ConnectionRefusedError):
+            time.sleep(0.1)  # not listening yet
+    sitl.close()
+    _stdout, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 0, stderr
+    assert len(replies) == 100 and replies[-1]["timestamp"] == pytest.approx(99 / 50)
+    record = read_run(out)
+    assert record.complete and record.ticks.size == 100
+    assert record.counts["/sitl/servo"] == 100
+    assert record.ticks["thrust"][-1] == pytest.approx(0.4 * 2.0)
+
+
+def test_calibration_round_trips_and_respects_reversal():
+    cal = ActuatorCalibration(T_max=2.0, delta_max=0.5,
+                              steering=ChannelCalibration(channel=1, pwm_min=1100, pwm_trim=1520, pwm_max=1900,
+                                                          reversed=True))
+    for thrust, delta in ((0.0, 0.0), (1.0, 0.25), (2.0, -0.5), (-1.5, 0.1)):
+        steer, throttle = cal.command_to_pwm(thrust, delta)
+        back_t, back_d = cal.pwm_to_command(steer, throttle)
+        assert back_t == pytest.approx(thrust, abs=2.0 / 500) and back_d == pytest.approx(delta, abs=0.5 / 380)
+    assert cal.command_to_pwm(0.0, 0.5)[0] == 1100  # reversed: full right steering is pwm_min
+    assert cal.command_to_pwm(5.0, 0.0)[1] == 2000  # clamped
+    curved = ActuatorCalibration(thrust_exponent=2.0)
+    assert curved.pwm_to_command(1500, 1750)[0] == pytest.approx(2.0 * 0.25)
+    assert curved.thrust_to_norm(0.5) == pytest.approx(0.5)
