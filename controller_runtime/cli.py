@@ -126,6 +126,30 @@ def _sitl_physics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _vehicle(args: argparse.Namespace) -> int:
+    from controller_runtime.scenario import load_scenario
+    from fmu_plant.build import ensure_fmu
+    from hil.vehicle_sim import SimulatedVehicle, run_vehicle
+
+    scenario = load_scenario(args.scenario, args.config)
+    try:
+        vehicle = SimulatedVehicle(args.listen, scenario, ensure_fmu(scenario.fmu.fmi), autopilot=args.autopilot,
+                                   system_id=args.sysid, gcs_id=args.gcs_sysid,
+                                   override_timeout=args.override_timeout, origin=(args.lat, args.lon),
+                                   physics_rate=args.rate)
+    except OSError as exc:
+        raise UserError(f"cannot open {args.listen}: {exc.strerror or exc}") from None
+    print(f"acv vehicle: {args.autopilot} hovercraft (system {args.sysid}) on {args.listen}, scenario "
+          f"{scenario.name}; Ctrl-C stops", flush=True)
+    try:
+        counters = run_vehicle(vehicle, args.duration)
+    finally:
+        vehicle.close()
+    print(f"received {counters.received}, malformed {counters.malformed}, wrong system id {counters.wrong_system}, "
+          f"overrides {counters.overrides}, override timeouts {counters.override_timeouts}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="acv", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -157,6 +181,20 @@ def build_parser() -> argparse.ArgumentParser:
     sitl.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
     sitl.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-sitl.mcap)")
     sitl.set_defaults(func=_sitl_physics)
+
+    veh = sub.add_parser("vehicle", help="a MAVLink vehicle backed by the plant FMU (ArduPilot or PX4 flavour)")
+    veh.add_argument("--listen", default="udpin:127.0.0.1:14550", help="pymavlink URL (default udpin:127.0.0.1:14550)")
+    veh.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    veh.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
+    veh.add_argument("--config", help="scenario TOML file (instead of --scenario)")
+    veh.add_argument("--sysid", type=int, default=1, help="the vehicle's system id (default 1)")
+    veh.add_argument("--gcs-sysid", type=int, default=255, help="the GCS system id whose overrides count (255)")
+    veh.add_argument("--override-timeout", type=float, default=3.0, help="RC_OVERRIDE_TIME [s] (default 3)")
+    veh.add_argument("--lat", type=float, default=47.397742, help="latitude of the local origin [deg]")
+    veh.add_argument("--lon", type=float, default=8.545594, help="longitude of the local origin [deg]")
+    veh.add_argument("--rate", type=float, default=100.0, help="physics rate [Hz] (default 100)")
+    veh.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    veh.set_defaults(func=_vehicle)
     return parser
 
 
