@@ -150,6 +150,32 @@ def _vehicle(args: argparse.Namespace) -> int:
     return 0
 
 
+def _hil(args: argparse.Namespace) -> int:
+    from controller_runtime.log_reader import read_run
+    from controller_runtime.metrics import run_metrics
+    from controller_runtime.scenario import load_scenario, with_overrides
+    from hil.bridge import BridgeConfig, HilBridge, load_signing_key
+
+    scenario = with_overrides(load_scenario(args.scenario, args.config), None, args.rate)
+    config = BridgeConfig(url=args.connect, autopilot=args.autopilot, method=args.method, rate=scenario.rate,
+                          telemetry_timeout=args.telemetry_timeout, arm=not args.no_arm,
+                          disarm_on_exit=not args.keep_armed, dry_run=args.dry_run, sysid=args.sysid,
+                          duration=args.duration if args.duration is not None else scenario.duration,
+                          signing_key=load_signing_key(args.signing_key) if args.signing_key else None)
+    bridge = HilBridge(scenario, config, Path(args.out) if args.out else None)
+    print(f"acv hil: {args.autopilot} on {args.connect}, {config.method} at {config.rate:g} Hz"
+          f"{' (dry run: nothing is sent)' if args.dry_run else ''}", flush=True)
+    result = bridge.run()
+    record = read_run(result.log_path)
+    m = run_metrics(record.ticks)
+    print(f"  ticks {result.ticks}, stale {result.stale_ticks}, RMS position error "
+          f"{m.get('rms_position_error_m', math.nan):.4g} m, messages in {sum(result.counts.values())}")
+    print(f"log: {result.log_path.resolve()}")
+    if result.status != "completed":
+        print(f"acv hil: {result.message}", file=sys.stderr)
+    return result.exit_code
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="acv", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -195,6 +221,24 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument("--rate", type=float, default=100.0, help="physics rate [Hz] (default 100)")
     veh.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
     veh.set_defaults(func=_vehicle)
+
+    hil = sub.add_parser("hil", help="fly the controller on a vehicle or SITL over MAVLink")
+    hil.add_argument("--connect", required=True, help="pymavlink URL: udpout:HOST:PORT, udpin:..., tcp:HOST:PORT")
+    hil.add_argument("--autopilot", choices=("ardupilot", "px4"), required=True)
+    hil.add_argument("--method", help="ardupilot: rc_override (default) or manual_control; px4: manual_control "
+                                      "(default), set_actuator or actuator_control_target")
+    hil.add_argument("--scenario", default="vehicle", help="controller, reference and calibration (T_max, delta_max)")
+    hil.add_argument("--config", help="scenario TOML file (instead of --scenario)")
+    hil.add_argument("--rate", type=float, default=50.0, help="control rate [Hz] (default 50)")
+    hil.add_argument("--duration", type=float, help="seconds to run (default: the scenario's duration)")
+    hil.add_argument("--telemetry-timeout", type=float, default=0.5, help="state older than this is stale [s]")
+    hil.add_argument("--no-arm", action="store_true", help="do not arm (the vehicle must be armed already)")
+    hil.add_argument("--keep-armed", action="store_true", help="do not disarm at the end")
+    hil.add_argument("--dry-run", action="store_true", help="compute and log, send nothing")
+    hil.add_argument("--signing-key", help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
+    hil.add_argument("--sysid", type=int, default=255, help="our system id (ArduPilot honours SYSID_MYGCS)")
+    hil.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
+    hil.set_defaults(func=_hil)
     return parser
 
 

@@ -191,8 +191,10 @@ class SimulatedVehicle:
 
     def send_telemetry(self, now: float) -> None:
         for msg_id, interval in self.intervals.items():
-            if now >= self.next_send[msg_id]:
-                self.next_send[msg_id] = now + interval
+            due = self.next_send[msg_id]
+            if now >= due:
+                # keep the phase, so the rate is what was asked; start afresh after a long gap
+                self.next_send[msg_id] = due + interval if now - due < interval else now + interval
                 self._send(msg_id)
 
     def _send(self, msg_id: int) -> None:

@@ -1,0 +1,73 @@
+"""T and delta as the actuator messages each autopilot takes from a companion computer.
+
+ArduPilot Rover, MANUAL mode: RC_CHANNELS_OVERRIDE on the steering and throttle channels (65535
+leaves channels 1-8 alone, 0 releases them; for 9-18, 0 leaves and 65534 releases), honoured only
+from SYSID_MYGCS; or MANUAL_CONTROL (y steering, z throttle, -1000..1000).
+PX4, Manual mode: MANUAL_CONTROL (z 0..1000 is throttle -1..1), MAV_CMD_DO_SET_ACTUATOR (outputs
+configured as "Peripheral via Actuator Set", -1..1, NaN leaves), or SET_ACTUATOR_CONTROL_TARGET
+for releases up to v1.13.
+"""
+
+from __future__ import annotations
+
+import math
+
+from hil.calibration import ActuatorCalibration
+from hil.mavlink_setup import mavlink
+
+METHODS = {"ardupilot": ("rc_override", "manual_control"),
+           "px4": ("manual_control", "set_actuator", "actuator_control_target")}
+
+
+class ActuatorSender:
+    """Sends one (T, delta) command, the neutral command, or the release of the channels."""
+
+    def __init__(self, mav, autopilot: str, method: str, calibration: ActuatorCalibration, target_system: int,
+                 target_component: int = 1) -> None:
+        if method not in METHODS[autopilot]:
+            raise ValueError(f"{autopilot} takes {', '.join(METHODS[autopilot])}, not {method!r}")
+        self.mav, self.autopilot, self.method, self.cal = mav, autopilot, method, calibration
+        self.target = (target_system, target_component)
+
+    def norms(self, thrust: float, delta: float) -> tuple[float, float]:
+        """(steering, throttle) in [-1, 1]."""
+        return (max(-1.0, min(1.0, delta / self.cal.delta_max)), self.cal.thrust_to_norm(thrust))
+
+    def send(self, thrust: float, delta: float) -> None:
+        steer, throttle = self.norms(thrust, delta)
+        self._send(steer, throttle)
+
+    def neutral(self) -> None:
+        """No thrust, steering centred."""
+        self._send(0.0, 0.0)
+
+    def release(self) -> None:
+        """Hand the channels back to the pilot (ArduPilot overrides); a neutral command otherwise."""
+        if self.method == "rc_override":
+            self._rc({self.cal.steering.channel: None, self.cal.throttle.channel: None})
+        else:
+            self.neutral()
+
+    def _send(self, steer: float, throttle: float) -> None:
+        ts, tc = self.target
+        if self.method == "rc_override":
+            self._rc({self.cal.steering.channel: self.cal.steering.to_pwm(steer),
+                      self.cal.throttle.channel: self.cal.throttle.to_pwm(throttle)})
+        elif self.method == "manual_control":
+            z = round((throttle + 1.0) * 500) if self.autopilot == "px4" else round(throttle * 1000)
+            self.mav.manual_control_send(ts, 0, round(steer * 1000), z, 0, 0)
+        elif self.method == "set_actuator":
+            nan = math.nan
+            self.mav.command_long_send(ts, tc, mavlink.MAV_CMD_DO_SET_ACTUATOR, 0, steer, throttle, nan, nan, nan,
+                                       nan, 0)
+        else:  # actuator_control_target, group 0: roll, pitch, yaw, throttle, ...
+            controls = [0.0, 0.0, steer, throttle, 0.0, 0.0, 0.0, 0.0]
+            self.mav.set_actuator_control_target_send(0, 0, ts, tc, controls)
+
+    def _rc(self, values: dict[int, int | None]) -> None:
+        """values: channel -> PWM, or None to release it; every other channel is left alone."""
+        channels = [65535] * 8 + [0] * 10
+        for ch, pwm in values.items():
+            channels[ch - 1] = (0 if ch <= 8 else 65534) if pwm is None else pwm
+        ts, tc = self.target
+        self.mav.rc_channels_override_send(ts, tc, *channels)

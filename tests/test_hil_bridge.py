@@ -1,0 +1,158 @@
+"""`acv hil` against `acv vehicle`: two real processes over UDP on loopback. Frames in the log
+are decoded with pymavlink's own parser."""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from controller_runtime.cosim import run_cosim
+from controller_runtime.log_reader import read_run
+from controller_runtime.scenario import load_scenario, with_overrides
+
+ROOT = Path(__file__).resolve().parent.parent
+FACTOR = 2.0  # stated: the HIL RMS position error is within twice the simulated one at the same rate
+
+
+def _port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _acv(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", *args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _frames(record, topic: str) -> list:
+    """Decode the raw bytes of /mavlink/rx or /mavlink/tx with pymavlink."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    out = []
+    for _, data in record.messages.get(topic, []):
+        (n,) = np.frombuffer(data[12:16], "<u4")
+        for msg in parser.parse_buffer(data[16:16 + n]) or []:
+            out.append(msg)
+    return out
+
+
+def _vehicle_counters(out: str) -> dict[str, int]:
+    return {k.strip().replace(" ", "_"): int(v) for k, v in re.findall(r"([a-z ]+?) (\d+)", out.splitlines()[-1])}
+
+
+def test_hil_tracks_the_vehicle_scenario_and_logs_both_directions(tmp_path, fmu3):
+    port = _port()
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "40")
+    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "15",
+               "--out", str(tmp_path / "hil.mcap"))
+    _out, err = hil.communicate(timeout=90)
+    assert hil.returncode == 0, err
+    vehicle.send_signal(signal.SIGINT)
+    vehicle.communicate(timeout=30)
+    record = read_run(tmp_path / "hil.mcap")
+    assert record.complete
+    ticks = record.ticks
+    assert ticks.size == 750
+    hil_rms = math.sqrt(np.mean(ticks["x_e"] ** 2 + ticks["y_e"] ** 2))
+    sim = run_cosim(with_overrides(load_scenario("vehicle"), duration=15.0, rate=50.0), tmp_path / "sim.mcap",
+                    fmu_path=fmu3)
+    s = read_run(sim.log_path).ticks
+    sim_rms = math.sqrt(np.mean(s["x_e"] ** 2 + s["y_e"] ** 2))
+    assert hil_rms <= FACTOR * sim_rms, f"HIL {hil_rms:.3f} m vs sim {sim_rms:.3f} m"
+    assert ticks["thrust"].max() <= 2.0 and np.abs(ticks["delta"]).max() <= 0.5
+    tx, rx = _frames(record, "/mavlink/tx"), _frames(record, "/mavlink/rx")
+    tx_kinds = {m.get_type() for m in tx}
+    rx_kinds = {m.get_type() for m in rx}
+    assert {"HEARTBEAT", "COMMAND_LONG", "RC_CHANNELS_OVERRIDE"} <= tx_kinds
+    assert {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "COMMAND_ACK"} <= rx_kinds
+    overrides = [m for m in tx if m.get_type() == "RC_CHANNELS_OVERRIDE"]
+    assert len(overrides) >= 750  # streamed every tick, never only on change
+    assert all(m.get_srcSystem() == 255 for m in tx)
+    arm = [m for m in tx if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
+    assert [m.param1 for m in arm] == [1.0, 0.0]  # armed at the start, disarmed at the end
+    assert overrides[-1].chan1_raw == 0 and overrides[-1].chan3_raw == 0  # released at the end
+    first_tx = record.messages["/mavlink/tx"][0][0]
+    first_vehicle_beat = next(ns for ns, data in record.messages["/mavlink/rx"])
+    assert tx[0].get_type() == "HEARTBEAT" and first_tx <= first_vehicle_beat + 2e9
+
+
+def test_bridge_goes_neutral_when_the_vehicle_goes_away(tmp_path):
+    port = _port()
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "5")
+    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "30",
+               "--out", str(tmp_path / "lost.mcap"))
+    _out, err = hil.communicate(timeout=90)
+    vehicle.communicate(timeout=30)
+    assert hil.returncode == 4, err  # telemetry lost
+    assert "no fresh telemetry" in err
+    record = read_run(tmp_path / "lost.mcap")
+    assert record.complete
+    ticks = record.ticks
+    fresh = np.flatnonzero(ticks["y"] != 0.0)  # stale ticks carry no state
+    last_fresh = fresh[-1]
+    after = ticks[last_fresh + 1:]
+    assert after.size > 0
+    assert np.all(after["thrust"] == 0.0) and np.all(after["delta"] == 0.0)
+    tx = [m for m in _frames(record, "/mavlink/tx") if m.get_type() == "RC_CHANNELS_OVERRIDE"]
+    assert (tx[-4].chan1_raw, tx[-4].chan3_raw) == (1500, 1500)  # neutral before the release
+    assert any("telemetry older than" in m["message"] for m in record.json_messages("/acv/log"))
+
+
+def test_vehicle_override_times_out_when_the_bridge_goes_away(tmp_path):
+    port = _port()
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "9", "--override-timeout", "1")
+    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "30",
+               "--out", str(tmp_path / "killed.mcap"))
+    time.sleep(5)
+    hil.kill()  # no neutral, no release, no disarm: the vehicle must fend for itself
+    hil.communicate(timeout=30)
+    out, err = vehicle.communicate(timeout=30)
+    assert vehicle.returncode == 0, err
+    counters = _vehicle_counters(out)
+    assert counters["overrides"] > 50 and counters["override_timeouts"] >= 1
+
+
+def test_dry_run_sends_nothing(tmp_path):
+    port = _port()
+    # the vehicle streams to the bridge unasked (as MAVProxy forwards to a udp output)
+    hil = _acv("hil", "--connect", f"udpin:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "3",
+               "--dry-run", "--out", str(tmp_path / "dry.mcap"))
+    time.sleep(1.0)
+    vehicle = _acv("vehicle", "--listen", f"udpout:127.0.0.1:{port}", "--duration", "8")
+    _out, err = hil.communicate(timeout=60)
+    assert hil.returncode == 0, err
+    vout, _ = vehicle.communicate(timeout=30)
+    assert _vehicle_counters(vout)["received"] == 0
+    record = read_run(tmp_path / "dry.mcap")
+    assert record.counts.get("/mavlink/tx", 0) == 0 and record.counts["/mavlink/rx"] > 0
+    assert record.ticks.size == 150 and np.all(np.isfinite(record.ticks["thrust"]))
+    assert np.any(record.ticks["thrust"] != 0.0)  # it did compute
+
+
+@pytest.mark.parametrize("method", ["manual_control", "set_actuator"])
+def test_px4_methods_drive_the_px4_vehicle(tmp_path, method):
+    port = _port()
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--autopilot", "px4", "--duration", "30")
+    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "px4", "--method", method,
+               "--duration", "6", "--out", str(tmp_path / "px4.mcap"))
+    _out, err = hil.communicate(timeout=60)
+    vehicle.send_signal(signal.SIGINT)
+    vehicle.communicate(timeout=30)
+    assert hil.returncode == 0, err
+    ticks = read_run(tmp_path / "px4.mcap").ticks
+    moved = math.hypot(ticks["x"][-1] - ticks["x"][0], ticks["y"][-1] - ticks["y"][0])
+    assert moved > 0.3  # the commands reached the plant
