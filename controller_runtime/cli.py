@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -80,14 +81,16 @@ def _sitl_physics(args: argparse.Namespace) -> int:
     from controller_runtime.mcap_log import LogSpec, RunLog
     from controller_runtime.scenario import load_scenario
     from fmu_plant.build import ensure_fmu
-    from hil.calibration import ActuatorCalibration, ChannelCalibration
+    from hil.calibration import ActuatorCalibration
     from hil.sitl_physics import SERVO_MSGDEF, SitlPhysics, encode_servo_cdr, serve
 
     scenario = load_scenario(args.scenario, args.config)
     host, port = _host_port(args.listen, 9002)
-    calibration = ActuatorCalibration(T_max=scenario.limits.T_max, delta_max=scenario.limits.delta_max,
-                                      steering=ChannelCalibration(channel=args.steering_channel),
-                                      throttle=ChannelCalibration(channel=args.throttle_channel))
+    base = scenario.calibration()
+    calibration = ActuatorCalibration(
+        T_max=base.T_max, delta_max=base.delta_max, thrust_exponent=base.thrust_exponent,
+        steering=dataclasses.replace(base.steering, channel=args.steering_channel or base.steering.channel),
+        throttle=dataclasses.replace(base.throttle, channel=args.throttle_channel or base.throttle.channel))
     fmu = ensure_fmu(scenario.fmu.fmi)
     out = Path(args.out) if args.out else default_log_path(scenario.name, "sitl")
     spec = LogSpec(path=out, start_ns=time.time_ns(), tick_period_s=1 / 50,
@@ -109,7 +112,8 @@ def _sitl_physics(args: argparse.Namespace) -> int:
 
     physics.on_step = on_step
     print(f"acv sitl-physics: listening on {host}:{port} for ArduPilot SITL (--model JSON), "
-          f"steering channel {args.steering_channel}, throttle channel {args.throttle_channel}; Ctrl-C stops")
+          f"steering channel {calibration.steering.channel}, throttle channel {calibration.throttle.channel}; "
+          "Ctrl-C stops")
     try:
         counters = serve(physics, host, port, duration=args.duration)
     except KeyboardInterrupt:
@@ -129,6 +133,7 @@ def _sitl_physics(args: argparse.Namespace) -> int:
 def _vehicle(args: argparse.Namespace) -> int:
     from controller_runtime.scenario import load_scenario
     from fmu_plant.build import ensure_fmu
+    from hil.bridge import load_signing_key
     from hil.vehicle_sim import SimulatedVehicle, run_vehicle
 
     scenario = load_scenario(args.scenario, args.config)
@@ -136,7 +141,8 @@ def _vehicle(args: argparse.Namespace) -> int:
         vehicle = SimulatedVehicle(args.listen, scenario, ensure_fmu(scenario.fmu.fmi), autopilot=args.autopilot,
                                    system_id=args.sysid, gcs_id=args.gcs_sysid,
                                    override_timeout=args.override_timeout, origin=(args.lat, args.lon),
-                                   physics_rate=args.rate)
+                                   physics_rate=args.rate,
+                                   signing_key=load_signing_key(args.signing_key) if args.signing_key else None)
     except OSError as exc:
         raise UserError(f"cannot open {args.listen}: {exc.strerror or exc}") from None
     print(f"acv vehicle: {args.autopilot} hovercraft (system {args.sysid}) on {args.listen}, scenario "
@@ -202,8 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
     sitl.add_argument("--listen", default="127.0.0.1:9002", help="UDP HOST:PORT (default 127.0.0.1:9002)")
     sitl.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
     sitl.add_argument("--config", help="scenario TOML file (instead of --scenario)")
-    sitl.add_argument("--steering-channel", type=int, default=1, help="servo channel of the steering (default 1)")
-    sitl.add_argument("--throttle-channel", type=int, default=3, help="servo channel of the throttle (default 3)")
+    sitl.add_argument("--steering-channel", type=int, help="servo channel of the steering (default: scenario, 1)")
+    sitl.add_argument("--throttle-channel", type=int, help="servo channel of the throttle (default: scenario, 3)")
     sitl.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
     sitl.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-sitl.mcap)")
     sitl.set_defaults(func=_sitl_physics)
@@ -220,6 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument("--lon", type=float, default=8.545594, help="longitude of the local origin [deg]")
     veh.add_argument("--rate", type=float, default=100.0, help="physics rate [Hz] (default 100)")
     veh.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    veh.add_argument("--signing-key", help="MAVLink 2 signing key file: sign, and refuse unsigned frames")
     veh.set_defaults(func=_vehicle)
 
     hil = sub.add_parser("hil", help="fly the controller on a vehicle or SITL over MAVLink")

@@ -19,7 +19,7 @@ BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
 STATE_KEYS = ("x", "y", "theta", "u", "v", "r")
 DISTURBANCE_KEYS = ("F_wu", "F_wv", "M_wr")
 TOP_KEYS = {"name", "description", "duration", "rate", "plant_rate", "actuator_mode", "vehicle", "limits",
-            "initial", "controller", "reference", "disturbance", "model_mismatch", "fmu", "divergence"}
+            "initial", "controller", "reference", "disturbance", "model_mismatch", "fmu", "divergence", "calibration"}
 
 
 def builtin_scenarios() -> list[str]:
@@ -88,8 +88,15 @@ class Scenario:
     mismatch: dict[str, float]
     fmu: FmuOptions
     divergence: DivergenceLimits
+    calibration_config: dict[str, Any] = field(default_factory=dict)  # [calibration], for the MAVLink links
     source: str = ""  # the file text, attached to the log
     source_name: str = ""
+
+    def calibration(self):
+        """PWM calibration of the MAVLink links (hil.calibration), T_max and delta_max from [limits]."""
+        from hil.calibration import calibration_from_config
+
+        return calibration_from_config(self.calibration_config, self.limits.T_max, self.limits.delta_max)
 
     @property
     def divider(self) -> int:
@@ -190,9 +197,11 @@ def parse_scenario(data: dict[str, Any], source: str = "", source_name: str = ""
                         description=str(data.get("description", "")), duration=duration, rate=rate,
                         plant_rate=plant_rate, actuator_mode=mode, vehicle=vehicle, plant=plant, limits=limits,
                         initial=initial, controller=controller, reference=reference, disturbance=disturbance,
-                        mismatch=mismatch, fmu=fmu, divergence=divergence, source=source, source_name=source_name)
+                        mismatch=mismatch, fmu=fmu, divergence=divergence,
+                        calibration_config=dict(data.get("calibration", {})), source=source, source_name=source_name)
     scenario.build_controller()  # refuse bad controller and reference values now, by name
     scenario.build_reference()
+    scenario.calibration()
     return scenario
 
 

@@ -96,8 +96,7 @@ class HilBridge:
         if config.method not in METHODS[config.autopilot]:
             raise UserError(f"--method for {config.autopilot} must be one of {', '.join(METHODS[config.autopilot])}")
         self.scenario, self.cfg = scenario, config
-        self.cal = config.calibration or ActuatorCalibration(T_max=scenario.limits.T_max,
-                                                             delta_max=scenario.limits.delta_max)
+        self.cal = config.calibration or scenario.calibration()
         self.out = out or default_log_path(scenario.name, "hil")
         self.controller = scenario.build_controller()
         self.controller.dt = 1.0 / config.rate

@@ -77,3 +77,31 @@ class ActuatorCalibration:
         """(T, delta) for the servo outputs."""
         return (self.norm_to_thrust(self.throttle.to_norm(throttle_pwm)),
                 self.delta_max * self.steering.to_norm(steering_pwm))
+
+
+CHANNEL_KEYS = ("channel", "pwm_min", "pwm_trim", "pwm_max", "reversed")
+
+
+def calibration_from_config(config: dict, T_max: float, delta_max: float) -> ActuatorCalibration:
+    """A scenario's [calibration] table: thrust_exponent, and [calibration.steering] /
+    [calibration.throttle] with channel, pwm_min, pwm_trim, pwm_max, reversed. T_max and
+    delta_max come from [limits]."""
+    known = {"thrust_exponent", "steering", "throttle"}
+    unknown = sorted(set(config) - known)
+    if unknown:
+        raise ConfigError(f"unknown key calibration.{unknown[0]} (known: {', '.join(sorted(known))})")
+    channels = {}
+    for name, default in (("steering", 1), ("throttle", 3)):
+        table = dict(config.get(name, {}))
+        bad = sorted(set(table) - set(CHANNEL_KEYS))
+        if bad:
+            raise ConfigError(f"unknown key calibration.{name}.{bad[0]} (known: {', '.join(CHANNEL_KEYS)})")
+        for key, value in table.items():
+            wanted = bool if key == "reversed" else int
+            if not isinstance(value, wanted) or (wanted is int and isinstance(value, bool)):
+                kind = "true or false" if wanted is bool else "an integer"
+                raise ConfigError(f"calibration.{name}.{key} must be {kind}, got {value!r}")
+        table.setdefault("channel", default)
+        channels[name] = ChannelCalibration(**table)
+    return ActuatorCalibration(T_max=T_max, delta_max=delta_max,
+                               thrust_exponent=float(config.get("thrust_exponent", 1.0)), **channels)

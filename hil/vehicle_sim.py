@@ -52,17 +52,19 @@ class SimulatedVehicle:
     def __init__(self, url: str, scenario: Scenario, fmu_path, autopilot: str = "ardupilot",
                  calibration: ActuatorCalibration | None = None, system_id: int = 1, gcs_id: int = 255,
                  override_timeout: float = 3.0, origin: tuple[float, float] = (47.397742, 8.545594),
-                 physics_rate: float = 100.0) -> None:
+                 physics_rate: float = 100.0, signing_key: bytes | None = None) -> None:
         if autopilot not in ("ardupilot", "px4"):
             raise ValueError(f"autopilot must be ardupilot or px4, got {autopilot!r}")
         self.autopilot = autopilot
         self.scenario = scenario
-        self.cal = calibration or ActuatorCalibration(T_max=scenario.limits.T_max, delta_max=scenario.limits.delta_max)
+        self.cal = calibration or scenario.calibration()
         self.gcs_id = gcs_id
         self.override_timeout = override_timeout
         self.origin = origin
         self.dt = 1.0 / physics_rate
         self.conn = connect(url, source_system=system_id, source_component=1)
+        if signing_key is not None:  # then unsigned or wrongly signed frames are refused by pymavlink
+            self.conn.setup_signing(signing_key, sign_outgoing=True)
         self.system_id = system_id
         self.plant = PlantFMU(fmu_path, scenario.plant_parameters(), instance_name="vehicle")
         self.counters = VehicleCounters()
@@ -115,6 +117,15 @@ class SimulatedVehicle:
             self._manual(msg, now)
         elif kind == "COMMAND_LONG":
             self._command(msg, now)
+        elif kind == "SET_ACTUATOR_CONTROL_TARGET" and self.autopilot == "px4" and msg.group_mlx == 0:
+            if msg.get_srcSystem() != self.gcs_id:
+                self.counters.wrong_system += 1
+                return
+            steer, throttle = (max(-1.0, min(1.0, c)) for c in (msg.controls[2], msg.controls[3]))
+            self.steer_pwm = self.cal.steering.to_pwm(steer)
+            self.throttle_pwm = self.cal.throttle.to_pwm(throttle)
+            self.counters.overrides += 1
+            self.last_override = now
 
     def _override(self, msg, now: float) -> None:
         channels = [getattr(msg, f"chan{i}_raw") for i in range(1, 19)]

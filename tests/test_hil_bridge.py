@@ -85,9 +85,12 @@ def test_hil_tracks_the_vehicle_scenario_and_logs_both_directions(tmp_path, fmu3
     arm = [m for m in tx if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
     assert [m.param1 for m in arm] == [1.0, 0.0]  # armed at the start, disarmed at the end
     assert overrides[-1].chan1_raw == 0 and overrides[-1].chan3_raw == 0  # released at the end
-    first_tx = record.messages["/mavlink/tx"][0][0]
-    first_vehicle_beat = next(ns for ns, data in record.messages["/mavlink/rx"])
-    assert tx[0].get_type() == "HEARTBEAT" and first_tx <= first_vehicle_beat + 2e9
+    # nothing but our own HEARTBEAT (a GCS announcing itself) leaves before the vehicle's heartbeat
+    first_vehicle_beat = min(ns for (ns, _), m in zip(record.messages["/mavlink/rx"], rx, strict=True)
+                             if m.get_type() == "HEARTBEAT")
+    early = [m.get_type() for (ns, _), m in zip(record.messages["/mavlink/tx"], tx, strict=True)
+             if ns < first_vehicle_beat]
+    assert early and set(early) == {"HEARTBEAT"}
 
 
 def test_bridge_goes_neutral_when_the_vehicle_goes_away(tmp_path):
@@ -143,7 +146,7 @@ def test_dry_run_sends_nothing(tmp_path):
     assert np.any(record.ticks["thrust"] != 0.0)  # it did compute
 
 
-@pytest.mark.parametrize("method", ["manual_control", "set_actuator"])
+@pytest.mark.parametrize("method", ["manual_control", "set_actuator", "actuator_control_target"])
 def test_px4_methods_drive_the_px4_vehicle(tmp_path, method):
     port = _port()
     vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--autopilot", "px4", "--duration", "30")
@@ -156,3 +159,41 @@ def test_px4_methods_drive_the_px4_vehicle(tmp_path, method):
     ticks = read_run(tmp_path / "px4.mcap").ticks
     moved = math.hypot(ticks["x"][-1] - ticks["x"][0], ticks["y"][-1] - ticks["y"][0])
     assert moved > 0.3  # the commands reached the plant
+
+
+def test_ctrl_c_goes_neutral_releases_and_disarms(tmp_path):
+    port = _port()
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "30")
+    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "30",
+               "--out", str(tmp_path / "ctrl-c.mcap"))
+    time.sleep(5)
+    hil.send_signal(signal.SIGINT)
+    _, err = hil.communicate(timeout=30)
+    vehicle.send_signal(signal.SIGINT)
+    vehicle.communicate(timeout=30)
+    assert hil.returncode == 130, err
+    record = read_run(tmp_path / "ctrl-c.mcap")
+    assert record.complete
+    tx = _frames(record, "/mavlink/tx")
+    tail = [m for m in tx if m.get_type() in ("RC_CHANNELS_OVERRIDE", "COMMAND_LONG")][-5:]
+    assert [(m.chan1_raw, m.chan3_raw) for m in tail[:3]] == [(1500, 1500)] * 3  # neutral
+    assert (tail[3].chan1_raw, tail[3].chan3_raw) == (0, 0)  # released
+    assert tail[4].get_type() == "COMMAND_LONG" and tail[4].param1 == 0.0  # disarmed
+
+
+def test_signed_link_works_and_an_unsigned_bridge_is_refused(tmp_path):
+    key = tmp_path / "key"
+    key.write_text(os.urandom(32).hex())
+    port = _port()
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "30", "--signing-key", str(key))
+    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "3",
+               "--signing-key", str(key), "--out", str(tmp_path / "signed.mcap"))
+    _, err = hil.communicate(timeout=60)
+    assert hil.returncode == 0, err
+    unsigned = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "3",
+                    "--out", str(tmp_path / "unsigned.mcap"))
+    _, err = unsigned.communicate(timeout=60)
+    vehicle.send_signal(signal.SIGINT)
+    vehicle.communicate(timeout=30)
+    assert unsigned.returncode == 5 and "refused to enter MANUAL mode" in err
+    assert read_run(tmp_path / "signed.mcap").ticks.size == 150
