@@ -158,3 +158,35 @@ def test_px4_flavour_takes_manual_control():
     finally:
         if v.proc.poll() is None:
             v.proc.kill()
+
+
+def test_mavsdk_discovers_reads_and_arms_the_vehicle():
+    """MAVSDK (its own C++ MAVLink stack, from PyPI) as the client."""
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port = _free_port()
+    client = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
+    client.add_any_connection(f"udpin://127.0.0.1:{port}")
+    proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "vehicle", "--listen",
+                             f"udpout:127.0.0.1:{port}", "--duration", "20"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        system = client.first_autopilot(15.0)
+        assert system is not None and system.get_system_id() == 1
+        telemetry = Telemetry(system)
+        time.sleep(1.5)
+        assert telemetry.attitude_euler().yaw_deg == pytest.approx(90.0, abs=1e-3)
+        ned = telemetry.position_velocity_ned().position
+        assert (ned.north_m, ned.east_m) == pytest.approx((-3.3, 0.0), abs=1e-5)
+        assert telemetry.position().latitude_deg == pytest.approx(47.397742 - 3.3 / 6378137 * 57.29578, abs=1e-6)
+        assert not telemetry.armed()
+        Action(system).arm()
+        deadline = time.monotonic() + 5
+        while not telemetry.armed() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert telemetry.armed()
+    finally:
+        proc.kill()
+        proc.communicate(timeout=20)
