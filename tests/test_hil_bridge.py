@@ -93,6 +93,28 @@ def test_hil_tracks_the_vehicle_scenario_and_logs_both_directions(tmp_path, fmu3
     assert early and set(early) == {"HEARTBEAT"}
 
 
+def test_hil_tracks_the_paper_scenario_at_1_khz(tmp_path, fmu3):
+    port = _port()
+    args = ("--scenario", "paper_mavlink", "--rate", "1000")
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", *args, "--duration", "40")
+    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", *args, "--duration", "5",
+               "--out", str(tmp_path / "paper.mcap"))
+    _, err = hil.communicate(timeout=90)
+    vehicle.send_signal(signal.SIGINT)
+    vehicle.communicate(timeout=30)
+    assert hil.returncode == 0, err
+    ticks = read_run(tmp_path / "paper.mcap").ticks
+    assert ticks.size == 5000
+    hil_rms = math.sqrt(np.mean(ticks["x_e"] ** 2 + ticks["y_e"] ** 2))
+    sim = run_cosim(with_overrides(load_scenario("paper_mavlink"), duration=5.0), tmp_path / "sim.mcap",
+                    fmu_path=fmu3)
+    s = read_run(sim.log_path).ticks
+    sim_rms = math.sqrt(np.mean(s["x_e"] ** 2 + s["y_e"] ** 2))
+    assert hil_rms <= FACTOR * sim_rms, f"HIL {hil_rms:.4f} m vs sim {sim_rms:.4f} m"
+    late = ticks["t"] >= 4.0
+    assert np.hypot(ticks["x_e"], ticks["y_e"])[late].max() < 0.01  # converged over the link too
+
+
 def test_bridge_goes_neutral_when_the_vehicle_goes_away(tmp_path):
     port = _port()
     vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "5")
