@@ -168,11 +168,12 @@ def test_dry_run_sends_nothing(tmp_path):
     assert np.any(record.ticks["thrust"] != 0.0)  # it did compute
 
 
-@pytest.mark.parametrize("method", ["manual_control", "set_actuator", "actuator_control_target"])
-def test_px4_methods_drive_the_px4_vehicle(tmp_path, method):
+@pytest.mark.parametrize(("autopilot", "method"), [("px4", "manual_control"), ("px4", "set_actuator"),
+                                                  ("px4", "actuator_control_target"), ("ardupilot", "manual_control")])
+def test_other_methods_drive_the_vehicle(tmp_path, autopilot, method):
     port = _port()
-    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--autopilot", "px4", "--duration", "30")
-    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "px4", "--method", method,
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--autopilot", autopilot, "--duration", "30")
+    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", autopilot, "--method", method,
                "--duration", "6", "--out", str(tmp_path / "px4.mcap"))
     _out, err = hil.communicate(timeout=60)
     vehicle.send_signal(signal.SIGINT)
