@@ -182,6 +182,52 @@ def _hil(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
+def _replay(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from controller_runtime import replay
+    from controller_runtime.log_reader import read_run
+
+    record = read_run(args.log)
+    print("\n".join(replay.summary(record)))
+    status = 0
+    if args.verify:
+        checked, divergence = replay.verify(record)
+        if divergence is None:
+            print(f"verify: {checked} ticks reproduced bit for bit")
+        else:
+            print(f"verify: FAILED at {divergence}", file=sys.stderr)
+            status = 1
+    if args.resimulate:
+        with tempfile.TemporaryDirectory() as tmp:
+            diff, n = replay.resimulate(record, Path(tmp) / "resim.mcap", args.tolerance)
+        ok = diff <= args.tolerance
+        print(f"resimulate: max position difference {diff:.3g} m over {n} ticks "
+              f"({'within' if ok else 'BEYOND'} {args.tolerance:g} m)")
+        status = status or (0 if ok else 1)
+    if args.plot:
+        from controller_runtime.plots import plot_run
+
+        paths = plot_run(record.ticks, args.plot, title=record.scenario().get("name", ""))
+        print(f"figures: {len(paths)} PNGs in {Path(args.plot).resolve()}")
+    if args.export:
+        kind, out_dir = args.export
+        if kind != "csv":
+            raise UserError(f"--export supports csv, not {kind!r}")
+        paths = replay.export_csv(record, Path(out_dir))
+        print("exported: " + ", ".join(str(p) for p in paths))
+    if args.mavlink:
+        if not args.confirm_send:
+            raise UserError("--mavlink sends the recorded commands to a vehicle: add --confirm-send to do it")
+        n = replay.send_mavlink(record, args.mavlink, args.speed)
+        print(f"mavlink: sent {n} frames to {args.mavlink}")
+    if args.foxglove:
+        print(f"foxglove: serving on ws://127.0.0.1:{args.port} at {args.speed:g}x; Ctrl-C stops", flush=True)
+        n = replay.serve_foxglove(record, args.speed, args.port)
+        print(f"foxglove: {n} messages sent")
+    return status
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="acv", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -246,6 +292,20 @@ def build_parser() -> argparse.ArgumentParser:
     hil.add_argument("--sysid", type=int, default=255, help="our system id (ArduPilot honours SYSID_MYGCS)")
     hil.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
     hil.set_defaults(func=_hil)
+
+    rep = sub.add_parser("replay", help="summarize, verify, plot, export or re-stream an MCAP log")
+    rep.add_argument("log", help="an MCAP log of acv sim, acv hil or acv sitl-physics")
+    rep.add_argument("--verify", action="store_true", help="recompute every command from the logged states")
+    rep.add_argument("--resimulate", action="store_true", help="rerun the closed loop with the FMU and compare")
+    rep.add_argument("--tolerance", type=float, default=1e-9, help="--resimulate position tolerance [m]")
+    rep.add_argument("--plot", metavar="DIR", help="the figures of acv sim --plot, from the log alone")
+    rep.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR: ticks.csv and events.csv")
+    rep.add_argument("--foxglove", action="store_true", help="serve the log over the Foxglove WebSocket protocol")
+    rep.add_argument("--port", type=int, default=8765, help="--foxglove port (default 8765)")
+    rep.add_argument("--speed", type=float, default=1.0, help="playback speed for --foxglove and --mavlink")
+    rep.add_argument("--mavlink", metavar="URL", help="send a HIL log's outgoing frames onto a link again")
+    rep.add_argument("--confirm-send", action="store_true", help="required with --mavlink")
+    rep.set_defaults(func=_replay)
     return parser
 
 

@@ -31,6 +31,8 @@ class RunRecord:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
     schemas: dict[str, tuple[str, str]] = field(default_factory=dict)  # topic -> (schema name, encoding)
+    schema_records: dict[str, tuple[str, str, bytes]] = field(default_factory=dict)  # topic -> name, enc, data
+    channel_encodings: dict[str, str] = field(default_factory=dict)  # topic -> message encoding
     complete: bool = True
     error: str = ""
 
@@ -68,6 +70,9 @@ def read_run(path: str | Path) -> RunRecord:
                     channels[rec.id] = rec
                     sch = schemas.get(rec.schema_id)
                     record.schemas[rec.topic] = (sch.name if sch else "", rec.message_encoding)
+                    record.channel_encodings[rec.topic] = rec.message_encoding
+                    if sch is not None:
+                        record.schema_records[rec.topic] = (sch.name, sch.encoding, sch.data)
                 elif isinstance(rec, Schema):
                     schemas[rec.id] = rec
                 elif isinstance(rec, Metadata):

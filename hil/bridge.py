@@ -287,7 +287,9 @@ class HilBridge:
                 row[11], row[12], row[13], row[14], row[15], row[16] = d.x_e, d.y_e, d.e_u, d.e_v, d.s1, d.s2
             row[0] = t
             row[17], row[18] = thrust, delta
-            row[19] = executive.stats.lateness_ns[min(k, executive.stats.capacity - 1)] * 1e-3
+            # lateness_us = -1 marks a tick without fresh telemetry: the controller did not run
+            late_ns = executive.stats.lateness_ns[min(k, executive.stats.capacity - 1)]
+            row[19] = -1.0 if state is None else late_ns * 1e-3
             row[20] = task.last_compute_ns * 1e-3
             self.log.push()
 

@@ -1,0 +1,229 @@
+"""`acv replay` on fresh `acv sim` and `acv hil` logs: verification bit for bit, a tampered log
+caught at its tick, a truncated log read as far as it goes, figures from the same data, CSV,
+Foxglove over WebSocket (a client the project did not write), and MAVLink resend."""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import json
+import os
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import Writer
+
+from controller_runtime.log_reader import read_run
+from controller_runtime.mcap_log import CDR_LE, TICK_FIELDS, TICK_TOPIC
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _acv(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "controller_runtime.cli", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=kw.pop("timeout", 120), **kw)
+
+
+def _port(kind=socket.SOCK_DGRAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def sim_log(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("replay") / "sim.mcap"
+    result = _acv("sim", "--duration", "3", "--out", str(out), "--plot", str(out.parent / "sim-figures"))
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def hil_log(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("replay-hil") / "hil.mcap"
+    port = _port()
+    vehicle = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "vehicle", "--listen",
+                                f"udpin:127.0.0.1:{port}", "--duration", "30"], cwd=ROOT, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        result = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "4",
+                      "--out", str(out))
+        assert result.returncode == 0, result.stderr
+    finally:
+        vehicle.send_signal(signal.SIGINT)
+        vehicle.communicate(timeout=30)
+    return out
+
+
+def test_verify_passes_on_fresh_sim_and_hil_logs(sim_log, hil_log):
+    for log, ticks in ((sim_log, 3000), (hil_log, 200)):
+        result = _acv("replay", str(log), "--verify")
+        assert result.returncode == 0, result.stderr
+        assert f"verify: {ticks} ticks reproduced bit for bit" in result.stdout
+
+
+def test_summary_shows_scenario_channels_metrics_and_mavlink_traffic(sim_log, hil_log):
+    out = _acv("replay", str(sim_log)).stdout
+    assert "scenario: paper" in out and "ticks: 3000" in out and "file: complete" in out
+    assert "/acv/tick" in out and "RMS position error" in out
+    out = _acv("replay", str(hil_log)).stdout
+    assert "MAVLink tx: RC_CHANNELS_OVERRIDE" in out and "LOCAL_POSITION_NED" in out
+
+
+def _rewrite(src: Path, dst: Path, tick: int, field: str, delta: float) -> None:
+    """Copy an MCAP log record by record with one tick's field changed (schemas, channels,
+    metadata and attachments kept), using the mcap library's own reader and writer."""
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        writer = Writer(out)
+        writer.start()
+        schema_ids, channel_ids, topics, k = {}, {}, {}, 0
+        for rec in StreamReader(f).records:
+            if isinstance(rec, Schema):
+                schema_ids[rec.id] = writer.register_schema(rec.name, rec.encoding, rec.data)
+            elif isinstance(rec, Channel):
+                channel_ids[rec.id] = writer.register_channel(rec.topic, rec.message_encoding,
+                                                              schema_ids.get(rec.schema_id, 0))
+                topics[rec.id] = rec.topic
+            elif isinstance(rec, Message):
+                data = rec.data
+                if topics[rec.channel_id] == TICK_TOPIC:
+                    if k == tick:
+                        values = np.frombuffer(data[4:], "<f8").copy()
+                        values[TICK_FIELDS.index(field)] += delta
+                        data = CDR_LE + values.tobytes()
+                    k += 1
+                writer.add_message(channel_ids[rec.channel_id], rec.log_time, data, rec.publish_time, rec.sequence)
+            elif isinstance(rec, Metadata):
+                writer.add_metadata(rec.name, rec.metadata)
+            elif isinstance(rec, Attachment):
+                writer.add_attachment(rec.log_time, rec.create_time, rec.name, rec.media_type, rec.data)
+        writer.finish()
+
+
+def test_a_tampered_command_is_caught_at_exactly_its_tick(sim_log, tmp_path):
+    bad = tmp_path / "tampered.mcap"
+    _rewrite(sim_log, bad, tick=1234, field="thrust", delta=1e-12)
+    result = _acv("replay", str(bad), "--verify")
+    assert result.returncode == 1
+    assert "FAILED at tick 1234 (t = 1.234000 s): thrust logged" in result.stderr
+    logged = read_run(bad).ticks["thrust"][1234]
+    assert repr(float(logged)) in result.stderr
+
+
+def test_a_truncated_log_replays_its_readable_part(sim_log, tmp_path):
+    cut = tmp_path / "cut.mcap"
+    data = sim_log.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    result = _acv("replay", str(cut), "--verify")
+    assert result.returncode == 0, result.stderr
+    assert "file: TRUNCATED" in result.stdout
+    record = read_run(cut)
+    assert 0 < record.ticks.size < 3000
+    assert f"recovered {record.ticks.size} ticks" in result.stdout
+    assert f"verify: {record.ticks.size} ticks reproduced bit for bit" in result.stdout
+
+
+def test_figures_from_replay_are_the_figures_of_the_run(sim_log, tmp_path):
+    result = _acv("replay", str(sim_log), "--plot", str(tmp_path / "figs"))
+    assert result.returncode == 0, result.stderr
+    run_figs = sorted((sim_log.parent / "sim-figures").glob("*.png"))
+    assert len(run_figs) == 7
+    for png in run_figs:
+        assert (tmp_path / "figs" / png.name).read_bytes() == png.read_bytes(), png.name
+
+
+def test_resimulate_reproduces_the_trajectory(sim_log):
+    result = _acv("replay", str(sim_log), "--resimulate")
+    assert result.returncode == 0, result.stderr
+    assert "max position difference 0 m over 3000 ticks (within 1e-09 m)" in result.stdout
+
+
+def test_csv_export_holds_every_tick(sim_log, tmp_path):
+    result = _acv("replay", str(sim_log), "--export", "csv", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    with open(tmp_path / "ticks.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == list(TICK_FIELDS) and len(rows) == 3001
+    ticks = read_run(sim_log).ticks
+    assert [float(v) for v in rows[1235]] == [float(ticks[name][1234]) for name in TICK_FIELDS]
+
+
+def test_foxglove_websocket_client_subscribes_and_receives_ticks(sim_log):
+    websockets = pytest.importorskip("websockets")
+    port = _port(socket.SOCK_STREAM)
+    proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "replay", str(sim_log), "--foxglove",
+                             "--port", str(port), "--speed", "10"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+    async def client() -> tuple[dict, list[bytes]]:
+        for _ in range(200):
+            try:
+                ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
+                break
+            except OSError:
+                await asyncio.sleep(0.1)
+        channels = {}
+        while "/acv/tick" not in channels:
+            msg = json.loads(await ws.recv())
+            if msg["op"] == "advertise":
+                channels.update({c["topic"]: c for c in msg["channels"]})
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 3, "channelId":
+                                                                        channels["/acv/tick"]["id"]}]}))
+        payloads = []
+        while len(payloads) < 300:
+            msg = await asyncio.wait_for(ws.recv(), 10)
+            if isinstance(msg, bytes) and msg[0] == 1:  # message data: op, subscription, log time, payload
+                sub, _ = struct.unpack_from("<IQ", msg, 1)
+                assert sub == 3
+                payloads.append(msg[13:])
+        await ws.close()
+        return channels, payloads
+
+    try:
+        channels, payloads = asyncio.run(asyncio.wait_for(client(), 60))
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    assert channels["/acv/tick"]["schemaName"] == "acv_msgs/msg/Tick"
+    assert channels["/tf"]["schemaName"] == "foxglove.FrameTransform"
+    ticks = read_run(sim_log).ticks
+    first = np.frombuffer(payloads[0][4:], "<f8")
+    assert first.tolist() == [float(ticks[name][0]) for name in TICK_FIELDS]  # from the very start
+
+
+def test_mavlink_resend_needs_confirmation_and_sends_the_recorded_frames(hil_log):
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    refused = _acv("replay", str(hil_log), "--mavlink", "udpout:127.0.0.1:9")
+    assert refused.returncode == 2 and "--confirm-send" in refused.stderr
+    port = _port()
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", port))
+    sink.settimeout(0.5)
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "replay", str(hil_log), "--mavlink",
+                             f"udpout:127.0.0.1:{port}", "--confirm-send", "--speed", "4"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    parser = mavlink.MAVLink(None)
+    got = []
+    while proc.poll() is None or time.monotonic() - t0 < 3:
+        try:
+            got += parser.parse_buffer(sink.recv(65536)) or []
+        except TimeoutError:
+            if proc.poll() is not None:
+                break
+    proc.communicate(timeout=30)
+    sink.close()
+    recorded = len(read_run(hil_log).messages["/mavlink/tx"])
+    assert len(got) == recorded
+    assert sum(m.get_type() == "RC_CHANNELS_OVERRIDE" for m in got) >= 200
