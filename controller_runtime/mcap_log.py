@@ -291,8 +291,7 @@ class RunLog:
         """Tell the writer to finish, wait for it, and return its counts."""
         if self.result is not None:
             return self.result
-        self.ring.close()
-        self._events.put(None)
+        self._events.put(None)  # the writer stops at this sentinel, after every row and event sent before it
         deadline = time.monotonic() + timeout
         while self.result is None:
             try:

@@ -12,7 +12,6 @@ from pathlib import Path
 
 from controller_runtime.metrics import SETTLE_THRESHOLD
 from controller_runtime.plant_fmu import FmuError, PlantFMU
-from controller_runtime.references import PaperReference
 from controller_runtime.scenario import Scenario
 
 
@@ -45,7 +44,7 @@ def settle_once(fmu_path: Path, scenario: Scenario, controller, initial: tuple[f
                 hold_s: float = 0.5) -> SettlingRun:
     """One closed-loop run from `initial`; settling time of max(|e_u|, |e_v|, |S1|, |S2|) < 1e-3."""
     controller.reset()
-    reference = PaperReference(**{k: v for k, v in scenario.reference.items() if k != "type"})
+    reference = scenario.build_reference()
     params = {**scenario.plant.fmu_parameters(),
               **{f"{k}0": v for k, v in zip(("x", "y", "theta", "u", "v", "r"), initial, strict=True)}}
     dt = 1.0 / scenario.rate

@@ -13,7 +13,7 @@ import numpy as np
 
 _serial = itertools.count()
 
-_HEADER = 3  # int64 slots: written rows, read rows, closed flag
+_HEADER = 2  # int64 slots: rows written, rows read
 
 
 class TickRing:
@@ -54,14 +54,7 @@ class TickRing:
         counts[0] = written + 1  # published after the row is in place
         return True
 
-    def close(self) -> None:
-        self.header[2] = 1
-
     # -- consumer -----------------------------------------------------------------------------
-    @property
-    def closed(self) -> bool:
-        return bool(self.header[2])
-
     def pop_all(self) -> np.ndarray:
         """Copy of every row written since the last call (possibly none), oldest first."""
         written, read = int(self.header[0]), int(self.header[1])
