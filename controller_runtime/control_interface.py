@@ -101,6 +101,12 @@ def sign(z: float) -> float:
 ALLOCATIONS = ("paper", "vectored", "heading")
 
 
+def check_allocation(prefix: str, allocation: str) -> None:
+    """Refuse an allocation name that `allocate` does not know, naming the key."""
+    if allocation not in ALLOCATIONS:
+        raise ConfigError(f"{prefix}.allocation must be one of {', '.join(ALLOCATIONS)}, got {allocation!r}")
+
+
 def allocate(fx: float, fy: float, b_f: float, allocation: str, r: float = 0.0, bearing: float = 0.0,
              heading_gain: float = 1.0, yaw_damping: float = 0.2, turn_thrust: float = 0.5) -> tuple[float, float]:
     """(T, delta) for the body force (fx, fy) of (17)-(18).

@@ -30,11 +30,15 @@ class RunRecord:
     counts: Counter = field(default_factory=Counter)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
-    schemas: dict[str, tuple[str, str]] = field(default_factory=dict)  # topic -> (schema name, encoding)
     schema_records: dict[str, tuple[str, str, bytes]] = field(default_factory=dict)  # topic -> name, enc, data
     channel_encodings: dict[str, str] = field(default_factory=dict)  # topic -> message encoding
     complete: bool = True
     error: str = ""
+
+    def schema_of(self, topic: str) -> tuple[str, str]:
+        """(schema name, message encoding) of a topic."""
+        name = self.schema_records.get(topic, ("",))[0]
+        return name, self.channel_encodings.get(topic, "")
 
     def json_messages(self, topic: str) -> list[dict]:
         return [json.loads(data) for _, data in self.messages.get(topic, [])]
@@ -69,7 +73,6 @@ def read_run(path: str | Path) -> RunRecord:
                 elif isinstance(rec, Channel):
                     channels[rec.id] = rec
                     sch = schemas.get(rec.schema_id)
-                    record.schemas[rec.topic] = (sch.name if sch else "", rec.message_encoding)
                     record.channel_encodings[rec.topic] = rec.message_encoding
                     if sch is not None:
                         record.schema_records[rec.topic] = (sch.name, sch.encoding, sch.data)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from controller_runtime.control_interface import ALLOCATIONS, Diagnostics, GuidedController, allocate
+from controller_runtime.control_interface import Diagnostics, GuidedController, allocate, check_allocation
 from controller_runtime.errors import ConfigError
 from controller_runtime.guidance import GuidanceGains
 from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
@@ -29,8 +29,7 @@ class PIDParams:
                 raise ConfigError(f"controller.{name} must be a finite number >= 0, got {value!r}")
         if self.kp == 0:
             raise ConfigError("controller.kp must be > 0")
-        if self.allocation not in ALLOCATIONS:
-            raise ConfigError(f"controller.allocation must be one of {', '.join(ALLOCATIONS)}, got {self.allocation!r}")
+        check_allocation("controller", self.allocation)
 
 
 class PIDController(GuidedController):

@@ -82,7 +82,7 @@ def summary(record: RunRecord) -> list[str]:
         lines.append(f"file: TRUNCATED ({record.error}); recovered {t.size} ticks, up to {last}")
     lines.append("channels:")
     for topic, n in sorted(record.counts.items()):
-        name, enc = record.schemas.get(topic, ("", ""))
+        name, enc = record.schema_of(topic)
         lines.append(f"  {topic:<22} {n:>8}  {name} ({enc})")
     stale = int(np.sum(record.ticks["lateness_us"] == STALE)) if t.size else 0
     ticks = record.ticks[record.ticks["lateness_us"] != STALE] if t.size else record.ticks

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from controller_runtime.control_interface import ALLOCATIONS, Diagnostics, GuidedController, allocate, sig, sign
+from controller_runtime.control_interface import Diagnostics, GuidedController, allocate, check_allocation, sig, sign
 from controller_runtime.errors import ConfigError
 from controller_runtime.guidance import GuidanceGains
 from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
@@ -23,11 +23,6 @@ def _check_positive(prefix: str, **values: float) -> None:
     for name, value in values.items():
         if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
             raise ConfigError(f"{prefix}.{name} must be a finite number > 0, got {value!r}")
-
-
-def _check_allocation(prefix: str, allocation: str) -> None:
-    if allocation not in ALLOCATIONS:
-        raise ConfigError(f"{prefix}.allocation must be one of {', '.join(ALLOCATIONS)}, got {allocation!r}")
 
 
 @dataclass(frozen=True)
@@ -70,7 +65,7 @@ class FxTSMCParams:
             raise ConfigError(f"controller.p/q must exceed 1/2 (SPEC section 4), got {self.p}/{self.q}")
         _check_positive("controller", alpha=self.alpha, beta=self.beta, k_T=self.k_T, k_delta=self.k_delta,
                         gamma=self.gamma, sigma=self.sigma)
-        _check_allocation("controller", self.allocation)
+        check_allocation("controller", self.allocation)
 
 
 @dataclass(frozen=True)
@@ -92,7 +87,7 @@ class FiniteTimeParams:
             raise ConfigError(f"controller.p and controller.q must be integers with 0 < p < q, got {self.p}, {self.q}")
         _check_positive("controller", beta=self.beta, k_T=self.k_T, k_delta=self.k_delta, gamma=self.gamma,
                         sigma=self.sigma)
-        _check_allocation("controller", self.allocation)
+        check_allocation("controller", self.allocation)
 
 
 @dataclass(frozen=True)
@@ -107,7 +102,7 @@ class BoundaryLayerParams:
 
     def __post_init__(self) -> None:
         _check_positive("controller", lam=self.lam, eta=self.eta, phi=self.phi)
-        _check_allocation("controller", self.allocation)
+        check_allocation("controller", self.allocation)
 
 
 class SlidingModeController(GuidedController):

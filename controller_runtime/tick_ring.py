@@ -40,9 +40,6 @@ class TickRing:
         return self.shm.name
 
     # -- producer -----------------------------------------------------------------------------
-    def free(self) -> int:
-        return self.capacity - int(self.header[0] - self.header[1])
-
     def push(self, row: list[float]) -> bool:
         """Append one row; False when the consumer is a full ring behind (nothing written)."""
         counts = self._counts
