@@ -6,15 +6,17 @@ STAMP := $(VENV)/.installed-stamp
 
 .PHONY: run test fmu lint bench clean
 
+# pip's own chatter goes to a file, shown only if the install fails
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit("acv-cosim needs Python >= 3.11, found " + sys.version.split()[0]) if sys.version_info < (3, 11) else None'
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
-	touch $(STAMP)
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@echo "installing acv-cosim and its test tools into $(VENV) (log: $(VENV)/pip-install.log)"
+	@($(BIN)/python -m pip install --upgrade pip && $(BIN)/python -m pip install -e '.[test]') \
+		> $(VENV)/pip-install.log 2>&1 || (tail -40 $(VENV)/pip-install.log; exit 1)
+	@touch $(STAMP)
 
 fmu: $(STAMP)
-	$(BIN)/acv fmu build
+	@$(BIN)/acv fmu build
 
 run: fmu
 	$(BIN)/acv sim --scenario paper --plot logs/figures

@@ -9,13 +9,12 @@ from __future__ import annotations
 import argparse
 import time
 
-from controller_runtime.controller_factory import CONTROLLERS, make_controller
-from controller_runtime.references import PaperReference
-from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
+from controller_runtime.control import CONTROLLERS, ActuatorLimits, VehicleModel, make_controller
+from controller_runtime.control.references import PaperReference
 
 
 def step_us(kind: str, steps: int, limits: ActuatorLimits) -> float:
-    ctrl = make_controller({"type": kind}, 1e-3, VehicleModel(), limits)
+    ctrl = make_controller(kind(), 1e-3, VehicleModel(), limits)
     ref, buf = PaperReference(), [0.0] * 6
     state = [0.5, -0.5, 0.3, 0.1, -0.05, 0.2]
     best = float("inf")
@@ -37,7 +36,7 @@ def main() -> None:
     for kind in CONTROLLERS:
         paper = step_us(kind, args.steps, ActuatorLimits())
         vehicle = step_us(kind, args.steps, ActuatorLimits(enabled=True))
-        print(f"{kind:<22}{paper:>15.2f}{vehicle:>17.2f}")
+        print(f"{kind.__struct_config__.tag:<22}{paper:>15.2f}{vehicle:>17.2f}")
     print("(each step includes sampling the reference; best of 5 batches)")
 
 

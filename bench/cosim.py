@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 from fmpy import simulate_fmu
 
-from controller_runtime.cosim import run_cosim
-from controller_runtime.log_reader import read_run
+from controller_runtime.log.reader import read_run
+from controller_runtime.runtime import run_cosim
 from controller_runtime.scenario import load_scenario, with_overrides
 from fmu_plant.build import ensure_fmu
 
@@ -48,8 +48,7 @@ def fmpy_open_loop(fmu: Path, ticks: np.ndarray) -> float:
 def wall_clock(tmp: Path, fmu: Path, seconds: float) -> dict:
     scenario = with_overrides(load_scenario("paper"), duration=seconds)
     result = run_cosim(scenario, tmp / "wall.mcap", realtime=True, fmu_path=fmu)
-    return {**result.cycles, "scheduler": result.scheduler, "dropped": result.log.get("dropped", 0),
-            "overruns": {name: t["overruns"] for name, t in result.tasks.items()}}
+    return {**result.result, "scheduler": result.scheduler}
 
 
 def main() -> None:

@@ -1,5 +1,5 @@
 """Per-tick cost of the plant FMU: set inputs + doStep (1 ms) + get outputs, through fmpy's
-low-level API (controller_runtime.plant_fmu) and inside C (bench/fmu_step_harness.c), and their
+low-level API (controller_runtime.runtime.plant_fmu) and inside C (bench/fmu_step_harness.c), and their
 ratio. Both run the same 10 s with the same inputs; the final x of both is printed as a check.
 
 usage: python bench/fmu_step.py [--ticks N]
@@ -18,7 +18,7 @@ from pathlib import Path
 import fmpy
 from fmpy import extract, read_model_description
 
-from controller_runtime.plant_fmu import PlantFMU
+from controller_runtime.runtime import PlantFMU
 from fmu_plant.build import ensure_fmu
 
 HERE = Path(__file__).resolve().parent

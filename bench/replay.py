@@ -11,9 +11,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from controller_runtime import replay
-from controller_runtime.cosim import run_cosim
-from controller_runtime.log_reader import read_run
+from controller_runtime.log.reader import LogStream
+from controller_runtime.runtime import run_cosim, verify
 from controller_runtime.scenario import load_scenario, with_overrides
 
 
@@ -25,10 +24,11 @@ def main() -> None:
         scenario = with_overrides(load_scenario("paper"), duration=args.duration)
         log = run_cosim(scenario, Path(tmp) / "bench.mcap").log_path
         t0 = time.perf_counter()
-        record = read_run(log)
+        for _ in LogStream(log):
+            pass
         t_read = time.perf_counter() - t0
         t0 = time.perf_counter()
-        checked, divergence = replay.verify(record)
+        checked, divergence = verify(LogStream(log))
         t_verify = time.perf_counter() - t0
     assert divergence is None, divergence
     print(f"log: {checked} ticks recorded at {scenario.rate:g} ticks/s ({args.duration:g} s)")

@@ -2,7 +2,7 @@
 
 ArduPilot Rover, MANUAL mode: RC_CHANNELS_OVERRIDE on the steering and throttle channels (65535
 leaves channels 1-8 alone, 0 releases them; for 9-18, 0 leaves and 65534 releases), honoured only
-from SYSID_MYGCS; or MANUAL_CONTROL (y steering, z throttle, -1000..1000).
+from the GCS system id (MAV_GCS_SYSID; SYSID_MYGCS before 4.7); or MANUAL_CONTROL (y steering, z throttle, -1000..1000).
 PX4, Manual mode: MANUAL_CONTROL (z 0..1000 is throttle -1..1), MAV_CMD_DO_SET_ACTUATOR (outputs
 configured as "Peripheral via Actuator Set", -1..1, NaN leaves), or SET_ACTUATOR_CONTROL_TARGET
 for releases up to v1.13.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from hil.calibration import ActuatorCalibration
-from hil.mavlink_setup import mavlink
+from hil.mavlink import mavlink
 
 METHODS = {"ardupilot": ("rc_override", "manual_control"),
            "px4": ("manual_control", "set_actuator", "actuator_control_target")}
@@ -31,7 +31,7 @@ class ActuatorSender:
 
     def norms(self, thrust: float, delta: float) -> tuple[float, float]:
         """(steering, throttle) in [-1, 1]."""
-        return (max(-1.0, min(1.0, delta / self.cal.delta_max)), self.cal.thrust_to_norm(thrust))
+        return self.cal.steering_norm(delta), self.cal.thrust_to_norm(thrust)
 
     def send(self, thrust: float, delta: float) -> None:
         steer, throttle = self.norms(thrust, delta)

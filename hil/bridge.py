@@ -14,45 +14,20 @@ which the vehicle streams to us unasked, e.g. a udpin port MAVProxy forwards to)
 from __future__ import annotations
 
 import math
-import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from controller_runtime.cosim import default_log_path, run_metadata
-from controller_runtime.errors import UserError
-from controller_runtime.executive import Executive, Task, WallClock, request_realtime_priority
-from controller_runtime.mcap_log import LogSpec, RunLog
+from controller_runtime.errors import DivergenceError, UserError
+from controller_runtime.log.messages import STALE
+from controller_runtime.log.writer import LogSpec, RunLog
+from controller_runtime.runtime import ClosedLoop, Executive, Task, WallClock, default_log_path, run_metadata
+from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.scenario import Scenario
 from hil.actuator_messages import METHODS, ActuatorSender
-from hil.calibration import ActuatorCalibration
+from hil.calibration import ActuatorCalibration, calibration_of
 from hil.frames import NedState, ned_to_spec
-from hil.mavlink_setup import ARDUPILOT_MODES, PX4_MAIN_MODES, connect, mavlink, px4_custom_mode
-
-FRAME_MSGDEF = "uint32 msgid\nuint8 sysid\nuint8 compid\nuint8[] data\n"
-FRAME_SCHEMA = "acv_msgs/msg/MavlinkFrame"
-
-
-def encode_frame(msgid: int, sysid: int, compid: int, data: bytes) -> bytes:
-    """CDR of FRAME_MSGDEF: msgid at 0, sysid 4, compid 5, padding to 8, then the byte sequence."""
-    return struct.pack(f"<4sIBB2xI{len(data)}s", b"\x00\x01\x00\x00", msgid, sysid, compid, len(data), data)
-
-
-def load_signing_key(path: str | Path) -> bytes:
-    """A 32-byte MAVLink 2 signing key: 32 raw bytes, or 64 hex digits."""
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        raise UserError(f"cannot read signing key {path}: {exc.strerror}") from None
-    text = raw.strip()
-    if len(text) == 64:
-        try:
-            return bytes.fromhex(text.decode())
-        except (ValueError, UnicodeDecodeError):
-            pass
-    if len(raw) == 32:
-        return raw
-    raise UserError(f"signing key {path} must hold 32 bytes or 64 hex digits, it holds {len(raw)} bytes")
+from hil.mavlink import ARDUPILOT_MODES, FRAME_MSGDEF, FRAME_SCHEMA, connect, encode_frame, mavlink, px4_custom_mode
 
 
 @dataclass
@@ -96,16 +71,16 @@ class HilBridge:
         if config.method not in METHODS[config.autopilot]:
             raise UserError(f"--method for {config.autopilot} must be one of {', '.join(METHODS[config.autopilot])}")
         self.scenario, self.cfg = scenario, config
-        self.cal = config.calibration or scenario.calibration()
+        self.cal = config.calibration or calibration_of(scenario)
         self.out = out or default_log_path(scenario.name, "hil")
-        self.controller = scenario.build_controller()
-        self.controller.dt = 1.0 / config.rate
-        self.reference = scenario.build_reference()
+        self.loop = ClosedLoop(scenario, bound=(self.cal.T_max, self.cal.delta_max))  # the link's range
         self.pos: tuple[float, float, float, float] | None = None  # north, east, vn, ve
         self.att: tuple[float, float] | None = None  # yaw, yawspeed
         self.pos_time = self.att_time = -math.inf
         self.counts: dict[str, int] = {}
         self.target_system = 0
+        self.result: dict | None = None  # the log's acv.result once the run is over
+        self.executive: Executive | None = None
 
     # -- link -------------------------------------------------------------------------------
     def _open(self) -> None:
@@ -124,9 +99,7 @@ class HilBridge:
         log = getattr(self, "log", None)
         if log is None:
             return
-        buf = msg.get_msgbuf()
-        log.frame(topic, time.time_ns(), encode_frame(msg.get_msgId(), msg.get_srcSystem(), msg.get_srcComponent(),
-                                                      bytes(buf)))
+        log.frame(topic, time.time_ns(), encode_frame(msg.get_msgbuf()))
 
     def _heartbeat(self) -> None:
         self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
@@ -188,9 +161,10 @@ class HilBridge:
         interval_us = 1e6 / max(self.cfg.rate, 1.0)
         for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
-        manual = (ARDUPILOT_MODES["MANUAL"] if self.cfg.autopilot == "ardupilot"
-                  else px4_custom_mode(PX4_MAIN_MODES["MANUAL"]))
-        self._require("enter MANUAL mode", mavlink.MAV_CMD_DO_SET_MODE, 1, manual)
+        if self.cfg.autopilot == "ardupilot":
+            self._require("enter MANUAL mode", mavlink.MAV_CMD_DO_SET_MODE, 1, ARDUPILOT_MODES["MANUAL"])
+        else:
+            self._require("enter MANUAL mode", mavlink.MAV_CMD_DO_SET_MODE, 1, px4_custom_mode("MANUAL") >> 16)
         if self.cfg.arm:
             self._require("arm", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
 
@@ -208,15 +182,15 @@ class HilBridge:
     def run(self) -> BridgeResult:
         cfg = self.cfg
         self._open()
-        scheduler = request_realtime_priority()
-        spec = LogSpec(path=self.out, start_ns=time.time_ns(), tick_period_s=1.0 / cfg.rate,
-                       metadata=run_metadata(self.scenario, "wall", scheduler,
-                                             {"link": cfg.url, "autopilot": cfg.autopilot, "method": cfg.method,
-                                              "dry_run": str(cfg.dry_run), "calibration": repr(self.cal)}),
+        spec = LogSpec(path=self.out, start_ns=time.time_ns(),
+                       metadata=run_metadata(self.scenario, "wall", "wall clock", link=cfg.url, autopilot=cfg.autopilot,
+                                             method=cfg.method, dry_run=cfg.dry_run, calibration=self.cal.describe(),
+                                             command_bound=[self.cal.T_max, self.cal.delta_max]),
                        attachments=[(self.scenario.source_name or "scenario.toml", "application/toml",
                                      self.scenario.source.encode())],
                        extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
-                                       ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF)])
+                                       ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF)],
+                       writer_cpus=control_cpu_split()[1])
         self.log = RunLog(spec, realtime=True)
         sender = None
         status, message, ticks, stale = "completed", "", 0, 0
@@ -226,7 +200,8 @@ class HilBridge:
             if not cfg.dry_run:
                 self._prepare()
             self.log.event(0.0, "info", f"connected to system {self.target_system}; {cfg.method} at {cfg.rate:g} Hz")
-            ticks, stale, status, message = self._loop(sender)
+            with realtime_settings(True):
+                ticks, stale, status, message = self._loop(sender)
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted by the user (Ctrl-C)"
         except UserError as exc:
@@ -235,7 +210,9 @@ class HilBridge:
             if sender is not None:
                 self._shut_down(sender)
             self.log.event(ticks / cfg.rate, "warning" if status != "completed" else "info", message or "done")
-            self.log.close()
+            timing = self.executive.stats.report() if self.executive is not None else {}
+            self.result = self.log.close({"status": status, "message": message, "ticks": ticks, "stale_ticks": stale,
+                                          **timing})
             self.conn.close()
         return BridgeResult(status, message, ticks, stale, self.out, dict(self.counts))
 
@@ -243,7 +220,6 @@ class HilBridge:
         cfg = self.cfg
         dt = 1.0 / cfg.rate
         cycles = round(cfg.duration * cfg.rate) if cfg.duration else 1 << 40
-        ref = [0.0] * 6
         row = self.log.row
         beat_every = max(1, round(cfg.rate))
         stale_since: list[float | None] = [None]
@@ -272,29 +248,25 @@ class HilBridge:
                 row[:] = [0.0] * len(row)
             else:
                 stale_since[0] = None
-                self.reference.sample(t, ref)
-                thrust, delta, d = self.controller.step(t, state, ref)
-                if not (math.isfinite(thrust) and math.isfinite(delta)):
+                try:
+                    thrust, delta, d = self.loop.command(k, t, state)  # bounded by the calibration
+                except DivergenceError as exc:
                     sender.neutral()
-                    result["status"], result["message"] = "refused", f"tick {k}: controller output not finite"
+                    result["status"], result["message"] = "refused", f"controller output unusable: {exc}"
                     executive.stop()
                     return
-                thrust = max(-self.cal.T_max, min(self.cal.T_max, thrust))  # bounded
-                delta = max(-self.cal.delta_max, min(self.cal.delta_max, delta))
                 sender.send(thrust, delta)
-                row[1:7] = state
-                row[7], row[8], row[9], row[10] = d.x_d, d.y_d, d.u_d, d.v_d
-                row[11], row[12], row[13], row[14], row[15], row[16] = d.x_e, d.y_e, d.e_u, d.e_v, d.s1, d.s2
+                self.loop.fill_row(row, t, d, thrust, delta)
             row[0] = t
             row[17], row[18] = thrust, delta
             # lateness_us = -1 marks a tick without fresh telemetry: the controller did not run
-            late_ns = executive.stats.lateness_ns[min(k, executive.stats.capacity - 1)]
-            row[19] = -1.0 if state is None else late_ns * 1e-3
+            row[19] = STALE if state is None else executive.stats.last_lateness_ns * 1e-3
             row[20] = task.last_compute_ns * 1e-3
             self.log.push()
 
         task = Task("bridge", cycle, budget_us=dt * 1e6)
-        executive = Executive(dt, [task], WallClock(), max_cycles=min(cycles, 1 << 20))
+        executive = Executive(dt, [task], WallClock())
+        self.executive = executive
         ran = executive.run(cycles)
         return ran, result["stale"], result["status"], result["message"]
 

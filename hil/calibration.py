@@ -1,48 +1,59 @@
 """Calibration between the controller's T [N], delta [rad] and the autopilot's PWM channels,
-the same for `acv hil` (commands out) and `acv sitl-physics` (servo outputs in).
+the same for `acv hil` (commands out), `acv vehicle` and `acv sitl-physics` (servo outputs in).
+Its numbers are the scenario's `[calibration]` table (declared and checked in
+controller_runtime.scenario.schema); T_max and delta_max are the scenario's `[limits]`.
 
 ArduPilot and PX4 treat positive steering as a right (clockwise) turn; a positive delta of SPEC
 pushes the stern left and turns the craft clockwise, so positive delta is positive steering.
-Throttle is bidirectional around its trim, as on ArduPilot Rover (trim = no thrust)."""
+Throttle is bidirectional around its trim, as on ArduPilot Rover (trim = no thrust). A PWM of 0
+(an output that is off, as SITL sends while booting) or outside [pwm_min, pwm_max] is no
+command: neutral."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 
-from controller_runtime.errors import ConfigError
+import msgspec
+
+from controller_runtime.scenario import Scenario, decode
+from controller_runtime.scenario.schema import Calibration, SteeringChannel, ThrottleChannel
 
 
 @dataclass(frozen=True)
 class ChannelCalibration:
     """One RC / servo channel: PWM min, trim, max [us], optionally reversed."""
 
-    channel: int
-    pwm_min: int = 1000
-    pwm_trim: int = 1500
-    pwm_max: int = 2000
-    reversed: bool = False
+    table: SteeringChannel | ThrottleChannel
 
-    def __post_init__(self) -> None:
-        if not 1 <= self.channel <= 32:
-            raise ConfigError(f"channel must be 1..32, got {self.channel}")
-        if not self.pwm_min < self.pwm_trim < self.pwm_max:
-            raise ConfigError(f"channel {self.channel}: need pwm_min < pwm_trim < pwm_max, got "
-                              f"{self.pwm_min}, {self.pwm_trim}, {self.pwm_max}")
+    @property
+    def channel(self) -> int:
+        return self.table.channel
+
+    @property
+    def pwm_trim(self) -> int:
+        return self.table.pwm_trim
 
     def to_pwm(self, norm: float) -> int:
-        """Normalized command in [-1, 1] (clamped) -> PWM."""
-        norm = max(-1.0, min(1.0, -norm if self.reversed else norm))
-        span = (self.pwm_max - self.pwm_trim) if norm >= 0 else (self.pwm_trim - self.pwm_min)
-        return round(self.pwm_trim + norm * span)
+        """Normalized command in [-1, 1] (clamped; NaN is neutral) -> PWM."""
+        c = self.table
+        norm = 0.0 if norm != norm else max(-1.0, min(1.0, -norm if c.reversed else norm))
+        span = (c.pwm_max - c.pwm_trim) if norm >= 0 else (c.pwm_trim - c.pwm_min)
+        return round(c.pwm_trim + norm * span)
+
+    def valid(self, pwm: float) -> bool:
+        return self.table.pwm_min <= pwm <= self.table.pwm_max
 
     def to_norm(self, pwm: float) -> float:
-        """PWM -> normalized command in [-1, 1] (clamped)."""
-        if pwm >= self.pwm_trim:
-            norm = min(1.0, (pwm - self.pwm_trim) / (self.pwm_max - self.pwm_trim))
+        """PWM -> normalized command in [-1, 1]; 0 (no command) for a PWM outside the range."""
+        c = self.table
+        if not self.valid(pwm):
+            return 0.0
+        if pwm >= c.pwm_trim:
+            norm = (pwm - c.pwm_trim) / (c.pwm_max - c.pwm_trim)
         else:
-            norm = max(-1.0, (pwm - self.pwm_trim) / (self.pwm_trim - self.pwm_min))
-        return -norm if self.reversed else norm
+            norm = (pwm - c.pwm_trim) / (c.pwm_trim - c.pwm_min)
+        return -norm if c.reversed else norm
 
 
 @dataclass(frozen=True)
@@ -52,56 +63,51 @@ class ActuatorCalibration:
 
     T_max: float = 2.0
     delta_max: float = 0.5
-    thrust_exponent: float = 1.0
-    steering: ChannelCalibration = field(default_factory=lambda: ChannelCalibration(channel=1))
-    throttle: ChannelCalibration = field(default_factory=lambda: ChannelCalibration(channel=3))
+    config: Calibration = field(default_factory=Calibration)
 
-    def __post_init__(self) -> None:
-        for name in ("T_max", "delta_max", "thrust_exponent"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"calibration {name} must be a finite number > 0, got {value}")
+    @property
+    def steering(self) -> ChannelCalibration:
+        return ChannelCalibration(self.config.steering)
+
+    @property
+    def throttle(self) -> ChannelCalibration:
+        return ChannelCalibration(self.config.throttle)
+
+    @property
+    def thrust_exponent(self) -> float:
+        return self.config.thrust_exponent
 
     def thrust_to_norm(self, thrust: float) -> float:
-        n = max(-1.0, min(1.0, thrust / self.T_max))
+        n = 0.0 if thrust != thrust else max(-1.0, min(1.0, thrust / self.T_max))
         return math.copysign(abs(n) ** (1.0 / self.thrust_exponent), n)
 
     def norm_to_thrust(self, norm: float) -> float:
         return self.T_max * math.copysign(abs(norm) ** self.thrust_exponent, norm)
 
+    def steering_norm(self, delta: float) -> float:
+        return 0.0 if delta != delta else max(-1.0, min(1.0, delta / self.delta_max))
+
     def command_to_pwm(self, thrust: float, delta: float) -> tuple[int, int]:
         """(steering PWM, throttle PWM) for T and delta."""
-        return (self.steering.to_pwm(delta / self.delta_max), self.throttle.to_pwm(self.thrust_to_norm(thrust)))
+        return self.steering.to_pwm(self.steering_norm(delta)), self.throttle.to_pwm(self.thrust_to_norm(thrust))
 
     def pwm_to_command(self, steering_pwm: float, throttle_pwm: float) -> tuple[float, float]:
-        """(T, delta) for the servo outputs."""
+        """(T, delta) for the servo outputs (an output off or out of range is neutral)."""
         return (self.norm_to_thrust(self.throttle.to_norm(throttle_pwm)),
                 self.delta_max * self.steering.to_norm(steering_pwm))
 
+    def describe(self) -> dict:
+        return {"T_max": self.T_max, "delta_max": self.delta_max, **msgspec.to_builtins(self.config)}
 
-CHANNEL_KEYS = ("channel", "pwm_min", "pwm_trim", "pwm_max", "reversed")
 
+def calibration_of(scenario: Scenario, steering_channel: int | None = None,
+                   throttle_channel: int | None = None) -> ActuatorCalibration:
+    """The scenario's calibration, with channels overridden (decoded and checked again)."""
 
-def calibration_from_config(config: dict, T_max: float, delta_max: float) -> ActuatorCalibration:
-    """A scenario's [calibration] table: thrust_exponent, and [calibration.steering] /
-    [calibration.throttle] with channel, pwm_min, pwm_trim, pwm_max, reversed. T_max and
-    delta_max come from [limits]."""
-    known = {"thrust_exponent", "steering", "throttle"}
-    unknown = sorted(set(config) - known)
-    if unknown:
-        raise ConfigError(f"unknown key calibration.{unknown[0]} (known: {', '.join(sorted(known))})")
-    channels = {}
-    for name, default in (("steering", 1), ("throttle", 3)):
-        table = dict(config.get(name, {}))
-        bad = sorted(set(table) - set(CHANNEL_KEYS))
-        if bad:
-            raise ConfigError(f"unknown key calibration.{name}.{bad[0]} (known: {', '.join(CHANNEL_KEYS)})")
-        for key, value in table.items():
-            wanted = bool if key == "reversed" else int
-            if not isinstance(value, wanted) or (wanted is int and isinstance(value, bool)):
-                kind = "true or false" if wanted is bool else "an integer"
-                raise ConfigError(f"calibration.{name}.{key} must be {kind}, got {value!r}")
-        table.setdefault("channel", default)
-        channels[name] = ChannelCalibration(**table)
-    return ActuatorCalibration(T_max=T_max, delta_max=delta_max,
-                               thrust_exponent=float(config.get("thrust_exponent", 1.0)), **channels)
+    table = msgspec.to_builtins(scenario.calibration)
+    if steering_channel is not None:
+        table["steering"]["channel"] = steering_channel
+    if throttle_channel is not None:
+        table["throttle"]["channel"] = throttle_channel
+    config = decode(Calibration, table, "calibration")
+    return ActuatorCalibration(T_max=scenario.limits.T_max, delta_max=scenario.limits.delta_max, config=config)

@@ -7,7 +7,13 @@ its own line: timestamp, IMU gyro and specific force (body FRD), NED position an
 attitude, converted from SPEC's frames by hil.frames.
 
 Lockstep: a repeated frame count is a resend, answered again without advancing; a lower one is
-a SITL restart and resets the plant; a change of frame rate is followed from that frame on.
+a SITL restart and resets the plant; a change of frame rate (SITL ramps it up while it boots) is
+followed from that frame on. A jump of more than a second of frames is no frame SITL sends: it
+is refused, so a forged count cannot make the plant integrate for hours.
+
+SITL's parser (libraries/SITL/SIM_JSON.cpp) is hand-written, not a JSON parser: after
+`"gyro":` it expects `[` at once, so the reply is written without blanks
+(separators=(",", ":")), and every number is finite (the plant refuses to go non-finite).
 """
 
 from __future__ import annotations
@@ -19,7 +25,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from controller_runtime.plant_fmu import PlantFMU
+from controller_runtime.log.messages import TICK_FIELDS
+from controller_runtime.runtime import PlantFMU
 from controller_runtime.scenario import Scenario
 from hil.calibration import ActuatorCalibration
 from hil.frames import imu_frd, spec_to_ned
@@ -27,6 +34,7 @@ from hil.frames import imu_frd, spec_to_ned
 MAGIC_16, MAGIC_32 = 18458, 29569
 FORMATS = {MAGIC_16: struct.Struct("<HHI16H"), MAGIC_32: struct.Struct("<HHI32H")}
 SERVO_MSGDEF = "uint16 frame_rate\nuint32 frame_count\nuint16[] pwm\n"
+ZERO_ROW = [0.0] * len(TICK_FIELDS)
 
 
 class PacketError(ValueError):
@@ -113,13 +121,19 @@ class SitlPhysics:
             self.counters.refuse(str(exc))
             return None
         c = self.counters
+        if self.last_count is not None:
+            if frame.frame_count == self.last_count and self.last_reply is not None:
+                c.frames += 1
+                c.resends += 1
+                return self._reply_again()
+            if frame.frame_count < self.last_count:
+                c.restarts += 1
+                self._reset()
+            elif frame.frame_count - self.last_count > max(frame.frame_rate, 1):
+                c.refuse(f"frame count jump: {frame.frame_count - self.last_count} frames after frame "
+                         f"{self.last_count}")
+                return None
         c.frames += 1
-        if self.last_count is not None and frame.frame_count == self.last_count and self.last_reply is not None:
-            c.resends += 1
-            return self._reply_again()
-        if self.last_count is not None and frame.frame_count < self.last_count:
-            c.restarts += 1
-            self._reset()
         if self.rate is not None and frame.frame_rate != self.rate:
             c.rate_changes += 1
             self.t_rate0, self.k = self.time, 0
@@ -145,6 +159,8 @@ class SitlPhysics:
         return self.last_reply
 
     def _apply(self, frame: ServoFrame) -> None:
+        """The frame's servo outputs as (T, delta); an output that is off (PWM 0, as while SITL
+        boots) or outside its calibrated range is neutral (hil.calibration)."""
         cal = self.calibration
         steer = frame.pwm[cal.steering.channel - 1]
         throttle = frame.pwm[cal.throttle.channel - 1]
@@ -158,7 +174,7 @@ class SitlPhysics:
         message = {"timestamp": self.time, "imu": {"gyro": list(gyro), "accel_body": list(accel)},
                    "position": [ned.north, ned.east, 0.0], "velocity": [ned.vn, ned.ve, 0.0],
                    "attitude": [0.0, 0.0, ned.yaw]}
-        return ("\n" + json.dumps(message) + "\n").encode()
+        return ("\n" + json.dumps(message, separators=(",", ":"), allow_nan=False) + "\n").encode()
 
 
 def serve(physics: SitlPhysics, host: str, port: int, duration: float | None = None,
@@ -182,3 +198,48 @@ def serve(physics: SitlPhysics, host: str, port: int, duration: float | None = N
     finally:
         sock.close()
     return physics.counters
+
+
+def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host: str, port: int,
+                     out: Path, duration: float | None = None, stop=lambda: False, ready=None,
+                     fmu_path: Path | None = None) -> Counters:
+    """`acv sitl-physics`: serve SITL and log every frame (/acv/tick with the plant's state and
+    the applied commands, /sitl/servo with the raw PWM); the log is finished however it ends."""
+    from controller_runtime.log.writer import LogSpec, RunLog
+    from controller_runtime.runtime import run_metadata
+    from controller_runtime.runtime.realtime import control_cpu_split
+    from fmu_plant.build import ensure_fmu
+
+    fmu = fmu_path or ensure_fmu(scenario.fmu.fmi)
+    spec = LogSpec(path=out, start_ns=time.time_ns(),
+                   metadata=run_metadata(scenario, "sitl", "driven by SITL frames", calibration=calibration.describe(),
+                                         role="physics backend of ArduPilot SITL (JSON)"),
+                   attachments=[(scenario.source_name or "scenario.toml", "application/toml", scenario.source.encode()),
+                                (fmu.name, "application/zip", fmu.read_bytes())],
+                   extra_channels=[("/sitl/servo", "acv_msgs/msg/SitlServo", "cdr", SERVO_MSGDEF)],
+                   writer_cpus=control_cpu_split()[1])
+    physics = SitlPhysics(fmu, scenario, calibration)
+    log = RunLog(spec, realtime=True)
+    row = log.row
+
+    def on_step(frame: ServoFrame, t: float, thrust: float, delta: float, outputs) -> None:
+        row[:] = ZERO_ROW
+        row[0] = t
+        row[1:7] = outputs[0:6]
+        row[17], row[18] = thrust, delta
+        log.push()
+        log.frame("/sitl/servo", spec.start_ns + round(t * 1e9), encode_servo_cdr(frame))
+
+    physics.on_step = on_step
+    counters = physics.counters
+    status = "completed"
+    try:
+        counters = serve(physics, host, port, duration=duration, stop=stop, ready=ready)
+    except KeyboardInterrupt:
+        status = "interrupted"
+    finally:
+        physics.close()
+        log.close({"status": status, "frames": counters.frames, "replies": counters.replies,
+                   "resends": counters.resends, "restarts": counters.restarts, "refused": counters.refused})
+    return counters
+

@@ -18,11 +18,11 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from controller_runtime.plant_fmu import PlantFMU
+from controller_runtime.runtime import Executive, PlantFMU, Task, WallClock
 from controller_runtime.scenario import Scenario
-from hil.calibration import ActuatorCalibration
+from hil.calibration import ActuatorCalibration, calibration_of
 from hil.frames import spec_to_ned
-from hil.mavlink_setup import ARDUPILOT_MODES, PX4_MAIN_MODES, connect, mavlink, px4_custom_mode
+from hil.mavlink import ARDUPILOT_MODES, connect, mavlink, px4_custom_mode
 
 EARTH_RADIUS = 6_378_137.0
 # message id -> default interval [s]
@@ -57,7 +57,7 @@ class SimulatedVehicle:
             raise ValueError(f"autopilot must be ardupilot or px4, got {autopilot!r}")
         self.autopilot = autopilot
         self.scenario = scenario
-        self.cal = calibration or scenario.calibration()
+        self.cal = calibration or calibration_of(scenario)
         self.gcs_id = gcs_id
         self.override_timeout = override_timeout
         self.origin = origin
@@ -69,8 +69,7 @@ class SimulatedVehicle:
         self.plant = PlantFMU(fmu_path, scenario.plant_parameters(), instance_name="vehicle")
         self.counters = VehicleCounters()
         self.armed = False
-        self.custom_mode = ARDUPILOT_MODES["MANUAL"] if autopilot == "ardupilot" else px4_custom_mode(
-            PX4_MAIN_MODES["MANUAL"])
+        self.custom_mode = ARDUPILOT_MODES["MANUAL"] if autopilot == "ardupilot" else px4_custom_mode("MANUAL")
         self.steer_pwm = self.cal.steering.pwm_trim
         self.throttle_pwm = self.cal.throttle.pwm_trim
         self.last_override = -math.inf  # when the last command arrived (any kind)
@@ -246,8 +245,6 @@ class SimulatedVehicle:
 
 def run_vehicle(vehicle: SimulatedVehicle, duration: float | None = None, stop=lambda: False) -> VehicleCounters:
     """Wall-clock loop at the physics rate (sleep, then spin to the deadline)."""
-    from controller_runtime.executive import Executive, Task, WallClock
-
     def cycle(k: int) -> None:
         now = time.monotonic()
         vehicle.poll(now)
@@ -256,8 +253,7 @@ def run_vehicle(vehicle: SimulatedVehicle, duration: float | None = None, stop=l
             executive.stop()
 
     cycles = round(duration / vehicle.dt) if duration else 1 << 62
-    executive = Executive(vehicle.dt, [Task("vehicle", cycle, budget_us=vehicle.dt * 1e6)], WallClock(),
-                          max_cycles=min(cycles, 1 << 20))
+    executive = Executive(vehicle.dt, [Task("vehicle", cycle, budget_us=vehicle.dt * 1e6)], WallClock())
     with contextlib.suppress(KeyboardInterrupt):
         executive.run(cycles)
     return vehicle.counters

@@ -1,12 +1,22 @@
-"""Shared fixtures: the FMUs, built from source once per session when missing or stale."""
+"""Shared fixtures and helpers: the FMUs (built from source once per session when missing or
+stale), the `acv` command as a process, free ports, and readers of what logs and commands
+print, so every test reads them the same way."""
 
 from __future__ import annotations
 
+import re
+import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
+from mcap.records import Schema
 
 from fmu_plant.build import ensure_fmu
+
+ROOT = Path(__file__).resolve().parent.parent
+COUNTER = re.compile(r"([a-z ]+?) (\d+)")
 
 
 @pytest.fixture(scope="session")
@@ -22,3 +32,51 @@ def fmu2() -> Path:
 @pytest.fixture(scope="session", params=[2, 3], ids=["fmi2", "fmi3"])
 def fmu_any(request) -> Path:
     return ensure_fmu(request.param)
+
+
+def acv(*args: str, **kwargs) -> subprocess.Popen:
+    """`acv ARGS` as its own process, with stdout and stderr captured as text."""
+    return subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", *args], cwd=kwargs.pop("cwd", ROOT),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def acv_run(*args: str, timeout: float = 120, **kwargs) -> subprocess.CompletedProcess:
+    """`acv ARGS` run to completion."""
+    return subprocess.run([sys.executable, "-m", "controller_runtime.cli", *args], cwd=kwargs.pop("cwd", ROOT),
+                          capture_output=True, text=True, timeout=timeout, **kwargs)
+
+
+def free_port(kind: int = socket.SOCK_DGRAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def counters(line: str) -> dict[str, int]:
+    """`received 12, malformed 0, wrong system id 3` -> {"received": 12, ...} (underscores for blanks)."""
+    return {k.strip().replace(" ", "_"): int(v) for k, v in COUNTER.findall(line)}
+
+
+def log_messages(record, topic: str = "/acv/log") -> list[str]:
+    """The text of a log's foxglove.Log events, decoded with the log's own protobuf schema."""
+    from mcap_protobuf.decoder import DecoderFactory
+
+    name, encoding, data, message_encoding = record.topics[topic]
+    decode = DecoderFactory().decoder_for(message_encoding, Schema(id=0, name=name, encoding=encoding, data=data))
+    return [decode(payload).message for _, payload in record.messages.get(topic, [])]
+
+
+def mavlink_frames(record, topic: str) -> list:
+    """The frames of /mavlink/rx or /mavlink/tx decoded by pymavlink's own parser."""
+    import os
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    out = []
+    for _, payload in record.messages.get(topic, []):
+        n = int.from_bytes(payload[12:16], "little")
+        out += parser.parse_buffer(payload[16:16 + n]) or []
+    return out

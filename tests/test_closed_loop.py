@@ -4,23 +4,66 @@ over a Monte Carlo of initial conditions, robustness, the vehicle mode, and dive
 from __future__ import annotations
 
 import copy
+import itertools
 import math
+import random
 import tomllib
 
 import numpy as np
 import pytest
+from conftest import log_messages
 
-from controller_runtime.bounds import lemma1_bound, theorem3_bound
-from controller_runtime.cosim import run_cosim
-from controller_runtime.log_reader import read_run
-from controller_runtime.metrics import run_metrics
+from controller_runtime.control.bounds import lemma1_bound, theorem3_bound
+from controller_runtime.log.metrics import run_metrics
+from controller_runtime.log.reader import read_run
+from controller_runtime.runtime import run_cosim
 from controller_runtime.scenario import BUILTIN_DIR, load_scenario, parse_scenario
-from controller_runtime.settling_study import random_initial_states, settle_once, table
-from controller_runtime.sliding_mode import FiniteTimeTSMC
 
 
 def _scenario_data(name: str) -> dict:
     return tomllib.loads((BUILTIN_DIR / f"{name}.toml").read_text())
+
+
+def random_initial_states(n: int, seed: int = 1, min_speed: float = 1e-3, max_speed: float = 5.0) -> list[dict]:
+    """On the paper reference's start, moving with it plus a velocity error of log-uniform size in
+    [min, max] m/s in a random direction, with a random heading: initial velocity errors over more
+    than three decades. Above about 6 m/s some directions are no longer held by a 1 kHz
+    zero-order-hold loop (they diverge, as SPEC section 8 says of y(0) = -1 m), so 5 m/s is the top."""
+    rng = random.Random(seed)
+    states = []
+    for _ in range(n):
+        speed = 10 ** rng.uniform(math.log10(min_speed), math.log10(max_speed))
+        angle, heading = rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi)
+        u_ref, v_ref = 0.1 * math.sin(heading), 0.1 * math.cos(heading)  # the reference's velocity at t = 0
+        states.append({"x": 0.0, "y": 0.0, "theta": heading, "u": u_ref + speed * math.cos(angle),
+                       "v": v_ref + speed * math.sin(angle), "r": 0.0})
+    return states
+
+
+def settling(initial: dict, controller: str, fmu3) -> tuple[float, float]:
+    """(initial velocity error, settling time of max(|e_u|, |e_v|, |S1|, |S2|) < 1e-3) of one run."""
+    data = _scenario_data("paper")
+    data.update(initial=initial, duration=4.5)
+    if controller != "fxtsmc":
+        data["controller"] = {"type": controller}
+    r = run_cosim(parse_scenario(data), fmu_path=fmu3, log=False).result
+    settle = max(r["settling_velocity_s"], r["settling_surfaces_s"])
+    return r["initial_velocity_error_mps"], settle
+
+
+def table(rows: list[tuple[str, np.ndarray, np.ndarray]], bins: list[float]) -> list[str]:
+    """Median and max settling time per decade of initial error, one column per controller."""
+    head = "".join(f"{name + ' median / max [s]':>34}" for name, _, _ in rows)
+    lines = [f"  {'initial error [m/s]':<22}{'runs':>6}{head}"]
+    for lo, hi in itertools.pairwise(bins):
+        cells, count = [], 0
+        for _, errors, times in rows:
+            sel = np.sort(times[(errors >= lo) & (errors < hi)])
+            count = sel.size
+            cells.append(f"{sel[sel.size // 2]:>10.3f} / {sel[-1]:<10.3f}" if sel.size else "-")
+        if count:
+            lines.append(f"  [{lo:7.0e}, {hi:7.0e})    {count:>6}" + "".join(f"{c:>34}" for c in cells))
+    return lines
 
 
 def test_paper_scenario_settles_before_the_theorem_3_bound(tmp_path, fmu3):
@@ -29,9 +72,9 @@ def test_paper_scenario_settles_before_the_theorem_3_bound(tmp_path, fmu3):
     assert result.status == "completed"
     ticks = read_run(result.log_path).ticks
     m = run_metrics(ticks)
-    bound = theorem3_bound(scenario.build_controller().params)
+    bound = theorem3_bound(scenario.config.controller)
     assert bound == pytest.approx(4.0)
-    assert m["settling_surfaces_s"] < lemma1_bound(scenario.build_controller().params)
+    assert m["settling_surfaces_s"] < lemma1_bound(scenario.config.controller)
     assert m["settling_velocity_s"] < bound
     assert m["settling_position_s"] < bound
     late = ticks["t"] >= bound
@@ -42,22 +85,17 @@ def test_paper_scenario_settles_before_the_theorem_3_bound(tmp_path, fmu3):
 
 
 def test_fixed_time_settling_over_200_initial_conditions(fmu3, capsys):
-    scenario = load_scenario("paper")
-    fxtsmc = scenario.build_controller()
-    finite = FiniteTimeTSMC(dt=1.0 / scenario.rate, model=scenario.vehicle)
     initial = random_initial_states(200, seed=7)
-    fx_runs = [settle_once(fmu3, scenario, fxtsmc, s) for s in initial]
-    ft_runs = [settle_once(fmu3, scenario, finite, s) for s in initial]
+    fx = np.array([settling(s, "fxtsmc", fmu3) for s in initial])
+    ft = np.array([settling(s, "finite_time_tsmc", fmu3) for s in initial])
+    errors, fx_settle, ft_settle = fx[:, 0], fx[:, 1], ft[:, 1]
     with capsys.disabled():
         print("\nsettling time of max(|e_u|, |e_v|, |S1|, |S2|) < 1e-3, 200 initial conditions:")
-        print("\n".join(table([("FxTSMC", fx_runs), ("finite-time TSMC", ft_runs)],
+        print("\n".join(table([("FxTSMC", errors, fx_settle), ("finite-time TSMC", errors, ft_settle)],
                               [1e-4, 1e-3, 1e-2, 1e-1, 1, 10])))
-    errors = np.array([r.initial_error for r in fx_runs])
     assert errors.max() / errors.min() > 1e3  # the initial errors span more than three decades
-    bound = theorem3_bound(fxtsmc.params)
-    fx_settle = np.array([r.settling_s for r in fx_runs])
+    bound = theorem3_bound(load_scenario("paper").config.controller)
     assert np.all(fx_settle < bound), f"worst FxTSMC settling {fx_settle.max():.3f} s"
-    ft_settle = np.array([r.settling_s for r in ft_runs])
     # the finite-time baseline's settling time grows with the initial error (rank correlation)
     rank = lambda a: np.argsort(np.argsort(a))  # noqa: E731
     rho = np.corrcoef(rank(errors), rank(ft_settle))[0, 1]
@@ -108,4 +146,4 @@ def test_a_start_the_control_rate_cannot_hold_is_reported_as_divergence(tmp_path
     assert record.complete
     assert 0 < record.ticks.size < 10_000
     assert all(np.isfinite(record.ticks[f]).all() for f in record.ticks.dtype.names)  # no NaN written
-    assert any("diverged" in m["message"] for m in record.json_messages("/acv/log"))
+    assert any("diverged" in m for m in log_messages(record))

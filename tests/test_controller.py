@@ -7,14 +7,20 @@ import math
 
 import pytest
 
-from controller_runtime.bounds import finite_time_bound, lemma1_bound, lyapunov_bound, theorem3_bound
-from controller_runtime.control_interface import allocate, sig
-from controller_runtime.controller_factory import make_controller
+from controller_runtime.control.allocation import allocate_paper, allocate_vectored
+from controller_runtime.control.bounds import finite_time_bound, lemma1_bound, lyapunov_bound, theorem3_bound
+from controller_runtime.control.guidance import Guidance, GuidanceGains
+from controller_runtime.control.notation import sgm, sig
+from controller_runtime.control.references import REFERENCES
+from controller_runtime.control.sliding_mode import FxTSMC, FxTSMCParams
+from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
 from controller_runtime.errors import ConfigError
-from controller_runtime.guidance import Guidance, GuidanceGains
-from controller_runtime.references import REFERENCES, make_reference
-from controller_runtime.sliding_mode import FxTSMC, FxTSMCParams, sgm
-from controller_runtime.vehicle_model import ActuatorLimits, VehicleModel
+from controller_runtime.scenario import parse_scenario
+
+
+def make_reference(table: dict):
+    """A reference from a [reference] table, decoded as a scenario file's is."""
+    return parse_scenario({"reference": table}).build_reference()
 
 
 def test_sig_is_the_real_odd_power():
@@ -67,7 +73,7 @@ def test_guidance_derivatives_match_finite_differences(kind):
     assert g.vd_dot == pytest.approx(fd_v, rel=1e-6, abs=1e-8)
 
 
-@pytest.mark.parametrize("kind", sorted(REFERENCES))
+@pytest.mark.parametrize("kind", sorted(p.__struct_config__.tag for p in REFERENCES))
 def test_reference_derivatives_match_finite_differences(kind):
     ref = make_reference({"type": kind})
     a, b, c = [0.0] * 6, [0.0] * 6, [0.0] * 6
@@ -95,7 +101,7 @@ def test_paper_reference_velocities_stay_within_a_tenth():
 @pytest.mark.parametrize("allocation", ["paper", "vectored"])
 @pytest.mark.parametrize(("fx", "fy"), [(3.0, 1.0), (-3.0, 1.0), (-2.0, -4.0), (0.0, 2.0), (5.0, 0.0)])
 def test_allocations_meet_17_and_18_exactly(allocation, fx, fy):
-    thrust, delta = allocate(fx, fy, 0.8, allocation)
+    thrust, delta = (allocate_paper if allocation == "paper" else allocate_vectored)(fx, fy, 0.8)
     assert 0.8 * thrust * math.cos(delta) == pytest.approx(fx, abs=1e-12)
     assert 0.8 * thrust * math.sin(delta) == pytest.approx(fy, abs=1e-12)
     if allocation == "paper":
@@ -125,7 +131,7 @@ def test_equivalent_control_makes_the_surfaces_follow_the_reaching_law():
     fx, fy = model.b_f * thrust * math.cos(delta), model.b_f * thrust * math.sin(delta)
     u_dot = (-model.d_us * math.copysign(1, u) - model.d_u * u + fx) / model.m + v * r  # eq. (3)
     v_dot = (-model.d_vs * math.copysign(1, v) - model.d_v * v + fy) / model.m - u * r
-    g = ctrl.integrand
+    g = ctrl.law.integrand
     s1_dot = u_dot - ctrl.guidance.ud_dot + g(d.e_u)  # d/dt of eq. (12)
     s2_dot = v_dot - ctrl.guidance.vd_dot + g(d.e_v)
     assert s1_dot == pytest.approx(-g(d.s1), rel=1e-9)
@@ -149,42 +155,46 @@ def test_lemma1_bound_holds_for_the_scalar_reaching_law():
     for z0 in (1e-2, 1.0, 1e2, 1e4):
         z, t, h = z0, 0.0, 1e-5
         while abs(z) > 1e-9 and t < 5:
-            k1 = ctrl.reaching(z)
-            k2 = ctrl.reaching(z - 0.5 * h * k1)
+            k1 = ctrl.law.reaching(z)
+            k2 = ctrl.law.reaching(z - 0.5 * h * k1)
             z -= h * k2
             t += h
         assert t < bound, f"z0={z0}: {t} s"
 
 
-@pytest.mark.parametrize(("values", "name"), [
-    ({"m": 2, "n": 2}, "controller.m must be greater than controller.n"),
-    ({"m": 1, "n": 2}, "controller.m must be greater than controller.n"),
-    ({"p": 3, "q": 3}, "controller.p must be less than controller.q"),
-    ({"p": 1, "q": 3}, "controller.p/q must exceed 1/2"),
-    ({"alpha": 0.0}, "controller.alpha must be a finite number > 0"),
-    ({"beta": -1.0}, "controller.beta must be a finite number > 0"),
-    ({"k_T": 0.0}, "controller.k_T"),
-    ({"p": 2.5}, "controller.p must be a positive integer"),
-    ({"allocation": "magic"}, "controller.allocation"),
+@pytest.mark.parametrize(("values", "message"), [
+    ({"m": 2, "n": 2}, "controller.m must be greater than n (m/n > 1), got m=2, n=2"),
+    ({"m": 1, "n": 2}, "controller.m must be greater than n (m/n > 1), got m=1, n=2"),
+    ({"p": 3, "q": 3}, "controller.p must be less than q (p/q < 1), got p=3, q=3"),
+    ({"p": 1, "q": 3}, "controller.p/q must exceed 1/2 (SPEC section 4), got 1/3"),
+    ({"alpha": 0.0}, "controller.alpha must be a number > 0, got 0.0"),
+    ({"beta": -1.0}, "controller.beta must be a number > 0, got -1.0"),
+    ({"k_T": 0.0}, "controller.k_T must be a number > 0, got 0.0"),
+    ({"p": 2.5}, "controller.p must be an integer, got 2.5"),
+    ({"p": 0}, "controller.p must be an integer >= 1, got 0"),
+    ({"allocation": "magic"}, "controller.allocation must be one of heading, paper, vectored, got 'magic'"),
     ({"gain": 1.0}, "unknown key controller.gain"),
+    ({"lam": math.nan}, "controller.lam must be a finite number, got nan"),
+    ({"turn_thrust": math.inf}, "controller.turn_thrust must be a finite number, got inf"),
+    ({"guidance": {"k_x": -1}}, "controller.guidance.k_x must be a number > 0, got -1"),
+    ({"guidance": {"k_y": 0.0}}, "controller.guidance.k_y must be a number > 0, got 0.0"),
 ])
-def test_invalid_parameters_are_refused_by_name(values, name):
-    with pytest.raises(ConfigError, match=name.replace("/", "/")):
-        make_controller({"type": "fxtsmc", **values}, 1e-3, VehicleModel(), ActuatorLimits())
+def test_invalid_parameters_are_refused_by_name(values, message):
+    with pytest.raises(ConfigError) as err:
+        parse_scenario({"controller": {"type": "fxtsmc", **values}})
+    assert str(err.value) == message
 
 
-@pytest.mark.parametrize(("kwargs", "name"), [({"T_max": 0.0}, "T_max"), ({"delta_max": 2.0}, "delta_max"),
-                                              ({"T_max": math.inf}, "T_max")])
-def test_contradicting_limits_are_refused(kwargs, name):
-    with pytest.raises(ConfigError, match=name):
-        ActuatorLimits(enabled=True, **kwargs)
-
-
-def test_bad_guidance_gain_and_vehicle_parameter_are_named():
-    with pytest.raises(ConfigError, match="guidance gain k_y"):
-        GuidanceGains(k_y=0.0)
-    with pytest.raises(ConfigError, match="vehicle parameter m"):
-        VehicleModel(m=-1.0)
+@pytest.mark.parametrize(("table", "message"), [
+    ({"actuator_mode": "vehicle", "limits": {"T_max": 0.0}}, "limits.T_max must be a number > 0, got 0.0"),
+    ({"actuator_mode": "vehicle", "limits": {"delta_max": 2.0}}, "limits.delta_max must be <= pi/2 rad"),
+    ({"actuator_mode": "vehicle", "limits": {"T_max": math.inf}}, "limits.T_max must be a finite number, got inf"),
+    ({"vehicle": {"m": -1.0}}, "vehicle.m must be a number > 0, got -1.0"),
+    ({"vehicle": {"d_us": -0.1}}, "vehicle.d_us must be a number >= 0, got -0.1"),
+])
+def test_bad_limits_and_vehicle_parameters_are_named(table, message):
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        parse_scenario(table)
 
 
 def test_controller_is_deterministic_and_resettable():

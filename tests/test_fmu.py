@@ -12,7 +12,8 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 from plant_reference import FRICTIONLESS_COULOMB, PAPER, solve_zoh
 
-from controller_runtime.plant_fmu import OUTPUTS, FmuError, PlantFMU
+from controller_runtime.control import STATE_NAMES
+from controller_runtime.runtime.plant_fmu import OUTPUTS, FmuError, PlantFMU
 from fmu_plant.build import build_fmu, fingerprint
 from fmu_plant.variables import read_config
 
@@ -36,7 +37,7 @@ CASES = {
     "disturbances": (PAPER, (0, 0, 0, 0, 0, 0),
                      lambda t: (0.4, 0.1, 0.05 * math.sin(t), -0.02, 0.001 * math.cos(2 * t))),
 }
-START_NAMES = ("x0", "y0", "theta0", "u0", "v0", "r0")
+START_NAMES = tuple(f"{name}0" for name in STATE_NAMES)
 
 
 def _parameters(params: dict, s0) -> dict:

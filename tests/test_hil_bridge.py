@@ -5,53 +5,28 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import signal
-import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import acv as _acv
+from conftest import counters, free_port, log_messages, mavlink_frames
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from controller_runtime.cosim import run_cosim
-from controller_runtime.log_reader import read_run
+from controller_runtime.log.reader import read_run
+from controller_runtime.runtime import run_cosim
 from controller_runtime.scenario import load_scenario, with_overrides
 
-ROOT = Path(__file__).resolve().parent.parent
 FACTOR = 2.0  # stated: the HIL RMS position error is within twice the simulated one at the same rate
-
-
-def _port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _acv(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def _frames(record, topic: str) -> list:
-    """Decode the raw bytes of /mavlink/rx or /mavlink/tx with pymavlink."""
-    parser = mavlink.MAVLink(None)
-    parser.robust_parsing = True
-    out = []
-    for _, data in record.messages.get(topic, []):
-        (n,) = np.frombuffer(data[12:16], "<u4")
-        for msg in parser.parse_buffer(data[16:16 + n]) or []:
-            out.append(msg)
-    return out
+_port = free_port
+_frames = mavlink_frames
 
 
 def _vehicle_counters(out: str) -> dict[str, int]:
-    return {k.strip().replace(" ", "_"): int(v) for k, v in re.findall(r"([a-z ]+?) (\d+)", out.splitlines()[-1])}
+    return counters(out.splitlines()[-1])
 
 
 def test_hil_tracks_the_vehicle_scenario_and_logs_both_directions(tmp_path, fmu3):
@@ -66,7 +41,7 @@ def test_hil_tracks_the_vehicle_scenario_and_logs_both_directions(tmp_path, fmu3
     record = read_run(tmp_path / "hil.mcap")
     assert record.complete
     ticks = record.ticks
-    assert ticks.size == 750
+    assert ticks.size + record.result()["missed_cycles"] == 750
     hil_rms = math.sqrt(np.mean(ticks["x_e"] ** 2 + ticks["y_e"] ** 2))
     sim = run_cosim(with_overrides(load_scenario("vehicle"), duration=15.0, rate=50.0), tmp_path / "sim.mcap",
                     fmu_path=fmu3)
@@ -103,8 +78,9 @@ def test_hil_tracks_the_paper_scenario_at_1_khz(tmp_path, fmu3):
     vehicle.send_signal(signal.SIGINT)
     vehicle.communicate(timeout=30)
     assert hil.returncode == 0, err
-    ticks = read_run(tmp_path / "paper.mcap").ticks
-    assert ticks.size == 5000
+    record = read_run(tmp_path / "paper.mcap")
+    ticks = record.ticks
+    assert ticks.size + record.result()["missed_cycles"] == 5000  # every period ran or was dropped and counted
     hil_rms = math.sqrt(np.mean(ticks["x_e"] ** 2 + ticks["y_e"] ** 2))
     sim = run_cosim(with_overrides(load_scenario("paper_mavlink"), duration=5.0), tmp_path / "sim.mcap",
                     fmu_path=fmu3)
@@ -134,7 +110,7 @@ def test_bridge_goes_neutral_when_the_vehicle_goes_away(tmp_path):
     assert np.all(after["thrust"] == 0.0) and np.all(after["delta"] == 0.0)
     tx = [m for m in _frames(record, "/mavlink/tx") if m.get_type() == "RC_CHANNELS_OVERRIDE"]
     assert (tx[-4].chan1_raw, tx[-4].chan3_raw) == (1500, 1500)  # neutral before the release
-    assert any("telemetry older than" in m["message"] for m in record.json_messages("/acv/log"))
+    assert any("telemetry older than" in m for m in log_messages(record))
 
 
 def test_vehicle_override_times_out_when_the_bridge_goes_away(tmp_path):
@@ -164,7 +140,8 @@ def test_dry_run_sends_nothing(tmp_path):
     assert _vehicle_counters(vout)["received"] == 0
     record = read_run(tmp_path / "dry.mcap")
     assert record.counts.get("/mavlink/tx", 0) == 0 and record.counts["/mavlink/rx"] > 0
-    assert record.ticks.size == 150 and np.all(np.isfinite(record.ticks["thrust"]))
+    assert record.ticks.size + record.result()["missed_cycles"] == 150
+    assert np.all(np.isfinite(record.ticks["thrust"]))
     assert np.any(record.ticks["thrust"] != 0.0)  # it did compute
 
 
@@ -219,4 +196,5 @@ def test_signed_link_works_and_an_unsigned_bridge_is_refused(tmp_path):
     vehicle.send_signal(signal.SIGINT)
     vehicle.communicate(timeout=30)
     assert unsigned.returncode == 5 and "refused to enter MANUAL mode" in err
-    assert read_run(tmp_path / "signed.mcap").ticks.size == 150
+    signed = read_run(tmp_path / "signed.mcap")
+    assert signed.ticks.size + signed.result()["missed_cycles"] == 150

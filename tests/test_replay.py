@@ -11,32 +11,19 @@ import os
 import signal
 import socket
 import struct
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import acv, free_port
+from conftest import acv_run as _acv
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
-from controller_runtime.log_reader import read_run
-from controller_runtime.mcap_log import CDR_LE, TICK_FIELDS, TICK_TOPIC
-
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _acv(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "controller_runtime.cli", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=kw.pop("timeout", 120), **kw)
-
-
-def _port(kind=socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from controller_runtime.log.messages import CDR_LE, TICK_FIELDS, TICK_TOPIC
+from controller_runtime.log.reader import read_run
 
 
 @pytest.fixture(scope="module")
@@ -50,10 +37,8 @@ def sim_log(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def hil_log(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("replay-hil") / "hil.mcap"
-    port = _port()
-    vehicle = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "vehicle", "--listen",
-                                f"udpin:127.0.0.1:{port}", "--duration", "30"], cwd=ROOT, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+    port = free_port()
+    vehicle = acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "30")
     try:
         result = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "4",
                       "--out", str(out))
@@ -159,10 +144,8 @@ def test_csv_export_holds_every_tick(sim_log, tmp_path):
 
 def test_foxglove_websocket_client_subscribes_and_receives_ticks(sim_log):
     websockets = pytest.importorskip("websockets")
-    port = _port(socket.SOCK_STREAM)
-    proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "replay", str(sim_log), "--foxglove",
-                             "--port", str(port), "--speed", "10"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    port = free_port(socket.SOCK_STREAM)
+    proc = acv("replay", str(sim_log), "--foxglove", "--port", str(port), "--speed", "10")
 
     async def client() -> tuple[dict, list[bytes]]:
         for _ in range(200):
@@ -206,14 +189,12 @@ def test_mavlink_resend_needs_confirmation_and_sends_the_recorded_frames(hil_log
 
     refused = _acv("replay", str(hil_log), "--mavlink", "udpout:127.0.0.1:9")
     assert refused.returncode == 2 and "--confirm-send" in refused.stderr
-    port = _port()
+    port = free_port()
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind(("127.0.0.1", port))
     sink.settimeout(0.5)
     t0 = time.monotonic()
-    proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "replay", str(hil_log), "--mavlink",
-                             f"udpout:127.0.0.1:{port}", "--confirm-send", "--speed", "4"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = acv("replay", str(hil_log), "--mavlink", f"udpout:127.0.0.1:{port}", "--confirm-send", "--speed", "4")
     parser = mavlink.MAVLink(None)
     got = []
     while proc.poll() is None or time.monotonic() - t0 < 3:

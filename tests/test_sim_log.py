@@ -1,31 +1,28 @@
 """The MCAP log of `acv sim`, read with decoders the project did not write (mcap-ros2-support's
-CDR decoder, jsonschema), and the command's behaviour on Ctrl-C, on kill -9 and on bad input."""
+CDR decoder, mcap-protobuf-support for the Foxglove schemas), and the command's behaviour on
+Ctrl-C, on kill -9 and on bad input."""
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-import jsonschema
 import numpy as np
 import pytest
+from conftest import acv, log_messages
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory
 
-from controller_runtime.cosim import run_cosim
+from controller_runtime.control import STATE_NAMES
 from controller_runtime.errors import UserError
-from controller_runtime.log_reader import read_run
-from controller_runtime.mcap_log import TICK_FIELDS
-from controller_runtime.plant_fmu import PlantFMU
+from controller_runtime.log.messages import TICK_FIELDS
+from controller_runtime.log.reader import read_run
+from controller_runtime.runtime import PlantFMU, run_cosim
 from controller_runtime.scenario import load_scenario, with_overrides
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -41,20 +38,18 @@ def test_every_message_decodes_with_standard_decoders(paper_log):
     _, path = paper_log
     counts: dict[str, int] = {}
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader = make_reader(f, decoder_factories=[DecoderFactory(), ProtobufDecoderFactory()])
         summary = reader.get_summary()
         schemas = {ch.topic: summary.schemas[ch.schema_id] for ch in summary.channels.values()}
-        for schema, channel, message in reader.iter_messages():
+        for _schema, channel, _message, _decoded in reader.iter_decoded_messages():  # every message decodes
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            if channel.message_encoding == "json":
-                jsonschema.validate(json.loads(message.data), json.loads(schema.data))
         f.seek(0)
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         decoded = [m for _, _, _, m in reader.iter_decoded_messages(topics=["/acv/tick"])]
     assert counts["/acv/tick"] == 2000
     assert 0 < counts["/tf"] <= 2000 / 20 + 1  # at most 50 Hz
     assert counts["/acv/reference_path"] == 1
-    assert schemas["/tf"].name == "foxglove.FrameTransform"
+    assert schemas["/tf"].name == "foxglove.FrameTransform" and schemas["/tf"].encoding == "protobuf"
     assert schemas["/acv/reference_path"].name == "foxglove.SceneUpdate"
     assert schemas["/acv/tick"].encoding == "ros2msg"
     assert [f for f in dir(decoded[0]) if f in TICK_FIELDS] and all(hasattr(decoded[0], f) for f in TICK_FIELDS)
@@ -71,13 +66,13 @@ def test_tick_log_holds_exactly_what_the_controller_computed_and_sent(paper_log,
     ref = [0.0] * 6
     for row in ticks:
         reference.sample(row["t"], ref)
-        thrust, delta, d = controller.step(row["t"], [row[f] for f in ("x", "y", "theta", "u", "v", "r")], ref)
+        thrust, delta, d = controller.step(row["t"], [row[f] for f in STATE_NAMES], ref)
         assert (thrust, delta) == (row["thrust"], row["delta"])
         assert (d.s1, d.s2, d.e_u, d.x_d) == (row["s1"], row["s2"], row["e_u"], row["x_d"])
     # (2) the logged commands, sent open loop to a fresh FMU, reproduce every logged state
     with PlantFMU(fmu3, scenario.plant_parameters()) as plant:
         for k, row in enumerate(ticks):
-            assert list(plant.read_outputs())[:6] == [row[f] for f in ("x", "y", "theta", "u", "v", "r")]
+            assert list(plant.read_outputs())[:6] == [row[f] for f in STATE_NAMES]
             plant.set_inputs(row["thrust"], row["delta"])
             plant.advance_to((k + 1) * (1.0 / scenario.plant_rate))  # the runtime's own t0 + k*h
 
@@ -86,23 +81,23 @@ def test_metadata_and_attachments_describe_the_run(paper_log, fmu3):
     scenario, path = paper_log
     record = read_run(path)
     meta = record.metadata["acv.run"]
-    resolved = json.loads(meta["scenario"])
+    resolved = meta["scenario"]
     assert resolved["name"] == "paper" and resolved["duration"] == 2.0
     assert resolved["controller"]["type"] == "fxtsmc" and resolved["controller"]["alpha"] == 4.0
     assert meta["fmu_instantiation_token"].startswith("{") and meta["fmpy_version"]
     assert meta["git_revision"]
     assert record.attachments["paper.toml"].decode() == scenario.source
     assert record.attachments[fmu3.name] == fmu3.read_bytes()
-    tf = record.json_messages("/tf")[10]
-    yaw = 2 * math.atan2(tf["rotation"]["z"], tf["rotation"]["w"])
-    row = record.ticks[record.tick_log_ns == tf["timestamp"]["sec"] * 10**9 + tf["timestamp"]["nsec"]][0]
+    name, encoding, data, message_encoding = record.topics["/tf"]
+    from mcap.records import Schema
+
+    schema = Schema(id=0, name=name, encoding=encoding, data=data)
+    decode = ProtobufDecoderFactory().decoder_for(message_encoding, schema)
+    tf = decode(record.messages["/tf"][10][1])
+    yaw = 2 * math.atan2(tf.rotation.z, tf.rotation.w)
+    row = record.ticks[record.tick_log_ns == tf.timestamp.seconds * 10**9 + tf.timestamp.nanos][0]
     assert math.remainder(yaw - row["theta"], 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
-    assert (tf["translation"]["x"], tf["translation"]["y"]) == (row["x"], row["y"])
-
-
-def _acv(*args: str, **kwargs) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+    assert (tf.translation.x, tf.translation.y) == (row["x"], row["y"])
 
 
 def _read_if_ready(path: Path):
@@ -126,23 +121,23 @@ def _wait_for_ticks(path: Path, ticks: int = 200, timeout: float = 30.0) -> None
 def test_bad_scenario_file_names_its_key(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "bad"\n[initial]\nx = 1.0\nz = 2.0\n')
-    proc = _acv("sim", "--config", str(bad), "--out", str(tmp_path / "x.mcap"))
+    proc = acv("sim", "--config", str(bad), "--out", str(tmp_path / "x.mcap"))
     _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 2
     assert "initial.z" in err and "Traceback" not in err
     bad.write_text('[controller]\nalpha = -4.0\n')
-    proc = _acv("sim", "--config", str(bad))
+    proc = acv("sim", "--config", str(bad))
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 2 and "controller.alpha" in err and "Traceback" not in err
     bad.write_text('duration = "ten"\n')
-    proc = _acv("sim", "--config", str(bad))
+    proc = acv("sim", "--config", str(bad))
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 2 and "duration" in err
 
 
 def test_ctrl_c_leaves_a_finished_log(tmp_path):
     path = tmp_path / "interrupted.mcap"
-    proc = _acv("sim", "--realtime", "--duration", "30", "--out", str(path))
+    proc = acv("sim", "--realtime", "--duration", "30", "--out", str(path))
     _wait_for_ticks(path)
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
@@ -155,12 +150,12 @@ def test_ctrl_c_leaves_a_finished_log(tmp_path):
     record = read_run(path)
     assert record.complete
     assert 500 < record.ticks.size < 30_000
-    assert any("interrupted" in m["message"] for m in record.json_messages("/acv/log"))
+    assert any("interrupted" in m for m in log_messages(record))
 
 
 def test_killed_run_loses_at_most_its_last_second(tmp_path):
     path = tmp_path / "killed.mcap"
-    proc = _acv("sim", "--realtime", "--duration", "30", "--out", str(path), start_new_session=True)
+    proc = acv("sim", "--realtime", "--duration", "30", "--out", str(path), start_new_session=True)
     _wait_for_ticks(path)
     time.sleep(1.5)
     killed_ns = time.time_ns()
@@ -180,7 +175,7 @@ def test_killed_run_loses_at_most_its_last_second(tmp_path):
 
 def test_writer_finishes_the_log_when_the_control_process_dies(tmp_path):
     path = tmp_path / "orphan.mcap"
-    proc = _acv("sim", "--realtime", "--duration", "30", "--out", str(path))
+    proc = acv("sim", "--realtime", "--duration", "30", "--out", str(path))
     _wait_for_ticks(path)
     os.kill(proc.pid, signal.SIGKILL)  # the control process alone
     proc.wait(timeout=30)

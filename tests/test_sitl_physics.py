@@ -8,18 +8,17 @@ import json
 import math
 import socket
 import struct
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
+from conftest import acv, free_port
 
-from controller_runtime.log_reader import read_run
-from controller_runtime.plant_fmu import PlantFMU
-from controller_runtime.scenario import load_scenario
-from hil.calibration import ActuatorCalibration, ChannelCalibration
+from controller_runtime.log.reader import read_run
+from controller_runtime.runtime import PlantFMU
+from controller_runtime.scenario import load_scenario, parse_scenario
+from hil.calibration import ActuatorCalibration, calibration_of
 from hil.frames import GRAVITY
 from hil.sitl_physics import SitlPhysics, serve
 
@@ -37,8 +36,7 @@ def servo_packet(count: int, rate: int = 400, steer: int = 1500, throttle: int =
 @pytest.fixture
 def server(fmu3):
     scenario = load_scenario("vehicle")
-    cal = ActuatorCalibration(T_max=scenario.limits.T_max, delta_max=scenario.limits.delta_max)
-    physics = SitlPhysics(fmu3, scenario, cal)
+    physics = SitlPhysics(fmu3, scenario, calibration_of(scenario))
     stop = threading.Event()
     address: list = []
     bound = threading.Event()
@@ -110,8 +108,7 @@ def test_constant_throttle_gives_the_fmu_trajectory(server, fmu3):
     _, exchange, scenario = server
     frames, rate, throttle, steer = 400, 400, 1750, 1600
     replies = [exchange(servo_packet(n, rate=rate, steer=steer, throttle=throttle)) for n in range(frames + 1)]
-    cal = ActuatorCalibration(T_max=scenario.limits.T_max, delta_max=scenario.limits.delta_max)
-    thrust, delta = cal.pwm_to_command(steer, throttle)
+    thrust, delta = calibration_of(scenario).pwm_to_command(steer, throttle)
     assert thrust == pytest.approx(0.5 * scenario.limits.T_max) and delta == pytest.approx(0.2 * 0.5)
     with PlantFMU(fmu3, scenario.plant_parameters()) as plant:
         for k, reply in enumerate(replies):
@@ -133,12 +130,8 @@ def test_accelerometer_at_rest_reads_minus_g_on_z(server):
 
 def test_acv_sitl_physics_command_answers_and_logs(tmp_path):
     out = tmp_path / "sitl.mcap"
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "sitl-physics", "--listen",
-                             f"127.0.0.1:{port}", "--duration", "5", "--out", str(out)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = free_port()
+    proc = acv("sitl-physics", "--listen", f"127.0.0.1:{port}", "--duration", "5", "--out", str(out))
     sitl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sitl.settimeout(0.5)
     replies = []
@@ -161,16 +154,21 @@ def test_acv_sitl_physics_command_answers_and_logs(tmp_path):
     assert record.ticks["thrust"][-1] == pytest.approx(0.4 * 2.0)
 
 
+def _calibration(table: dict, T_max: float = 2.0, delta_max: float = 0.5) -> ActuatorCalibration:
+    return calibration_of(parse_scenario({"calibration": table, "limits": {"T_max": T_max, "delta_max": delta_max}}))
+
+
 def test_calibration_round_trips_and_respects_reversal():
-    cal = ActuatorCalibration(T_max=2.0, delta_max=0.5,
-                              steering=ChannelCalibration(channel=1, pwm_min=1100, pwm_trim=1520, pwm_max=1900,
-                                                          reversed=True))
+    cal = _calibration({"steering": {"channel": 1, "pwm_min": 1100, "pwm_trim": 1520, "pwm_max": 1900,
+                                     "reversed": True}})
     for thrust, delta in ((0.0, 0.0), (1.0, 0.25), (2.0, -0.5), (-1.5, 0.1)):
         steer, throttle = cal.command_to_pwm(thrust, delta)
         back_t, back_d = cal.pwm_to_command(steer, throttle)
         assert back_t == pytest.approx(thrust, abs=2.0 / 500) and back_d == pytest.approx(delta, abs=0.5 / 380)
     assert cal.command_to_pwm(0.0, 0.5)[0] == 1100  # reversed: full right steering is pwm_min
     assert cal.command_to_pwm(5.0, 0.0)[1] == 2000  # clamped
-    curved = ActuatorCalibration(thrust_exponent=2.0)
+    assert cal.pwm_to_command(1520, 0) == (0.0, 0.0)  # an output that is off is no command
+    assert cal.pwm_to_command(2500, 900) == (0.0, 0.0)  # and so is one outside its calibrated range
+    curved = _calibration({"thrust_exponent": 2.0})
     assert curved.pwm_to_command(1500, 1750)[0] == pytest.approx(2.0 * 0.25)
     assert curved.thrust_to_norm(0.5) == pytest.approx(0.5)

@@ -4,34 +4,21 @@ write), over real UDP on loopback, the vehicle in its own process."""
 from __future__ import annotations
 
 import os
-import re
 import signal
 import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
+from conftest import acv, counters, free_port
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
 
 class Vehicle:
     def __init__(self, *extra: str) -> None:
-        self.port = _free_port()
-        self.proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "vehicle", "--listen",
-                                      f"udpin:127.0.0.1:{self.port}", *extra], cwd=ROOT, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True)
+        self.port = free_port()
+        self.proc = acv("vehicle", "--listen", f"udpin:127.0.0.1:{self.port}", *extra)
 
     def gcs(self, sysid: int = 255):
         conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{self.port}", source_system=sysid, source_component=190)
@@ -46,7 +33,7 @@ class Vehicle:
         self.proc.send_signal(signal.SIGINT)
         out, err = self.proc.communicate(timeout=20)
         assert self.proc.returncode == 0, err
-        return {k.strip().replace(" ", "_"): int(v) for k, v in re.findall(r"([a-z ]+?) (\d+)", out.splitlines()[-1])}
+        return counters(out.splitlines()[-1])
 
 
 def latest(conn, kind: str, wait: float = 0.5):
@@ -166,12 +153,10 @@ def test_mavsdk_discovers_reads_and_arms_the_vehicle():
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.telemetry import Telemetry
 
-    port = _free_port()
+    port = free_port()
     client = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
     client.add_any_connection(f"udpin://127.0.0.1:{port}")
-    proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "vehicle", "--listen",
-                             f"udpout:127.0.0.1:{port}", "--duration", "20"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = acv("vehicle", "--listen", f"udpout:127.0.0.1:{port}", "--duration", "20")
     try:
         system = client.first_autopilot(15.0)
         assert system is not None and system.get_system_id() == 1

@@ -1,0 +1,38 @@
+"""The `acv` command, the one place that joins the co-simulation (controller_runtime) and the
+MAVLink side (hil): `acv fmu build`, `acv sim`, `acv replay`, `acv hil`, `acv vehicle`,
+`acv sitl-physics`. Each command module parses nothing; it is called with the parsed options."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from controller_runtime.errors import UserError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's own exit status 2, with the usage first
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from controller_runtime.cli import commands_hil, commands_sim
+
+    parser = _Parser(prog="acv", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    commands_sim.add(sub)
+    commands_hil.add(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except UserError as exc:
+        print(f"acv {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"acv {args.command}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,141 @@
+"""`acv hil`, `acv vehicle` and `acv sitl-physics`: the MAVLink and SITL side (hil)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from controller_runtime.errors import UserError
+
+
+def _host_port(text: str, default_port: int) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host:
+        host, port = text, str(default_port)
+    try:
+        number = int(port)
+    except ValueError:
+        raise UserError(f"--listen must be HOST:PORT, got {text!r}") from None
+    if not 0 <= number <= 65535:
+        raise UserError(f"--listen port must be 0..65535, got {number}")
+    return host, number
+
+
+def _sitl_physics(args: argparse.Namespace) -> int:
+    from controller_runtime.runtime import default_log_path
+    from controller_runtime.scenario import load_scenario
+    from hil.calibration import calibration_of
+    from hil.sitl_physics import run_sitl_physics
+
+    scenario = load_scenario(args.scenario, args.config)
+    host, port = _host_port(args.listen, 9002)
+    calibration = calibration_of(scenario, args.steering_channel, args.throttle_channel)
+    out = Path(args.out) if args.out else default_log_path(scenario.name, "sitl")
+    print(f"acv sitl-physics: listening on {host}:{port} for ArduPilot SITL (--model JSON), steering channel "
+          f"{calibration.steering.channel}, throttle channel {calibration.throttle.channel}; Ctrl-C stops",
+          flush=True)
+    try:
+        c = run_sitl_physics(scenario, calibration, host, port, out, duration=args.duration)
+    except OSError as exc:
+        raise UserError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    refused = ", ".join(f"{k} {v}" for k, v in c.refused.items()) or "0"
+    print(f"frames {c.frames}, replies {c.replies}, resends {c.resends}, restarts {c.restarts}, rate changes "
+          f"{c.rate_changes}, lost {c.lost_frames}, refused {refused}")
+    print(f"log: {out.resolve()}")
+    return 0
+
+
+def _vehicle(args: argparse.Namespace) -> int:
+    from controller_runtime.scenario import load_scenario
+    from fmu_plant.build import ensure_fmu
+    from hil.signing import load_signing_key
+    from hil.vehicle_sim import SimulatedVehicle, run_vehicle
+
+    scenario = load_scenario(args.scenario, args.config)
+    try:
+        vehicle = SimulatedVehicle(args.listen, scenario, ensure_fmu(scenario.fmu.fmi), autopilot=args.autopilot,
+                                   system_id=args.sysid, gcs_id=args.gcs_sysid,
+                                   override_timeout=args.override_timeout, origin=(args.lat, args.lon),
+                                   physics_rate=args.rate,
+                                   signing_key=load_signing_key(args.signing_key) if args.signing_key else None)
+    except OSError as exc:
+        raise UserError(f"cannot open {args.listen}: {exc.strerror or exc}") from None
+    print(f"acv vehicle: {args.autopilot} hovercraft (system {args.sysid}) on {args.listen}, scenario "
+          f"{scenario.name}; Ctrl-C stops", flush=True)
+    try:
+        counters = run_vehicle(vehicle, args.duration)
+    finally:
+        vehicle.close()
+    print(f"received {counters.received}, malformed {counters.malformed}, wrong system id {counters.wrong_system}, "
+          f"overrides {counters.overrides}, override timeouts {counters.override_timeouts}")
+    return 0
+
+
+def _hil(args: argparse.Namespace) -> int:
+    from controller_runtime.scenario import load_scenario, with_overrides
+    from hil.bridge import BridgeConfig, HilBridge
+    from hil.signing import load_signing_key
+
+    scenario = with_overrides(load_scenario(args.scenario, args.config), None, args.rate)
+    config = BridgeConfig(url=args.connect, autopilot=args.autopilot, method=args.method, rate=scenario.rate,
+                          telemetry_timeout=args.telemetry_timeout, arm=not args.no_arm,
+                          disarm_on_exit=not args.keep_armed, dry_run=args.dry_run, sysid=args.sysid,
+                          duration=args.duration if args.duration is not None else scenario.duration,
+                          signing_key=load_signing_key(args.signing_key) if args.signing_key else None)
+    bridge = HilBridge(scenario, config, Path(args.out) if args.out else None)
+    print(f"acv hil: {args.autopilot} on {args.connect}, {config.method} at {config.rate:g} Hz"
+          f"{' (dry run: nothing is sent)' if args.dry_run else ''}", flush=True)
+    result = bridge.run()
+    r = bridge.result or {}
+    print(f"  ticks {result.ticks}, stale {result.stale_ticks}, RMS position error "
+          f"{r.get('rms_position_error_m', float('nan')):.4g} m, messages in {sum(result.counts.values())}")
+    print(f"log: {result.log_path.resolve()}")
+    if result.status != "completed":
+        print(f"acv hil: {result.message}", file=sys.stderr)
+    return result.exit_code
+
+
+def add(sub) -> None:
+    sitl = sub.add_parser("sitl-physics", help="answer ArduPilot SITL's JSON physics backend with the plant FMU")
+    sitl.add_argument("--listen", default="127.0.0.1:9002", help="UDP HOST:PORT (default 127.0.0.1:9002)")
+    sitl.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
+    sitl.add_argument("--config", help="scenario TOML file (instead of --scenario)")
+    sitl.add_argument("--steering-channel", type=int, help="servo channel of the steering (default: scenario, 1)")
+    sitl.add_argument("--throttle-channel", type=int, help="servo channel of the throttle (default: scenario, 3)")
+    sitl.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    sitl.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-sitl.mcap)")
+    sitl.set_defaults(func=_sitl_physics)
+
+    veh = sub.add_parser("vehicle", help="a MAVLink vehicle backed by the plant FMU (ArduPilot or PX4 flavour)")
+    veh.add_argument("--listen", default="udpin:127.0.0.1:14550", help="pymavlink URL (default udpin:127.0.0.1:14550)")
+    veh.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    veh.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
+    veh.add_argument("--config", help="scenario TOML file (instead of --scenario)")
+    veh.add_argument("--sysid", type=int, default=1, help="the vehicle's system id (default 1)")
+    veh.add_argument("--gcs-sysid", type=int, default=255, help="the GCS system id whose overrides count (255)")
+    veh.add_argument("--override-timeout", type=float, default=3.0, help="RC_OVERRIDE_TIME [s] (default 3)")
+    veh.add_argument("--lat", type=float, default=47.397742, help="latitude of the local origin [deg]")
+    veh.add_argument("--lon", type=float, default=8.545594, help="longitude of the local origin [deg]")
+    veh.add_argument("--rate", type=float, default=100.0, help="physics rate [Hz] (default 100)")
+    veh.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    veh.add_argument("--signing-key", help="MAVLink 2 signing key file: sign, and refuse unsigned frames")
+    veh.set_defaults(func=_vehicle)
+
+    hil = sub.add_parser("hil", help="fly the controller on a vehicle or SITL over MAVLink")
+    hil.add_argument("--connect", required=True, help="pymavlink URL: udpout:HOST:PORT, udpin:..., tcp:HOST:PORT")
+    hil.add_argument("--autopilot", choices=("ardupilot", "px4"), required=True)
+    hil.add_argument("--method", help="ardupilot: rc_override (default) or manual_control; px4: manual_control "
+                                      "(default), set_actuator or actuator_control_target")
+    hil.add_argument("--scenario", default="vehicle", help="controller, reference and calibration (T_max, delta_max)")
+    hil.add_argument("--config", help="scenario TOML file (instead of --scenario)")
+    hil.add_argument("--rate", type=float, default=50.0, help="control rate [Hz] (default 50)")
+    hil.add_argument("--duration", type=float, help="seconds to run (default: the scenario's duration)")
+    hil.add_argument("--telemetry-timeout", type=float, default=0.5, help="state older than this is stale [s]")
+    hil.add_argument("--no-arm", action="store_true", help="do not arm (the vehicle must be armed already)")
+    hil.add_argument("--keep-armed", action="store_true", help="do not disarm at the end")
+    hil.add_argument("--dry-run", action="store_true", help="compute and log, send nothing")
+    hil.add_argument("--signing-key", help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
+    hil.add_argument("--sysid", type=int, default=255, help="our system id (the vehicle's MAV_GCS_SYSID)")
+    hil.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
+    hil.set_defaults(func=_hil)

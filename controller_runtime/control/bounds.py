@@ -1,0 +1,35 @@
+"""Fixed-time settling bounds of Lemma 1 and Theorems 2-3 (SPEC section 7)."""
+
+from __future__ import annotations
+
+from controller_runtime.control.sliding_mode import FxTSMCParams
+
+
+def lemma1_bound(p: FxTSMCParams) -> float:
+    """Lemma 1: dz/dt = -alpha sig^{m/n}(z) - beta sig^{p/q}(z) settles, from any z(0), within
+    T_max = (1/alpha) n/(m-n) + (1/beta) q/(q-p). Table 2 gives 0.5 + 1.5 = 2.0 s."""
+    return p.n / (p.alpha * (p.m - p.n)) + p.q / (p.beta * (p.q - p.p))
+
+
+def theorem3_bound(p: FxTSMCParams) -> float:
+    """Eq. (32): surfaces within T_max (28), then velocity errors within another T_max (31)."""
+    return 2.0 * lemma1_bound(p)
+
+
+def lyapunov_bound(p: FxTSMCParams, surfaces: int = 1) -> float:
+    """Eqs. (27)-(28): with V = 1/2 sum S_i^2, dV/dt <= -A V^d1 - B V^d2, d1 = (m+n)/2n,
+    d2 = (p+q)/2q, so T <= 1/(A (d1 - 1)) + 1/(B (1 - d2)). [choice] The paper does not print
+    A and B; for N surfaces the power-mean inequalities give A = alpha N^(1-d1) 2^d1 and
+    B = beta 2^d2 (N = 1: A = alpha 2^d1)."""
+    d1 = (p.m + p.n) / (2 * p.n)
+    d2 = (p.p + p.q) / (2 * p.q)
+    a = p.alpha * surfaces ** (1 - d1) * 2**d1
+    b = p.beta * 2**d2
+    return 1 / (a * (d1 - 1)) + 1 / (b * (1 - d2))
+
+
+def finite_time_bound(beta: float, p: int, q: int, s0: float) -> float:
+    """Finite-time reaching dz/dt = -beta sig^{p/q}(z): exactly |z0|^{1-p/q} / (beta (1-p/q)),
+    unbounded in z0: the contrast the fixed-time design removes."""
+    g = p / q
+    return abs(s0) ** (1 - g) / (beta * (1 - g))

@@ -1,0 +1,23 @@
+"""The controller for a decoded `[controller]` table: its `type` picks the class."""
+
+from __future__ import annotations
+
+from controller_runtime.control.interface import Controller
+from controller_runtime.control.pid import PIDController, PIDParams
+from controller_runtime.control.sliding_mode import (
+    BoundaryLayerParams,
+    BoundaryLayerSMC,
+    FiniteTimeParams,
+    FiniteTimeTSMC,
+    FxTSMC,
+    FxTSMCParams,
+)
+from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
+
+ControllerParams = FxTSMCParams | FiniteTimeParams | BoundaryLayerParams | PIDParams
+CONTROLLERS = {FxTSMCParams: FxTSMC, FiniteTimeParams: FiniteTimeTSMC, BoundaryLayerParams: BoundaryLayerSMC,
+               PIDParams: PIDController}
+
+
+def make_controller(params: ControllerParams, dt: float, model: VehicleModel, limits: ActuatorLimits) -> Controller:
+    return CONTROLLERS[type(params)](params, dt=dt, model=model, limits=limits)

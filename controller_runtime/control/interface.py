@@ -1,0 +1,59 @@
+"""What every controller of the project is: a step function
+``(t, measured state, reference sample) -> (T, delta, diagnostics)`` with preallocated state,
+deterministic and resettable, so the runtime, the HIL bridge and ``acv replay --verify`` drive
+any of them the same way."""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+from controller_runtime.control.guidance import Guidance
+from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
+
+
+class Diagnostics:
+    """Per-step internals a controller exposes (one instance, overwritten by each step)."""
+
+    __slots__ = ("T_raw", "delta_clipped", "delta_raw", "e_u", "e_v", "s1", "s2", "thrust_clipped", "u_d",
+                 "v_d", "x_d", "x_e", "y_d", "y_e")
+
+    def __init__(self) -> None:
+        self.x_d = self.y_d = self.u_d = self.v_d = self.x_e = self.y_e = 0.0
+        self.e_u = self.e_v = self.s1 = self.s2 = 0.0
+        self.T_raw = self.delta_raw = 0.0
+        self.thrust_clipped = self.delta_clipped = False
+
+
+class Controller(Protocol):
+    name: str
+    dt: float
+
+    def reset(self) -> None: ...
+
+    def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]: ...
+
+
+class GuidedController:
+    """What the controllers share: the control period, the nominal model of eq. (3), the actuator
+    limits, the guidance law (4)-(9) and the diagnostics. Subclasses define reset() and step()."""
+
+    name = "controller"
+
+    def __init__(self, params: Any, dt: float, model: VehicleModel | None = None,
+                 limits: ActuatorLimits | None = None) -> None:
+        self.params = params
+        self.dt = float(dt)
+        self.model = model or VehicleModel()
+        self.limits = limits or ActuatorLimits()
+        self.guidance = Guidance(params.guidance)
+        self.diag = Diagnostics()
+
+    def record(self, ref: list[float], e_u: float, e_v: float, s1: float, s2: float, t_raw: float, d_raw: float,
+               t_clip: int, d_clip: int) -> Diagnostics:
+        """Fill the diagnostics of this step (guidance values are read from self.guidance)."""
+        g, d = self.guidance, self.diag
+        d.x_d, d.y_d, d.u_d, d.v_d = ref[0], ref[1], g.u_d, g.v_d
+        d.x_e, d.y_e, d.e_u, d.e_v, d.s1, d.s2 = g.x_e, g.y_e, e_u, e_v, s1, s2
+        d.T_raw, d.delta_raw = t_raw, d_raw
+        d.thrust_clipped, d.delta_clipped = t_clip != 0, d_clip != 0
+        return d

@@ -1,0 +1,199 @@
+"""Reference trajectories (x_d, y_d) with exact first and second derivatives.
+
+Each reference fills a preallocated list ``out`` with
+``[x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot]`` at time t (world frame of SPEC section 1).
+Its parameters are a table of the scenario (`[reference]`, `type` picks the shape).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Protocol
+
+import msgspec
+
+from controller_runtime.control.constraints import Point, Positive
+
+REF_SIZE = 6
+
+
+class Reference(Protocol):
+    name: str
+
+    def sample(self, t: float, out: list[float]) -> None: ...
+
+
+class _Params(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field="type"):
+    pass
+
+
+class PaperParams(_Params, tag="paper"):
+    """SPEC section 8 [choice]: xd_dot = A sin(w t), yd_dot = A cos(w t) from the origin."""
+
+    amplitude: float = 0.1
+    omega: Positive = 1.0
+
+
+class CircleParams(_Params, tag="circle"):
+    radius: Positive = 2.0
+    omega: float = 0.2
+    center: Point = (0.0, 0.0)
+    phase: float = -math.pi / 2
+
+
+class FigureEightParams(_Params, tag="figure_eight"):
+    width: Positive = 2.0
+    height: Positive = 1.0
+    omega: float = 0.2
+    center: Point = (0.0, 0.0)
+
+
+class LineParams(_Params, tag="line"):
+    start: Point = (0.0, 0.0)
+    heading: float = 0.0
+    speed: float = 0.2
+
+
+class WaypointParams(_Params, tag="waypoints"):
+    points: Annotated[list[Point], msgspec.Meta(min_length=2)] = msgspec.field(
+        default_factory=lambda: [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0)])
+    speed: Positive = 0.2
+
+    def __post_init__(self) -> None:
+        for i, (a, b) in enumerate(zip(self.points, self.points[1:], strict=False)):
+            if a[0] == b[0] and a[1] == b[1]:
+                raise ValueError(f"points[{i}] and points[{i + 1}] are the same point")
+
+
+ReferenceParams = PaperParams | CircleParams | FigureEightParams | LineParams | WaypointParams
+
+
+class PaperReference:
+    """The integrator xd_dot = A*sin(w t), yd_dot = A*cos(w t) from x_d(0) = y_d(0) = 0, so
+    x_d = A/w (1 - cos w t), y_d = A/w sin w t ("a linear system with sinusoidal input";
+    desired velocities within [-0.1, 0.1] m/s for A = 0.1)."""
+
+    name = "paper"
+
+    def __init__(self, params: PaperParams | None = None) -> None:
+        p = params or PaperParams()
+        self.amplitude, self.omega = float(p.amplitude), float(p.omega)
+
+    def sample(self, t: float, out: list[float]) -> None:
+        a, w = self.amplitude, self.omega
+        s, c = math.sin(w * t), math.cos(w * t)
+        out[0] = a / w * (1.0 - c)
+        out[1] = a / w * s
+        out[2] = a * s
+        out[3] = a * c
+        out[4] = a * w * c
+        out[5] = -a * w * s
+
+
+class CircleReference:
+    """x_d = cx + R cos(w t + phi), y_d = cy + R sin(w t + phi): counter-clockwise for w > 0."""
+
+    name = "circle"
+
+    def __init__(self, params: CircleParams | None = None) -> None:
+        p = params or CircleParams()
+        self.radius, self.omega, self.phase = float(p.radius), float(p.omega), float(p.phase)
+        self.center = (float(p.center[0]), float(p.center[1]))
+
+    def sample(self, t: float, out: list[float]) -> None:
+        r, w = self.radius, self.omega
+        a = w * t + self.phase
+        c, s = math.cos(a), math.sin(a)
+        out[0] = self.center[0] + r * c
+        out[1] = self.center[1] + r * s
+        out[2] = -r * w * s
+        out[3] = r * w * c
+        out[4] = -r * w * w * c
+        out[5] = -r * w * w * s
+
+
+class FigureEightReference:
+    """Lemniscate of Gerono: x_d = cx + A sin(w t), y_d = cy + B sin(2 w t) / 2."""
+
+    name = "figure_eight"
+
+    def __init__(self, params: FigureEightParams | None = None) -> None:
+        p = params or FigureEightParams()
+        self.width, self.height, self.omega = float(p.width), float(p.height), float(p.omega)
+        self.center = (float(p.center[0]), float(p.center[1]))
+
+    def sample(self, t: float, out: list[float]) -> None:
+        a, b, w = self.width, self.height, self.omega
+        s1, c1 = math.sin(w * t), math.cos(w * t)
+        s2, c2 = math.sin(2 * w * t), math.cos(2 * w * t)
+        out[0] = self.center[0] + a * s1
+        out[1] = self.center[1] + 0.5 * b * s2
+        out[2] = a * w * c1
+        out[3] = b * w * c2
+        out[4] = -a * w * w * s1
+        out[5] = -2.0 * b * w * w * s2
+
+
+class LineReference:
+    """Straight line at constant speed: p_d = start + speed * t * (cos heading, sin heading)."""
+
+    name = "line"
+
+    def __init__(self, params: LineParams | None = None) -> None:
+        p = params or LineParams()
+        self.start = (float(p.start[0]), float(p.start[1]))
+        self._vx, self._vy = p.speed * math.cos(p.heading), p.speed * math.sin(p.heading)
+
+    def sample(self, t: float, out: list[float]) -> None:
+        out[0] = self.start[0] + self._vx * t
+        out[1] = self.start[1] + self._vy * t
+        out[2] = self._vx
+        out[3] = self._vy
+        out[4] = 0.0
+        out[5] = 0.0
+
+
+class WaypointReference:
+    """A polyline through waypoints with smooth timing: each segment follows the quintic
+    s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (zero speed and acceleration at every waypoint, so
+    position, velocity and acceleration are continuous), timed so the peak speed is `speed`."""
+
+    name = "waypoints"
+
+    def __init__(self, params: WaypointParams | None = None) -> None:
+        p = params or WaypointParams()
+        self.points = [(float(a), float(b)) for a, b in p.points]
+        self._segments: list[tuple[float, float, tuple[float, float], tuple[float, float]]] = []
+        t0 = 0.0
+        for a, b in zip(self.points, self.points[1:], strict=False):
+            duration = 1.875 * math.hypot(b[0] - a[0], b[1] - a[1]) / p.speed  # peak of ds/dtau is 15/8
+            self._segments.append((t0, duration, a, b))
+            t0 += duration
+        self.duration = t0
+
+    def sample(self, t: float, out: list[float]) -> None:
+        seg = self._segments[-1]
+        for candidate in self._segments:
+            if t < candidate[0] + candidate[1]:
+                seg = candidate
+                break
+        t0, dur, a, b = seg
+        tau = min(max((t - t0) / dur, 0.0), 1.0)
+        s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
+        ds = 30.0 * tau * tau * (1.0 - tau) ** 2 / dur
+        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (dur * dur)
+        dx, dy = b[0] - a[0], b[1] - a[1]
+        out[0] = a[0] + dx * s
+        out[1] = a[1] + dy * s
+        out[2] = dx * ds
+        out[3] = dy * ds
+        out[4] = dx * dds
+        out[5] = dy * dds
+
+
+REFERENCES = {PaperParams: PaperReference, CircleParams: CircleReference, FigureEightParams: FigureEightReference,
+              LineParams: LineReference, WaypointParams: WaypointReference}
+
+
+def make_reference(params: ReferenceParams) -> Reference:
+    return REFERENCES[type(params)](params)

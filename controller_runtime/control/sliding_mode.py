@@ -1,0 +1,182 @@
+"""The fixed-time terminal sliding mode controller of Karami & Ghasemi (2020), eqs. (12)-(21),
+and the two sliding-mode baselines that share its structure (same guidance, same equivalent
+control, other surfaces and reaching laws: control.surfaces).
+
+Every step: guidance (4)-(9) -> velocity errors -> surfaces (12) -> equivalent control (17)-(18)
+-> allocation (SPEC section 5) -> reaching terms (19)-(21) -> actuator limits -> integrators.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import msgspec
+
+from controller_runtime.control.allocation import allocate_heading, allocate_paper, allocate_vectored
+from controller_runtime.control.constraints import NonNegative, Positive, PositiveInt
+from controller_runtime.control.equivalent_control import body_forces
+from controller_runtime.control.guidance import GuidanceGains
+from controller_runtime.control.interface import Diagnostics, GuidedController
+from controller_runtime.control.notation import sgm
+from controller_runtime.control.surfaces import BoundaryLayerLaw, FiniteTimeLaw, FixedTimeLaw
+from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
+
+Allocation = Literal["paper", "vectored", "heading"]
+
+
+class _Params(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field="type"):
+    allocation: Allocation = "paper"
+    guidance: GuidanceGains = msgspec.field(default_factory=GuidanceGains)
+
+
+class FxTSMCParams(_Params, tag="fxtsmc"):
+    """Table 2 of the paper. Exponents m/n > 1 and 1/2 < p/q < 1 (positive integers).
+
+    k_T [N] and k_delta [rad] are the switching gains of (19)-(20) [choice: 10 is the thrust gain];
+    gamma and sigma shape the sigmoid (21); lam is the table's lambda = 0.9, which no surviving
+    equation uses: recorded, unused. allocation: 'paper' (signed T), 'vectored' (T >= 0) or
+    'heading' (T >= 0, rudder turns the craft: control.allocation), which alone uses
+    heading_gain [rad/rad], yaw_damping [rad per rad/s] and turn_thrust [N]."""
+
+    p: PositiveInt = 2
+    q: PositiveInt = 3
+    m: PositiveInt = 3
+    n: PositiveInt = 2
+    alpha: Positive = 4.0
+    beta: Positive = 2.0
+    k_T: Positive = 10.0
+    k_delta: Positive = 0.1
+    gamma: Positive = 1.0
+    sigma: Positive = 1.0
+    lam: float = 0.9
+    heading_gain: Positive = 1.0
+    yaw_damping: NonNegative = 0.2
+    turn_thrust: NonNegative = 0.5
+
+    def __post_init__(self) -> None:
+        if self.m <= self.n:
+            raise ValueError(f"m must be greater than n (m/n > 1), got m={self.m}, n={self.n}")
+        if self.p >= self.q:
+            raise ValueError(f"p must be less than q (p/q < 1), got p={self.p}, q={self.q}")
+        if 2 * self.p <= self.q:
+            raise ValueError(f"p/q must exceed 1/2 (SPEC section 4), got {self.p}/{self.q}")
+
+
+class FiniteTimeParams(_Params, tag="finite_time_tsmc"):
+    """Finite-time TSMC baseline: the FxTSMC with the alpha (m/n) power term removed."""
+
+    p: PositiveInt = 2
+    q: PositiveInt = 3
+    beta: Positive = 2.0
+    k_T: Positive = 10.0
+    k_delta: Positive = 0.1
+    gamma: Positive = 1.0
+    sigma: Positive = 1.0
+
+    def __post_init__(self) -> None:
+        if self.p >= self.q:
+            raise ValueError(f"p must be less than q (0 < p/q < 1), got p={self.p}, q={self.q}")
+
+
+class BoundaryLayerParams(_Params, tag="boundary_layer_smc"):
+    """Conventional SMC: S = e + lam*int(e), reaching dS/dt = -eta*sat(S/phi)."""
+
+    lam: Positive = 2.0
+    eta: Positive = 2.0
+    phi: Positive = 0.1
+
+
+class SlidingModeController(GuidedController):
+    """Shared machinery; a variant gives its surface law (control.surfaces) and its switching
+    terms. Scalar math in plain Python floats: faster than NumPy for six numbers."""
+
+    name = "sliding_mode"
+
+    def __init__(self, params: Any, law: Any, dt: float, model: VehicleModel | None = None,
+                 limits: ActuatorLimits | None = None) -> None:
+        super().__init__(params, dt, model, limits)
+        self.law = law
+        self._sway_channel = params.allocation != "heading"  # the heading allocation has no sway channel
+        self.reset()
+
+    def reset(self) -> None:
+        self.i1 = 0.0  # integral terms of eq. (12)
+        self.i2 = 0.0
+
+    def switching(self, s1: float, s2: float) -> tuple[float, float]:
+        """Reaching terms (T_r, delta_r) of (19)-(20); none for the boundary-layer baseline."""
+        return 0.0, 0.0
+
+    def allocate(self, fx: float, fy: float, r: float) -> tuple[float, float]:
+        p, g = self.params, self.guidance
+        if p.allocation == "paper":
+            return allocate_paper(fx, fy, self.model.b_f)
+        if p.allocation == "vectored":
+            return allocate_vectored(fx, fy, self.model.b_f)
+        return allocate_heading(fx, self.model.b_f, r, math.atan2(g.v_d, g.u_d), p.heading_gain, p.yaw_damping,
+                                p.turn_thrust)
+
+    def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
+        x, y, theta, u, v, r = state
+        g, law = self.guidance, self.law
+        g.update(x, y, theta, u, v, r, ref)
+        e_u = u - g.u_d
+        e_v = v - g.v_d
+        s1 = e_u + self.i1  # eq. (12)
+        s2 = e_v + self.i2
+        ge_u = law.integrand(e_u)
+        ge_v = law.integrand(e_v)
+        fx, fy = body_forces(self.model, u, v, r, g.ud_dot, g.vd_dot, ge_u, ge_v, law.reaching(s1), law.reaching(s2))
+        t_eq, d_eq = self.allocate(fx, fy, r)
+        t_r, d_r = self.switching(s1, s2)  # eqs. (19)-(20)
+        thrust, delta, t_clip, d_clip = self.limits.apply(t_eq + t_r, d_eq + d_r)
+        # integrators of (12), forward Euler over the control period. Against wind-up, each is
+        # held while its actuator is clipped and integrating would push it further: a larger S
+        # lowers the force of (17)-(18), so T and delta fall as S rises.
+        if not (t_clip > 0 > ge_u or t_clip < 0 < ge_u):
+            self.i1 += self.dt * ge_u
+        if self._sway_channel and not (d_clip > 0 > ge_v or d_clip < 0 < ge_v):
+            self.i2 += self.dt * ge_v
+        return thrust, delta, self.record(ref, e_u, e_v, s1, s2, t_eq + t_r, d_eq + d_r, t_clip, d_clip)
+
+
+class _SigmoidSwitching(SlidingModeController):
+    def switching(self, s1: float, s2: float) -> tuple[float, float]:
+        """T_r = -k_T sgm(S1), delta_r = -k_delta sgm(S2), eqs. (19)-(21)."""
+        p = self.params
+        return -p.k_T * sgm(s1, p.gamma, p.sigma), -p.k_delta * sgm(s2, p.gamma, p.sigma)
+
+
+class FxTSMC(_SigmoidSwitching):
+    """Fixed-time TSMC: the paper's controller."""
+
+    name = "fxtsmc"
+
+    def __init__(self, params: FxTSMCParams | None = None, dt: float = 1e-3, model: VehicleModel | None = None,
+                 limits: ActuatorLimits | None = None) -> None:
+        p = params or FxTSMCParams()
+        super().__init__(p, FixedTimeLaw(p.alpha, p.beta, p.m, p.n, p.p, p.q), dt, model, limits)
+
+
+class FiniteTimeTSMC(_SigmoidSwitching):
+    """Finite-time TSMC baseline: settling time grows with the initial error as
+    |S(0)|^{1-p/q} / (beta (1 - p/q))."""
+
+    name = "finite_time_tsmc"
+
+    def __init__(self, params: FiniteTimeParams | None = None, dt: float = 1e-3, model: VehicleModel | None = None,
+                 limits: ActuatorLimits | None = None) -> None:
+        p = params or FiniteTimeParams()
+        super().__init__(p, FiniteTimeLaw(p.beta, p.p, p.q), dt, model, limits)
+
+
+class BoundaryLayerSMC(SlidingModeController):
+    """Conventional SMC with a boundary layer: linear surface, saturated reaching law."""
+
+    name = "boundary_layer_smc"
+
+    def __init__(self, params: BoundaryLayerParams | None = None, dt: float = 1e-3,
+                 model: VehicleModel | None = None, limits: ActuatorLimits | None = None) -> None:
+        p = params or BoundaryLayerParams()
+        super().__init__(p, BoundaryLayerLaw(p.lam, p.eta, p.phi), dt, model, limits)

@@ -1,0 +1,190 @@
+"""Reads a run's MCAP log in one streaming pass, in memory that does not depend on the log's
+length: ticks come out a chunk at a time, other messages one at a time. Complete, truncated
+(a killed run) and damaged logs are all read as far as they go: every chunk's CRC and the data
+section's CRC are checked, a damaged chunk is skipped and named, and the reader says what it
+recovered."""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+
+from controller_runtime.errors import UserError
+from controller_runtime.log.messages import CDR_LE, TICK_DTYPE, TICK_TOPIC
+
+RECORD_SIZE_LIMIT = 256 << 20  # no record of ours comes near this; a corrupt length must not allocate GBs
+_TICK_BYTES = 4 + TICK_DTYPE.itemsize
+# what a damaged file makes the mcap library raise (lz4 raises RuntimeError, struct raises struct.error)
+_READ_ERRORS = (McapError, EOFError, ValueError, OSError, RuntimeError, struct.error, MemoryError, IndexError,
+                KeyError)
+
+
+@dataclass
+class Ticks:
+    """A batch of ticks (TICK_DTYPE) and their log times [ns]."""
+
+    rows: np.ndarray
+    log_ns: np.ndarray
+
+
+@dataclass
+class Other:
+    """A message of any other topic."""
+
+    topic: str
+    log_ns: int
+    data: bytes
+
+
+def decode_metadata(values: dict[str, str]) -> dict[str, Any]:
+    """acv metadata values are JSON texts; a value that is not (an older log) stays a string."""
+    out: dict[str, Any] = {}
+    for key, text in values.items():
+        try:
+            out[key] = json.loads(text)
+        except ValueError:
+            out[key] = text
+    return out
+
+
+class LogStream:
+    """Iterate for Ticks and Other items, in file order. As the pass goes, `metadata`,
+    `attachments`, `topics` and `counts` fill in; at the end `complete`, `damaged` and `error`
+    say how the file ended."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise UserError(f"no log file at {self.path}")
+        self.metadata: dict[str, dict[str, Any]] = {}
+        self.attachments: dict[str, bytes] = {}
+        self.topics: dict[str, tuple[str, str, bytes, str]] = {}  # topic -> schema name, encoding, data, msg enc
+        self.counts: Counter = Counter()
+        self.complete = False
+        self.damaged: list[str] = []  # what was skipped, in words
+        self.error = ""
+        self.bad_ticks = 0  # /acv/tick messages of the wrong size or header
+        self._channels: dict[int, Channel] = {}
+        self._schemas: dict[int, Schema] = {}
+        self._records = 0
+
+    def scenario(self) -> dict:
+        return self.metadata.get("acv.run", {}).get("scenario", {}) or {}
+
+    def __iter__(self) -> Iterator[Ticks | Other]:
+        with open(self.path, "rb") as f:
+            reader = StreamReader(f, emit_chunks=True, validate_crcs=True, record_size_limit=RECORD_SIZE_LIMIT)
+            try:
+                for rec in reader.records:
+                    self._records += 1
+                    if isinstance(rec, Chunk):
+                        yield from self._chunk(rec)
+                    else:
+                        yield from self._record(rec)
+            except CRCValidationError as exc:
+                if isinstance(exc.record, DataEnd):
+                    self.damaged.append("data section CRC mismatch: a record outside the chunks is damaged")
+                    self.complete = True
+                else:
+                    self.error = str(exc)
+            except _READ_ERRORS as exc:
+                self.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        if not self.complete and not self.error:
+            self.error = "the file ends before its footer"
+        if self._records == 0 and self.error:
+            raise UserError(f"{self.path} is not a readable MCAP log ({self.error})")
+
+    def _chunk(self, chunk: Chunk) -> Iterator[Ticks | Other]:
+        try:
+            records = breakup_chunk(chunk, validate_crc=True)
+        except _READ_ERRORS as exc:
+            span = f"{chunk.message_start_time / 1e9:.3f}..{chunk.message_end_time / 1e9:.3f} s (log time)"
+            self.damaged.append(f"chunk {span} skipped: {exc}")
+            return
+        data: list[bytes] = []
+        times: list[int] = []
+        for rec in records:
+            if isinstance(rec, Message) and self._topic(rec) == TICK_TOPIC:
+                self.counts[TICK_TOPIC] += 1
+                if len(rec.data) == _TICK_BYTES and rec.data[:4] == CDR_LE:
+                    data.append(rec.data[4:])
+                    times.append(rec.log_time)
+                else:
+                    self.bad_ticks += 1
+            else:
+                yield from self._record(rec)
+        if data:
+            yield Ticks(np.frombuffer(b"".join(data), dtype=TICK_DTYPE), np.array(times, dtype=np.int64))
+
+    def _topic(self, msg: Message) -> str | None:
+        ch = self._channels.get(msg.channel_id)
+        return ch.topic if ch is not None else None
+
+    def _record(self, rec) -> Iterator[Other]:
+        if isinstance(rec, Message):
+            topic = self._topic(rec)
+            if topic is not None:
+                self.counts[topic] += 1
+                yield Other(topic, rec.log_time, rec.data)
+        elif isinstance(rec, Schema):
+            self._schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            self._channels[rec.id] = rec
+            sch = self._schemas.get(rec.schema_id)
+            self.topics[rec.topic] = (sch.name, sch.encoding, sch.data, rec.message_encoding) if sch else \
+                ("", "", b"", rec.message_encoding)
+        elif isinstance(rec, Metadata):
+            self.metadata[rec.name] = decode_metadata(dict(rec.metadata))
+        elif isinstance(rec, Attachment):  # outside the chunks: covered by the data section's CRC
+            self.attachments[rec.name] = rec.data
+        elif isinstance(rec, Footer):
+            self.complete = True
+
+
+@dataclass
+class RunRecord:
+    """A whole log in memory (tests and short logs): ticks, the other topics' messages, metadata."""
+
+    path: Path
+    ticks: np.ndarray
+    tick_log_ns: np.ndarray
+    messages: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)
+    counts: Counter = field(default_factory=Counter)
+    metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    topics: dict[str, tuple[str, str, bytes, str]] = field(default_factory=dict)
+    complete: bool = True
+    damaged: list[str] = field(default_factory=list)
+    error: str = ""
+
+    def scenario(self) -> dict:
+        return self.metadata.get("acv.run", {}).get("scenario", {}) or {}
+
+    def result(self) -> dict:
+        return self.metadata.get("acv.result", {})
+
+
+def read_run(path: str | Path) -> RunRecord:
+    stream = LogStream(path)
+    rows, times, messages = [], [], {}
+    for item in stream:
+        if isinstance(item, Ticks):
+            rows.append(item.rows)
+            times.append(item.log_ns)
+        else:
+            messages.setdefault(item.topic, []).append((item.log_ns, item.data))
+    return RunRecord(path=stream.path, ticks=np.concatenate(rows) if rows else np.zeros(0, TICK_DTYPE),
+                     tick_log_ns=np.concatenate(times) if times else np.zeros(0, np.int64), messages=messages,
+                     counts=stream.counts, metadata=stream.metadata, attachments=stream.attachments,
+                     topics=stream.topics, complete=stream.complete and not stream.damaged,
+                     damaged=stream.damaged, error=stream.error)

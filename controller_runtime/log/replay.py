@@ -1,0 +1,164 @@
+"""What `acv replay` does with a log on its own, streaming through it: the summary (scenario,
+channels, metrics, the run's recorded result, what was recovered of a damaged or truncated
+file), CSV export, and a live Foxglove WebSocket stream paced as recorded."""
+
+from __future__ import annotations
+
+import csv
+import heapq
+import math
+import time
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+
+from controller_runtime.errors import UserError
+from controller_runtime.log.messages import TICK_FIELDS, TICK_TOPIC, encode_tick
+from controller_runtime.log.metrics import TickMetrics
+from controller_runtime.log.reader import LogStream, Other, Ticks
+from controller_runtime.log.report import summary_lines
+
+REORDER_WINDOW_NS = 2_000_000_000  # the writer interleaves topics within one flush interval (0.5 s)
+
+
+def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = (),
+              bound_s: Callable[[dict], float | None] = lambda s: None) -> list[str]:
+    """The summary of a log in one pass; `consumers` see every non-tick message (e.g. the
+    MAVLink traffic counter of hil); `bound_s` gives the paper's bound for the scenario."""
+    metrics = TickMetrics()
+    t_first = t_last = math.nan
+    n = 0
+    for item in stream:
+        if isinstance(item, Ticks):
+            metrics.update(item.rows)
+            if not n and item.rows.size:
+                t_first = float(item.rows["t"][0])
+            if item.rows.size:
+                t_last = float(item.rows["t"][-1])
+            n += int(item.rows.size)
+        else:
+            for consume in consumers:
+                consume(item)
+    meta, s = stream.metadata.get("acv.run", {}), stream.scenario()
+    lines = [f"log: {stream.path}"]
+    if s:
+        lines.append(f"scenario: {s.get('name')} ({s.get('description', '')}); controller "
+                     f"{s.get('controller', {}).get('type')}; clock {meta.get('clock', '?')}")
+    if n:
+        rate = (n - 1) / (t_last - t_first) if n > 1 and t_last > t_first else math.nan
+        lines.append(f"ticks: {n}, t = {t_first:.3f} .. {t_last:.3f} s, {rate:.4g} Hz")
+    complete = stream.complete and not stream.damaged and not stream.bad_ticks
+    if complete:
+        lines.append("file: complete")
+    elif stream.complete:
+        lines.append(f"file: DAMAGED; recovered {n} ticks, up to {t_last:.3f} s")
+    else:
+        lines.append(f"file: TRUNCATED ({stream.error}); recovered {n} ticks, up to "
+                     f"{f'{t_last:.3f} s' if n else 'nothing'}")
+    lines += [f"  damaged: {what}" for what in stream.damaged]
+    if stream.bad_ticks:
+        lines.append(f"  damaged: {stream.bad_ticks} /acv/tick messages of the wrong size skipped")
+    lines.append("channels:")
+    for topic, count in sorted(stream.counts.items()):
+        name, _, _, msg_enc = stream.topics.get(topic, ("", "", b"", ""))
+        lines.append(f"  {topic:<22} {count:>8}  {name} ({msg_enc})")
+    recorded = stream.metadata.get("acv.result", {})
+    result = {**{k: v for k, v in recorded.items() if k not in metrics.result()}, **metrics.result()}
+    lines.append("metrics:" if recorded else "metrics (no acv.result recorded: the run did not finish):")
+    lines += summary_lines(result, bound_s(s) if s else None, timing=bool(recorded))
+    if recorded.get("status") not in (None, "completed"):
+        lines.append(f"  run ended: {recorded.get('status')}: {recorded.get('message', '')}")
+    return lines
+
+
+def export_csv(stream: LogStream, out_dir: Path) -> list[Path]:
+    """ticks.csv (every tick, exact float reprs) and events.csv (/acv/log), written as read."""
+    from controller_runtime.log.decode import ProtobufDecoder
+
+    decoder = ProtobufDecoder(stream)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ticks_path, events_path = out_dir / "ticks.csv", out_dir / "events.csv"
+    with open(ticks_path, "w", newline="") as ft, open(events_path, "w", newline="") as fe:
+        ticks, events = csv.writer(ft), csv.writer(fe)
+        ticks.writerow(TICK_FIELDS)
+        events.writerow(["log_time_ns", "level", "message"])
+        for item in stream:
+            if isinstance(item, Ticks):
+                ticks.writerows([repr(v) for v in row] for row in item.rows.tolist())
+            elif item.topic == "/acv/log":
+                event = decoder.decode(item)
+                events.writerow([item.log_ns, int(event.level), event.message])
+    return [ticks_path, events_path]
+
+
+def timeline(stream: LogStream) -> Iterator[tuple[int, str, bytes]]:
+    """Every message as (log time ns, topic, payload) in log-time order, through a small
+    reorder window (the file interleaves topics by write order, not exactly by time)."""
+    heap: list[tuple[int, int, str, bytes]] = []
+    serial = 0
+    for item in stream:
+        if isinstance(item, Ticks):
+            batch = [(int(ns), TICK_TOPIC, encode_tick(row)) for ns, row in
+                     zip(item.log_ns.tolist(), item.rows.view("<f8").reshape(-1, len(TICK_FIELDS)), strict=True)]
+        else:
+            batch = [(item.log_ns, item.topic, item.data)]
+        for ns, topic, data in batch:
+            heapq.heappush(heap, (ns, serial, topic, data))
+            serial += 1
+            newest = ns
+        while heap and heap[0][0] < newest - REORDER_WINDOW_NS:
+            ns, _, topic, data = heapq.heappop(heap)
+            yield ns, topic, data
+    while heap:
+        ns, _, topic, data = heapq.heappop(heap)
+        yield ns, topic, data
+
+
+def serve_foxglove(path: Path, speed: float = 1.0, port: int = 8765, host: str = "127.0.0.1",
+                   on_ready=None, stop=lambda: False) -> int:
+    """Serve the log over the Foxglove WebSocket protocol (foxglove-sdk), paced at `speed` times
+    the recorded rate, from the first subscription on. Returns the number of messages sent."""
+    try:
+        import foxglove
+    except ImportError:
+        raise UserError("--foxglove needs foxglove-sdk: pip install foxglove-sdk") from None
+    if not speed > 0 or not math.isfinite(speed):
+        raise UserError(f"--speed must be a finite number > 0, got {speed}")
+    import threading
+
+    subscribed = threading.Event()
+
+    class Listener(foxglove.ServerListener):
+        def on_subscribe(self, client, channel) -> None:
+            subscribed.set()
+
+    header = LogStream(path)
+    for _ in header:  # one pass for the channel list (schemas) of the whole file
+        pass
+    server = foxglove.start_server(host=host, port=port, name=f"acv replay {path.name}", server_listener=Listener())
+    channels = {}
+    for topic in header.counts:
+        name, schema_encoding, data, message_encoding = header.topics[topic]
+        schema = foxglove.Schema(name=name, encoding=schema_encoding, data=data) if name else None
+        channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding=message_encoding)
+    if on_ready is not None:
+        on_ready(server.port)
+    sent = 0
+    try:
+        while not subscribed.wait(0.1):  # play from the start once someone is watching
+            if stop():
+                return 0
+        t0_log = t0_wall = None
+        for ns, topic, data in timeline(LogStream(path)):
+            if stop():
+                break
+            if t0_log is None:
+                t0_log, t0_wall = ns, time.monotonic()
+            delay = t0_wall + (ns - t0_log) / 1e9 / speed - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            channels[topic].log(data, log_time=ns)
+            sent += 1
+    finally:
+        server.stop()
+    return sent
+

@@ -1,0 +1,61 @@
+"""The summary table printed at the end of a run, from its result (`acv.result`: the run's
+timing and the tracking metrics), and printed again by `acv replay` from the log."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+
+def _fmt(value: Any, unit: str = "") -> str:
+    if isinstance(value, float):
+        if math.isinf(value):
+            return "not settled"
+        text = f"{value:.4g}"
+    else:
+        text = str(value)
+    return f"{text} {unit}".strip()
+
+
+def _timing_rows(result: dict[str, Any]) -> list[tuple[str, str, str]]:
+    rows = []
+    overruns = result.get("overruns")
+    if isinstance(overruns, dict):
+        detail = ", ".join(f"{name} {n}" for name, n in overruns.items() if n)
+        rows.append(("task budget overruns", _fmt(sum(overruns.values())), detail))
+    for key, label, unit in (("cycle_overruns", "cycle overruns (all tasks > period)", ""),
+                             ("missed_cycles", "missed cycles (dropped by skips)", ""), ("skips", "skips", ""),
+                             ("lateness_p99_us", "lateness p99", "us"), ("lateness_max_us", "max lateness", "us"),
+                             ("compute_mean_us", "controller mean", "us"), ("wall_s", "wall time", "s")):
+        if key in result:
+            rows.append((label, _fmt(result[key], unit), ""))
+    wall, duration = result.get("wall_s"), result.get("duration_s")
+    if wall and duration:
+        rows.append(("real-time factor", _fmt(duration / wall, "x"), ""))
+    return rows
+
+
+def summary_lines(result: dict[str, Any], bound_s: float | None, timing: bool = True) -> list[str]:
+    """Rows of (quantity, value, paper bound)."""
+    bound = f"<= {bound_s:.3g} s (2 T_max, eq. 32)" if bound_s else ""
+    rows: list[tuple[str, str, str]] = [
+        ("ticks", _fmt(result.get("ticks", 0)), ""),
+        ("RMS position error", _fmt(result.get("rms_position_error_m", math.nan), "m"), ""),
+        ("max position error", _fmt(result.get("max_position_error_m", math.nan), "m"), ""),
+        ("RMS velocity error", _fmt(result.get("rms_velocity_error_mps", math.nan), "m/s"), ""),
+        ("max velocity error", _fmt(result.get("max_velocity_error_mps", math.nan), "m/s"), ""),
+        ("surfaces settled (|S| < 1e-3)", _fmt(result.get("settling_surfaces_s", math.inf), "s"),
+         f"<= {bound_s / 2:.3g} s (T_max, eq. 28)" if bound_s else ""),
+        ("velocity errors settled (< 1e-3)", _fmt(result.get("settling_velocity_s", math.inf), "s"), bound),
+        ("position error settled (< 1e-3)", _fmt(result.get("settling_position_s", math.inf), "s"),
+         "asymptotic (tanh guidance)"),
+        ("peak thrust", _fmt(result.get("peak_thrust_N", math.nan), "N"), ""),
+        ("peak rudder", _fmt(result.get("peak_rudder_rad", math.nan), "rad"), ""),
+    ]
+    if result.get("stale_ticks"):
+        rows.append(("ticks without fresh telemetry (neutral)", _fmt(result["stale_ticks"]), ""))
+    if timing:
+        rows += _timing_rows(result)
+    width = max(len(r[0]) for r in rows)
+    vwidth = max(len(r[1]) for r in rows)
+    return [f"  {name:<{width}}  {value:<{vwidth}}  {note}".rstrip() for name, value, note in rows]

@@ -1,0 +1,153 @@
+"""The co-simulation run (`acv sim`, and each run of `acv sweep`): the plant FMU, the controller
+and the logger as tasks of the fixed-period executive. Each control tick reads the plant's
+outputs, updates the controller and writes its commands to the FMU (read -> update -> write);
+the plant task advances the FMU one base period; the logger task publishes the tick. The log
+is always finished, whatever ends the run, and carries the run's result (`acv.result`)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from controller_runtime.errors import DivergenceError
+from controller_runtime.log.metrics import MetricsSink
+from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
+from controller_runtime.runtime.closed_loop import ClosedLoop, check_state
+from controller_runtime.runtime.executive import Executive, SimulatedClock, Task, WallClock
+from controller_runtime.runtime.metadata import default_log_path, reference_path, run_metadata
+from controller_runtime.runtime.plant_fmu import FmuError, PlantFMU
+from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
+from controller_runtime.scenario import Scenario
+
+EXIT_CODES = {"completed": 0, "diverged": 3, "interrupted": 130, "log_failed": 6}
+MAX_SKIP_EVENTS = 1000
+
+
+@dataclass
+class RunResult:
+    log_path: Path | None
+    status: str  # completed, diverged, interrupted, log_failed
+    message: str
+    ticks: int
+    wall_s: float
+    result: dict[str, Any] = field(default_factory=dict)  # acv.result: timing, counts, tracking metrics
+    scheduler: str = ""
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES[self.status]
+
+
+def _spec(scenario: Scenario, fmu_path: Path, log_path: Path, realtime: bool, progress: bool,
+          writer_cpus: set[int]) -> LogSpec:
+    return LogSpec(path=log_path, start_ns=time.time_ns(),
+                   metadata=run_metadata(scenario, "wall" if realtime else "simulated",
+                                         "wall clock" if realtime else "simulated clock: no pacing"),
+                   attachments=[(scenario.source_name or f"{scenario.name}.toml", "application/toml",
+                                 scenario.source.encode()),
+                                (fmu_path.name, "application/zip", fmu_path.read_bytes())],
+                   reference_path=reference_path(scenario), progress_total=scenario.ticks if progress else 0,
+                   writer_cpus=writer_cpus)
+
+
+def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = False, progress: bool = False,
+              fmu_path: Path | None = None, log: bool = True) -> RunResult:
+    """Run the closed loop. With log=False nothing is written: the metrics are kept in memory."""
+    from fmu_plant.build import ensure_fmu
+
+    fmu_path = fmu_path or ensure_fmu(scenario.fmu.fmi)
+    log_path = Path(out) if out else default_log_path(scenario.name)
+    plant = PlantFMU(fmu_path, scenario.plant_parameters())
+    try:
+        sink = RunLog(_spec(scenario, fmu_path, log_path, realtime, progress, control_cpu_split()[1]),
+                      realtime=realtime) if log else MetricsSink()
+    except BaseException:
+        plant.close()
+        raise
+    status, message, executive, wall, rt_note = "completed", "", None, 0.0, ""
+    try:
+        with realtime_settings(realtime) as rt:
+            rt_note = rt.description
+            if realtime and not rt.fifo:
+                sink.event(0.0, "warning", rt.description)
+            executive = _executive(scenario, plant, sink, realtime)
+            t0 = time.perf_counter()
+            try:
+                check_state(0, 0.0, plant.read_outputs(), scenario.divergence)
+                executive.run(scenario.ticks * scenario.divider)
+            finally:
+                wall = time.perf_counter() - t0
+    except KeyboardInterrupt:
+        status, message = "interrupted", "interrupted by the user (Ctrl-C); the log is finished"
+    except DivergenceError as exc:
+        status, message = "diverged", f"diverged: {exc}"
+    except FmuError as exc:
+        tick = (executive.cycle // scenario.divider) if executive else 0
+        status, message = "diverged", f"diverged: tick {tick}: the plant FMU stopped: {exc}"
+    except LogWriteError as exc:
+        status, message = "log_failed", str(exc)
+    finally:
+        plant.close()
+    base_dt = 1.0 / scenario.plant_rate
+    ticks = executive.tasks[0].runs if executive else 0
+    if status != "completed" and status != "log_failed":
+        t_end = executive.cycle * base_dt if executive else 0.0
+        sink.event(t_end, "error" if status == "diverged" else "warning", message)
+    stats = executive.stats.report() if executive else {}
+    control_result = {"status": status, "message": message, "ticks": ticks, "wall_s": wall, "scheduler": rt_note,
+                      **stats, "overruns": {t.name: t.overruns for t in executive.tasks} if executive else {}}
+    result = sink.close(control_result)
+    if result.get("error") and status == "completed":
+        status, message = "log_failed", result["error"]
+    return RunResult(log_path=log_path if log else None, status=status, message=message, ticks=ticks, wall_s=wall,
+                     result=result, scheduler=rt_note)
+
+
+def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> Executive:
+    loop = ClosedLoop(scenario)
+    signals = scenario.disturbance.signals()
+    has_dist = scenario.disturbance.active()
+    divider = scenario.divider
+    base_dt = 1.0 / scenario.plant_rate
+    limits = scenario.divergence
+    outputs = plant.read_outputs()
+    row = sink.row
+    f_wu, f_wv, m_wr = signals
+
+    def control(k: int) -> None:  # read -> update -> write
+        t = k * base_dt
+        thrust, delta, d = loop.command(k // divider, t, outputs[0:6])
+        if has_dist:
+            plant.set_inputs(thrust, delta, f_wu.at(t), f_wv.at(t), m_wr.at(t))
+        else:
+            plant.set_inputs(thrust, delta)
+        loop.fill_row(row, t, d, thrust, delta)
+
+    control_task = Task("controller", control, divider=divider, budget_us=1e6 / scenario.rate)
+
+    def logger(k: int) -> None:
+        row[19] = executive.stats.last_lateness_ns * 1e-3
+        row[20] = control_task.last_compute_ns * 1e-3
+        sink.push()
+        if k & 0x3FF == 0:
+            sink.check()
+
+    def plant_step(k: int) -> None:
+        plant.advance_to((k + 1) * base_dt)
+        plant.read_outputs()
+        check_state(k // divider, (k + 1) * base_dt, outputs, limits)
+
+    skips_logged = [0]
+
+    def on_skip(k: int, missed: int, late_ns: int) -> None:
+        if skips_logged[0] < MAX_SKIP_EVENTS:
+            sink.event(k * base_dt, "warning", f"cycle {k} started {late_ns / 1e6:.3f} ms late: {missed} "
+                                               f"period{'s' if missed > 1 else ''} dropped")
+        skips_logged[0] += 1
+
+    tasks = [control_task, Task("logger", logger, divider=divider, budget_us=50.0),
+             Task("plant", plant_step, divider=1, budget_us=1e6 * base_dt)]
+    executive = Executive(base_dt, tasks, WallClock() if realtime else SimulatedClock(), on_skip=on_skip)
+    return executive

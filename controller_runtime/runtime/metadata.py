@@ -1,0 +1,61 @@
+"""What every log of a run says about it: the `acv.run` metadata (resolved scenario, versions,
+FMU identity, clock), where logs go by default, and the reference path drawn in Foxglove."""
+
+from __future__ import annotations
+
+import subprocess
+from datetime import datetime
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from controller_runtime import __version__
+from controller_runtime.log.messages import TICK_FIELDS
+from controller_runtime.scenario import Scenario
+
+REFERENCE_PATH_POINTS = 400
+LOG_DIR = Path("logs")
+
+
+def default_log_path(scenario_name: str, kind: str = "") -> Path:
+    """logs/<time>-<scenario>[-kind].mcap; the scenario name holds no path (the schema says so)."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S-%f")[:-3]
+    suffix = f"-{kind}" if kind else ""
+    return LOG_DIR / f"{stamp}-{scenario_name}{suffix}.mcap"
+
+
+@cache
+def git_revision() -> str:
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=here)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=5, cwd=here).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    rev = out.stdout.strip() if out.returncode == 0 else ""
+    return (rev + ("-dirty" if dirty else "")) if rev else "unknown"
+
+
+def run_metadata(scenario: Scenario, clock: str, scheduler: str, **extra: Any) -> dict[str, Any]:
+    """acv.run: values of any JSON type (the writer stores each as a JSON text)."""
+    import fmpy
+
+    from fmu_plant.variables import read_config
+
+    cfg = read_config()
+    return {"scenario": scenario.resolved(), "scenario_name": scenario.name, "acv_cosim_version": __version__,
+            "fmpy_version": fmpy.__version__, "fmu_model_version": cfg["MODEL_VERSION"],
+            "fmu_instantiation_token": cfg["INSTANTIATION_TOKEN"], "fmi_version": scenario.fmu.fmi,
+            "git_revision": git_revision(), "clock": clock, "scheduler": scheduler, "tick_fields": list(TICK_FIELDS),
+            **extra}
+
+
+def reference_path(scenario: Scenario) -> list[tuple[float, float]]:
+    ref = scenario.build_reference()
+    buf = [0.0] * 6
+    points = []
+    for i in range(REFERENCE_PATH_POINTS + 1):
+        ref.sample(scenario.duration * i / REFERENCE_PATH_POINTS, buf)
+        points.append((buf[0], buf[1]))
+    return points

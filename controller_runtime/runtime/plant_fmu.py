@@ -1,0 +1,242 @@
+"""The HovercraftPlant FMU stepped in co-simulation through fmpy's low-level API.
+
+Value references are resolved once and every per-tick call goes through preallocated ctypes
+arrays straight to the FMI functions fmpy loaded, so a tick costs three foreign calls and no
+allocation. Any FMI error becomes :class:`FmuError` carrying the FMU's own log message.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import ctypes
+import shutil
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from fmpy import extract, read_model_description
+
+from controller_runtime.control.vehicle_model import STATE_NAMES
+
+INPUTS = ("T", "delta", "F_wu", "F_wv", "M_wr")
+OUTPUTS = (*STATE_NAMES, "x_dot", "y_dot", "u_dot", "v_dot", "r_dot")
+
+
+class FmuError(RuntimeError):
+    """An FMI call failed; the message is the FMU's own explanation."""
+
+
+def fmi_functions(fmu: Any) -> dict[str, Any]:
+    """The FMI functions fmpy loaded from the FMU's binary, by name, as ctypes function pointers.
+
+    fmpy keeps them in the private attribute `_functions`; its public methods wrap every call in
+    Python that checks and logs, which costs more than the plant's own step at 1 kHz. This is the
+    one place the project reaches into fmpy (pinned below its next major version)."""
+    return fmu._functions
+
+
+class PlantFMU:
+    """One co-simulation instance of the plant FMU (FMI 2 or 3, from its model description)."""
+
+    def __init__(self, fmu_path: str | Path, parameters: Mapping[str, float | bool] | None = None,
+                 start_time: float = 0.0, instance_name: str = "plant") -> None:
+        self.path = Path(fmu_path)
+        self.messages: collections.deque[str] = collections.deque(maxlen=64)  # the FMU's newest log lines
+        self._unzipdir = extract(str(self.path))
+        self._fmu = None
+        try:
+            self._open(instance_name, dict(parameters or {}), start_time)
+        except BaseException:
+            self.close()
+            raise
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _open(self, instance_name: str, parameters: dict[str, float | bool], start_time: float) -> None:
+        md = read_model_description(self._unzipdir)
+        self.fmi_version = int(md.fmiVersion[0])
+        self.model_description = md
+        self.variables = {v.name: v for v in md.modelVariables}
+        unknown = sorted(set(parameters) - set(self.variables))
+        if unknown:
+            raise FmuError(f"the FMU has no parameter named {', '.join(unknown)}")
+        common = {"guid": md.guid, "unzipDirectory": self._unzipdir,
+                  "modelIdentifier": md.coSimulation.modelIdentifier, "instanceName": instance_name}
+        if self.fmi_version == 3:
+            from fmpy.fmi3 import FMU3Slave
+
+            self._fmu = FMU3Slave(**common)
+            self._fmu.instantiate(logMessage=self._on_log3)
+        else:
+            from fmpy import calloc, free
+            from fmpy.fmi2 import (
+                FMU2Slave,
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackFunctions,
+                fmi2CallbackLoggerTYPE,
+            )
+            from fmpy.logging import addLoggerProxy
+
+            self._fmu = FMU2Slave(**common)
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(self._on_log2)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            addLoggerProxy(ctypes.byref(cb))
+            self._callbacks = cb
+            self._fmu.instantiate(callbacks=cb)
+        self._call(self._enter_initialization, start_time)
+        for name, value in parameters.items():
+            self.set(name, value)
+        self._call(self._fmu.exitInitializationMode)
+        self.time = float(start_time)
+        self._bind_fast_path()
+
+    def _enter_initialization(self, start_time: float) -> None:
+        if self.fmi_version == 3:
+            self._fmu.enterInitializationMode(startTime=start_time)
+        else:
+            self._fmu.setupExperiment(startTime=start_time)
+            self._fmu.enterInitializationMode()
+
+    def _bind_fast_path(self) -> None:
+        vr_t = ctypes.c_uint32 if self.fmi_version == 3 else ctypes.c_uint
+        self._in_vr = (vr_t * len(INPUTS))(*(self.variables[n].valueReference for n in INPUTS))
+        self._out_vr = (vr_t * len(OUTPUTS))(*(self.variables[n].valueReference for n in OUTPUTS))
+        self.inputs = (ctypes.c_double * len(INPUTS))()
+        self.outputs = (ctypes.c_double * len(OUTPUTS))()
+        f = fmi_functions(self._fmu)
+        self._instance = self._fmu.component
+        if self.fmi_version == 3:
+            self._set = f["fmi3SetFloat64"]
+            self._get = f["fmi3GetFloat64"]
+            self._step = f["fmi3DoStep"]
+            self._flags = [ctypes.c_bool() for _ in range(3)]
+            self._last_time = ctypes.c_double()
+            self._step_out = (*(ctypes.byref(f) for f in self._flags), ctypes.byref(self._last_time))
+        else:
+            self._set = f["fmi2SetReal"]
+            self._get = f["fmi2GetReal"]
+            self._step = f["fmi2DoStep"]
+
+    # -- logging ----------------------------------------------------------------------------
+    def _on_log3(self, env, status, category, message) -> None:
+        self.messages.append(message.decode("utf-8", "replace"))
+
+    def _on_log2(self, env, instance_name, status, category, message) -> None:
+        self.messages.append(message.decode("utf-8", "replace"))
+
+    def last_message(self) -> str:
+        return self.messages[-1] if self.messages else "no message from the FMU"
+
+    def _call(self, fn, *args):
+        try:
+            return fn(*args)
+        except Exception as exc:
+            raise FmuError(self.last_message()) from exc
+
+    # -- variables --------------------------------------------------------------------------
+    def _vr(self, name: str) -> int:
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise FmuError(f"the FMU has no variable named {name}") from None
+
+    def set(self, name: str, value: float | bool) -> None:
+        """Set a parameter (before initialization ends) or an input by name."""
+        vr = self._vr(name)
+        if self.variables[name].type == "Boolean":
+            setter = self._fmu.setBoolean
+        else:
+            setter = self._fmu.setFloat64 if self.fmi_version == 3 else self._fmu.setReal
+            value = float(value)
+        self._call(setter, [vr], [value])
+
+    def get(self, name: str) -> float:
+        vr = self._vr(name)
+        if self.variables[name].type == "Boolean":
+            return float(self._call(self._fmu.getBoolean, [vr])[0])
+        getter = self._fmu.getFloat64 if self.fmi_version == 3 else self._fmu.getReal
+        return self._call(getter, [vr])[0]
+
+    # -- the per-tick path ------------------------------------------------------------------
+    def set_inputs(self, thrust: float, delta: float, f_wu: float = 0.0, f_wv: float = 0.0,
+                   m_wr: float = 0.0) -> None:
+        """Write T, delta and the disturbances (eq. 3 inputs) in one FMI call."""
+        buf = self.inputs
+        buf[0] = thrust
+        buf[1] = delta
+        buf[2] = f_wu
+        buf[3] = f_wv
+        buf[4] = m_wr
+        if self.fmi_version == 3:
+            status = self._set(self._instance, self._in_vr, 5, buf, 5)
+        else:
+            status = self._set(self._instance, self._in_vr, 5, buf)
+        if status > 1:
+            raise FmuError(self.last_message())
+
+    def do_step(self, dt: float) -> None:
+        """Advance the plant by dt from its current time."""
+        if self.fmi_version == 3:
+            status = self._step(self._instance, self.time, dt, True, *self._step_out)
+        else:
+            status = self._step(self._instance, self.time, dt, 1)
+        if status > 1:
+            raise FmuError(self.last_message())
+
+    def advance_to(self, t_end: float) -> None:
+        """doStep from the current time to t_end (time is given, never accumulated)."""
+        self.do_step(t_end - self.time)
+        self.time = t_end
+
+    def read_outputs(self) -> ctypes.Array:
+        """Fill and return the preallocated output buffer, ordered as :data:`OUTPUTS`."""
+        if self.fmi_version == 3:
+            status = self._get(self._instance, self._out_vr, len(OUTPUTS), self.outputs, len(OUTPUTS))
+        else:
+            status = self._get(self._instance, self._out_vr, len(OUTPUTS), self.outputs)
+        if status > 1:
+            raise FmuError(self.last_message())
+        return self.outputs
+
+    # -- FMU state ----------------------------------------------------------------------------
+    def save_state(self) -> bytes:
+        """The serialized FMU state plus the importer's time, to restore later or elsewhere."""
+        state = self._call(self._fmu.getFMUState if self.fmi_version == 3 else self._fmu.getFMUstate)
+        try:
+            serialize = self._fmu.serializeFMUState if self.fmi_version == 3 else self._fmu.serializeFMUstate
+            data = bytes(self._call(serialize, state))
+        finally:
+            (self._fmu.freeFMUState if self.fmi_version == 3 else self._fmu.freeFMUstate)(state)
+        return data
+
+    def restore_state(self, data: bytes, time: float) -> None:
+        if self.fmi_version == 3:
+            state = self._call(self._fmu.deserializeFMUState, data)
+            try:
+                self._call(self._fmu.setFMUState, state)
+            finally:
+                self._fmu.freeFMUState(state)
+        else:
+            state = self._call(self._fmu.deSerializeFMUstate, data)
+            try:
+                self._call(self._fmu.setFMUstate, state)
+            finally:
+                self._fmu.freeFMUstate(state)
+        self.time = time
+
+    def close(self) -> None:
+        if self._fmu is not None:
+            with contextlib.suppress(Exception):  # already in error or terminated: freeing is still right
+                self._fmu.terminate()
+            self._fmu.freeInstance()
+            self._fmu = None
+        shutil.rmtree(self._unzipdir, ignore_errors=True)
+
+    def __enter__(self) -> PlantFMU:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

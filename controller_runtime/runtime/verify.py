@@ -1,0 +1,127 @@
+"""`acv replay --verify` and `--resimulate`: whether a log can be trusted.
+
+--verify feeds the logged states, tick by tick, to the closed loop's control tick
+(runtime.closed_loop) rebuilt from the log's own resolved scenario: every command must come out
+bit for bit. It streams through the log, so a log of any length verifies in constant memory.
+--resimulate reruns the whole closed loop with the FMU from the logged initial state."""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller_runtime.control import STATE_NAMES
+from controller_runtime.errors import UserError
+from controller_runtime.log.messages import STALE
+from controller_runtime.log.reader import LogStream, Ticks
+from controller_runtime.runtime.closed_loop import ClosedLoop
+from controller_runtime.scenario import Scenario, parse_scenario, with_overrides
+
+
+@dataclass
+class Divergence:
+    tick: int
+    t: float
+    field: str
+    logged: float
+    recomputed: float
+
+    def __str__(self) -> str:
+        return (f"tick {self.tick} (t = {self.t:.6f} s): {self.field} logged {self.logged!r}, "
+                f"recomputed {self.recomputed!r}")
+
+
+def scenario_of(meta: dict[str, Any], path: Path) -> Scenario:
+    """The scenario a log was recorded with, from its acv.run metadata."""
+    resolved = meta.get("scenario")
+    if not isinstance(resolved, dict) or not resolved:
+        raise UserError(f"{path} has no acv.run metadata with a scenario: not an acv log")
+    return parse_scenario(resolved)
+
+
+def command_bound(meta: dict[str, Any]) -> tuple[float, float] | None:
+    bound = meta.get("command_bound")
+    return (float(bound[0]), float(bound[1])) if bound else None
+
+
+def verify(stream: LogStream) -> tuple[int, Divergence | None]:
+    """Returns (ticks checked, first divergence or None). HIL ticks without fresh telemetry
+    (lateness_us = -1: the controller did not run, the command was neutral) are skipped."""
+    loop: ClosedLoop | None = None
+    checked = k = 0
+    state = [0.0] * 6
+    for item in stream:
+        if not isinstance(item, Ticks):
+            continue
+        if loop is None:
+            meta = stream.metadata.get("acv.run", {})
+            loop = ClosedLoop(scenario_of(meta, stream.path), bound=command_bound(meta))
+        cols = [item.rows[name].tolist() for name in (*STATE_NAMES, "t", "thrust", "delta", "lateness_us")]
+        *state_cols, ts, thrusts, deltas, lates = cols
+        for i in range(len(ts)):
+            if lates[i] != STALE:
+                for j in range(6):
+                    state[j] = state_cols[j][i]
+                thrust, delta, _ = loop.command(k, ts[i], state)
+                checked += 1
+                for name, logged, mine in (("thrust", thrusts[i], thrust), ("delta", deltas[i], delta)):
+                    if logged != mine:
+                        return checked, Divergence(k, ts[i], name, logged, mine)
+            k += 1
+    return checked, None
+
+
+def resimulate(stream: LogStream, tolerance: float) -> tuple[float, int]:
+    """Rerun the closed loop with the FMU from the logged initial state; (max position
+    difference [m], ticks compared). Both logs are streamed side by side."""
+    from controller_runtime.runtime.cosim import run_cosim
+
+    first: np.ndarray | None = None
+    for item in stream:
+        if isinstance(item, Ticks):
+            first = item.rows[:1]
+            break
+    scenario = scenario_of(stream.metadata.get("acv.run", {}), stream.path)
+    if first is None or not first.size:
+        raise UserError(f"{stream.path} holds no ticks to resimulate")
+    table = scenario.table
+    table["initial"] = {k: float(first[k][0]) for k in STATE_NAMES}
+    scenario = with_overrides(parse_scenario(table), duration=scenario.duration, rate=scenario.rate)
+    with tempfile.TemporaryDirectory() as tmp:
+        result = run_cosim(scenario, Path(tmp) / "resimulated.mcap")
+        worst, n = _compare(LogStream(stream.path), LogStream(result.log_path))
+    return worst, n
+
+
+def _fresh_ticks(stream: LogStream):
+    for item in stream:
+        if isinstance(item, Ticks):
+            rows = item.rows[item.rows["lateness_us"] != STALE]
+            if rows.size:
+                yield rows
+
+
+def _compare(a: LogStream, b: LogStream) -> tuple[float, int]:
+    worst, n = 0.0, 0
+    gen_b = _fresh_ticks(b)
+    pending = np.zeros(0, dtype=np.float64), np.zeros(0, dtype=np.float64)
+    for rows in _fresh_ticks(a):
+        xa, ya = rows["x"], rows["y"]
+        while pending[0].size < xa.size:
+            nxt = next(gen_b, None)
+            if nxt is None:
+                break
+            pending = np.concatenate([pending[0], nxt["x"]]), np.concatenate([pending[1], nxt["y"]])
+        m = min(xa.size, pending[0].size)
+        if m == 0:
+            break
+        diff = np.hypot(xa[:m] - pending[0][:m], ya[:m] - pending[1][:m])
+        worst = max(worst, float(diff.max()))
+        n += m
+        pending = pending[0][m:], pending[1][m:]
+    return (worst if n else math.nan), n

@@ -1,0 +1,166 @@
+"""The scenario schema: every table of a scenario file, its keys, types, defaults and ranges,
+declared once (msgspec structs). A file is decoded against it by scenario.validation, which
+names the key of anything refused; there are no other checks."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import msgspec
+from msgspec import Meta, field
+
+from controller_runtime.control.constraints import NonNegative, Positive
+from controller_runtime.control.factory import ControllerParams
+from controller_runtime.control.references import PaperParams, ReferenceParams
+from controller_runtime.control.sliding_mode import FxTSMCParams
+from controller_runtime.control.vehicle_model import STATE_NAMES, VehicleModel
+
+DISTURBANCE_KEYS = ("F_wu", "F_wv", "M_wr")
+MAX_DURATION_S = 1e6  # about 11.6 days
+MAX_RATE_HZ = 1e5
+MIN_RATE_HZ = 0.1
+Pwm = Annotated[int, Meta(ge=800, le=2200)]  # us; the range of ArduPilot's RCn_MIN/MAX and PX4's PWM_*
+Channel = Annotated[int, Meta(ge=1, le=16)]  # servo/RC channels every link carries (16 in SITL frames)
+
+
+class _Table(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    pass
+
+
+class Signal(_Table):
+    """constant + amplitude * sin(omega t + phase), one disturbance channel."""
+
+    constant: float = 0.0
+    amplitude: float = 0.0
+    omega: float = 0.0
+    phase: float = 0.0
+
+    def at(self, t: float) -> float:
+        if self.amplitude == 0.0:
+            return self.constant
+        return self.constant + self.amplitude * math.sin(self.omega * t + self.phase)
+
+
+class Disturbance(_Table):
+    """Body-frame disturbance inputs of eq. (3): F_wu, F_wv [N], M_wr [N m]; a number is a constant."""
+
+    F_wu: float | Signal = 0.0
+    F_wv: float | Signal = 0.0
+    M_wr: float | Signal = 0.0
+
+    def signals(self) -> tuple[Signal, Signal, Signal]:
+        return tuple(s if isinstance(s, Signal) else Signal(constant=float(s))  # type: ignore[return-value]
+                     for s in (self.F_wu, self.F_wv, self.M_wr))
+
+    def active(self) -> bool:
+        return any(s != Signal() for s in self.signals())
+
+
+class Initial(_Table):
+    """Initial state of the plant (SPEC section 1 frames)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    theta: float = 0.0
+    u: float = 0.0
+    v: float = 0.0
+    r: float = 0.0
+
+    def as_tuple(self) -> tuple[float, ...]:
+        return tuple(float(getattr(self, k)) for k in STATE_NAMES)
+
+
+class Limits(_Table):
+    """T_max [N] and delta_max [rad]: the actuator limits in vehicle mode, and the full scale of
+    the PWM calibration of the MAVLink links in either mode."""
+
+    T_max: Positive = 2.0
+    delta_max: Positive = 0.5
+
+
+class ModelMismatch(_Table):
+    """The plant's factors against the controller's nominal model."""
+
+    mass: Positive = 1.0
+    friction: Positive = 1.0
+
+
+class FmuOptions(_Table):
+    fmi: Literal[2, 3] = 3
+    h_internal: Annotated[float, Meta(gt=0.0, le=0.1)] = 1e-4
+    sign_epsilon: NonNegative = 0.0
+
+
+class DivergenceLimits(_Table):
+    """Beyond these the closed loop is declared divergent and the run stops (SPEC section 8)."""
+
+    max_position: Positive = 1e4  # m
+    max_speed: Positive = 1e3  # m/s
+    max_yaw_rate: Positive = 1e4  # rad/s
+    max_thrust: Positive = 1e5  # N
+
+
+class _ChannelTable(_Table):
+    pwm_min: Pwm = 1000
+    pwm_trim: Pwm = 1500
+    pwm_max: Pwm = 2000
+    reversed: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.pwm_min < self.pwm_trim < self.pwm_max:
+            raise ValueError(f"pwm_min, pwm_trim, pwm_max must increase (min < trim < max), got {self.pwm_min}, "
+                             f"{self.pwm_trim}, {self.pwm_max}")
+
+
+class SteeringChannel(_ChannelTable):
+    channel: Channel = 1
+
+
+class ThrottleChannel(_ChannelTable):
+    channel: Channel = 3
+
+
+class Calibration(_Table):
+    """PWM of the MAVLink links and the SITL servo frames (hil.calibration gives it behaviour):
+    T = T_max sign(n) |n|^thrust_exponent for the throttle's normalized n."""
+
+    thrust_exponent: Annotated[float, Meta(gt=0.0, le=10.0)] = 1.0
+    steering: SteeringChannel = field(default_factory=SteeringChannel)
+    throttle: ThrottleChannel = field(default_factory=ThrottleChannel)
+
+    def __post_init__(self) -> None:
+        if self.steering.channel == self.throttle.channel:
+            raise ValueError(f"steering.channel and throttle.channel must differ, both are {self.steering.channel}")
+
+
+class ScenarioConfig(_Table):
+    """A whole scenario file (`extends` is resolved by the loader before decoding)."""
+
+    name: Annotated[str, Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")] = "scenario"
+    description: str = ""
+    duration: Annotated[float, Meta(gt=0.0, le=MAX_DURATION_S)] = 10.0
+    rate: Annotated[float, Meta(ge=MIN_RATE_HZ, le=MAX_RATE_HZ)] = 1000.0
+    plant_rate: Annotated[float, Meta(ge=MIN_RATE_HZ, le=MAX_RATE_HZ)] | None = None
+    actuator_mode: Literal["paper", "vehicle"] = "paper"
+    vehicle: VehicleModel = field(default_factory=VehicleModel)
+    limits: Limits = field(default_factory=Limits)
+    initial: Initial = field(default_factory=Initial)
+    controller: ControllerParams = field(default_factory=FxTSMCParams)
+    reference: ReferenceParams = field(default_factory=PaperParams)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    model_mismatch: ModelMismatch = field(default_factory=ModelMismatch)
+    fmu: FmuOptions = field(default_factory=FmuOptions)
+    divergence: DivergenceLimits = field(default_factory=DivergenceLimits)
+    calibration: Calibration = field(default_factory=Calibration)
+
+    def __post_init__(self) -> None:
+        plant_rate = self.rate if self.plant_rate is None else self.plant_rate
+        ratio = plant_rate / self.rate
+        if plant_rate < self.rate or abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(f"plant_rate ({plant_rate:g} Hz) must be a whole multiple of rate ({self.rate:g} Hz)")
+        if round(self.duration * self.rate) < 1:
+            raise ValueError(f"duration ({self.duration:g} s) must hold at least one tick at rate {self.rate:g} Hz")
+        if self.actuator_mode == "vehicle" and self.limits.delta_max > math.pi / 2:
+            raise ValueError(f"limits.delta_max must be <= pi/2 rad in vehicle mode, got {self.limits.delta_max}")
+
