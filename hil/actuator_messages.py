@@ -5,12 +5,14 @@ leaves channels 1-8 alone, 0 releases them; for 9-18, 0 leaves and 65534 release
 from the GCS system id (MAV_GCS_SYSID; SYSID_MYGCS before 4.7); or MANUAL_CONTROL (y steering, z throttle, -1000..1000).
 PX4, Manual mode: MANUAL_CONTROL (z 0..1000 is throttle -1..1), MAV_CMD_DO_SET_ACTUATOR (outputs
 configured as "Peripheral via Actuator Set", -1..1, NaN leaves), or SET_ACTUATOR_CONTROL_TARGET
-for releases up to v1.13.
+for releases up to v1.13. PX4 arms in Manual only while MANUAL_CONTROL arrives and fails safe
+when it stops, so with the other two methods neutral sticks go out as well, at 10 Hz.
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 from hil.calibration import ActuatorCalibration
 from hil.mavlink import mavlink
@@ -28,6 +30,8 @@ class ActuatorSender:
             raise ValueError(f"{autopilot} takes {', '.join(METHODS[autopilot])}, not {method!r}")
         self.mav, self.autopilot, self.method, self.cal = mav, autopilot, method, calibration
         self.target = (target_system, target_component)
+        self._sticks_needed = autopilot == "px4" and method != "manual_control"
+        self._last_sticks = -math.inf
 
     def norms(self, thrust: float, delta: float) -> tuple[float, float]:
         """(steering, throttle) in [-1, 1]."""
@@ -50,6 +54,9 @@ class ActuatorSender:
 
     def _send(self, steer: float, throttle: float) -> None:
         ts, tc = self.target
+        if self._sticks_needed and time.monotonic() - self._last_sticks >= 0.1:
+            self.mav.manual_control_send(ts, 0, 0, 500, 0, 0)  # neutral sticks, for PX4's manual-control check
+            self._last_sticks = time.monotonic()
         if self.method == "rc_override":
             self._rc({self.cal.steering.channel: self.cal.steering.to_pwm(steer),
                       self.cal.throttle.channel: self.cal.throttle.to_pwm(throttle)})

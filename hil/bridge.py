@@ -1,33 +1,49 @@
-"""`acv hil`: the controller in wall-clock time against a real autopilot (or `acv vehicle`, or
-SITL) over MAVLink. State comes from LOCAL_POSITION_NED + ATTITUDE, commands go out as actuator
-messages (hil.actuator_messages), every frame both ways is logged to MCAP.
+"""`acv hil`: the controller in wall-clock time against a real autopilot (or SITL, or `acv
+vehicle`) over MAVLink. State comes from LOCAL_POSITION_NED + ATTITUDE, commands go out as
+actuator messages (hil.actuator_messages), every frame both ways is logged to MCAP.
 
-Safety, for a person standing next to the craft: our HEARTBEAT at 1 Hz; nothing is sent before
-the vehicle's heartbeat; mode and arming by COMMAND_LONG with their ACK checked; commands are
-streamed every tick, never only on change, and bounded by the calibration; stale telemetry
-(older than the timeout) makes the command neutral (no thrust, steering centred) and, if it
-lasts, ends the run; on Ctrl-C, an error or the end: neutral, overrides released, disarmed
-when asked. `--dry-run` computes and logs but sends nothing at all (so the link must be one on
-which the vehicle streams to us unasked, e.g. a udpin port MAVProxy forwards to).
+Safety, for a person standing next to the craft: our HEARTBEAT at 1 Hz; nothing but it is sent
+before the vehicle's heartbeat; telemetry rates, parameters and readiness checked, MANUAL and
+arming confirmed by ACK and HEARTBEAT (hil.preflight); commands streamed every tick, bounded by
+the calibration; stale or implausible telemetry makes the command neutral and, if it lasts,
+ends the run; a vehicle that leaves MANUAL, disarms or reports a failsafe ends the run with its
+own status; whatever ends the run (the end, Ctrl-C, an error, a bug): neutral, overrides
+released, disarmed unless --keep-armed. `--dry-run` computes and logs but sends nothing at all.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from controller_runtime.errors import DivergenceError, UserError
-from controller_runtime.log.messages import STALE
-from controller_runtime.log.writer import LogSpec, RunLog
-from controller_runtime.runtime import ClosedLoop, Executive, Task, WallClock, default_log_path, run_metadata
+from controller_runtime.errors import UserError
+from controller_runtime.log.messages import TICK_FIELDS
+from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
+from controller_runtime.runtime import ClosedLoop, Executive, default_log_path, run_metadata
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.scenario import Scenario
 from hil.actuator_messages import METHODS, ActuatorSender
 from hil.calibration import ActuatorCalibration, calibration_of
 from hil.frames import NedState, ned_to_spec
-from hil.mavlink import ARDUPILOT_MODES, FRAME_MSGDEF, FRAME_SCHEMA, connect, encode_frame, mavlink, px4_custom_mode
+from hil.link import VehicleLink
+from hil.mavlink import ARDUPILOT_MODES, FRAME_MSGDEF, FRAME_SCHEMA, encode_frame, mavlink, px4_custom_mode
+from hil.preflight import Preflight, Refused
+
+EXIT_CODES = {"completed": 0, "failed": 1, "telemetry_lost": 4, "refused": 5, "log_failed": 6, "mode_changed": 7,
+              "disarmed": 8, "failsafe": 9, "interrupted": 130}
+STALE_WARNING_FRACTION = 0.05
+
+
+class RunEnded(Exception):
+    """The vehicle ended the run (mode changed, disarmed, failsafe, telemetry lost)."""
+
+    def __init__(self, status: str, message: str) -> None:
+        super().__init__(message)
+        self.status = status
 
 
 @dataclass
@@ -45,144 +61,94 @@ class BridgeConfig:
     compid: int = 190
     signing_key: bytes | None = None
     heartbeat_wait: float = 15.0
-    duration: float | None = None
+    duration: float = 60.0
+    ready_timeout: float = 120.0
+    min_telemetry_rate: float = 10.0
+    origin: str = "initial"  # where LOCAL_POSITION_NED's origin is: the scenario's initial (x, y), or "world"
     calibration: ActuatorCalibration | None = None
+
+    def check(self) -> None:
+        if self.autopilot not in METHODS:
+            raise UserError(f"--autopilot must be one of {', '.join(METHODS)}, got {self.autopilot!r}")
+        self.method = self.method or METHODS[self.autopilot][0]
+        if self.method not in METHODS[self.autopilot]:
+            raise UserError(f"--method for {self.autopilot} must be one of {', '.join(METHODS[self.autopilot])}")
+        for name, value, low, high in (("--duration", self.duration, 0.0, 1e6), ("--rate", self.rate, 0.0, 1e4),
+                                       ("--telemetry-timeout", self.telemetry_timeout, 0.0, 60.0),
+                                       ("--ready-timeout", self.ready_timeout, -1e-9, 3600.0),
+                                       ("--min-telemetry-rate", self.min_telemetry_rate, -1e-9, 1e4)):
+            if not (isinstance(value, int | float) and math.isfinite(value) and low < value <= high):
+                raise UserError(f"{name} must be a number in ({max(low, 0):g}, {high:g}], got {value}")
+        if self.origin not in ("initial", "world"):
+            raise UserError(f"--origin must be initial or world, got {self.origin!r}")
+        if not 1 <= self.sysid <= 255:
+            raise UserError(f"--sysid must be 1..255, got {self.sysid}")
 
 
 @dataclass
 class BridgeResult:
-    status: str  # completed, interrupted, telemetry_lost, refused
+    status: str
     message: str
     ticks: int
     stale_ticks: int
     log_path: Path
     counts: dict[str, int] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    result: dict[str, Any] = field(default_factory=dict)  # the log's acv.result
 
     @property
     def exit_code(self) -> int:
-        return {"completed": 0, "interrupted": 130, "telemetry_lost": 4, "refused": 5}[self.status]
+        return EXIT_CODES[self.status]
 
 
 class HilBridge:
-    def __init__(self, scenario: Scenario, config: BridgeConfig, out: Path | None = None) -> None:
-        if config.autopilot not in METHODS:
-            raise UserError(f"--autopilot must be one of {', '.join(METHODS)}, got {config.autopilot!r}")
-        config.method = config.method or METHODS[config.autopilot][0]
-        if config.method not in METHODS[config.autopilot]:
-            raise UserError(f"--method for {config.autopilot} must be one of {', '.join(METHODS[config.autopilot])}")
-        self.scenario, self.cfg = scenario, config
+    def __init__(self, scenario: Scenario, config: BridgeConfig, out: Path | None = None, say=print) -> None:
+        config.check()
+        self.scenario, self.cfg, self.say = scenario, config, say
         self.cal = config.calibration or calibration_of(scenario)
-        self.out = out or default_log_path(scenario.name, "hil")
+        self.out = Path(out) if out else default_log_path(scenario.name, "hil")
         self.loop = ClosedLoop(scenario, bound=(self.cal.T_max, self.cal.delta_max))  # the link's range
-        self.pos: tuple[float, float, float, float] | None = None  # north, east, vn, ve
-        self.att: tuple[float, float] | None = None  # yaw, yawspeed
-        self.pos_time = self.att_time = -math.inf
-        self.counts: dict[str, int] = {}
-        self.target_system = 0
-        self.result: dict | None = None  # the log's acv.result once the run is over
+        # An autopilot's EKF puts its local origin where the craft was when it first had a position:
+        # the craft starts at the scenario's initial (x, y), so that is where LOCAL_POSITION_NED's origin lies.
+        self.origin = scenario.initial[:2] if config.origin == "initial" else (0.0, 0.0)
+        self.manual_mode = ARDUPILOT_MODES["MANUAL"] if config.autopilot == "ardupilot" else px4_custom_mode("MANUAL")
+        self.log: RunLog | None = None
+        self.link: VehicleLink | None = None
         self.executive: Executive | None = None
+        self.warnings: list[str] = []
+        self.armed_by_us = False
+        self.stale = 0
+        self.zero_row = [0.0] * len(TICK_FIELDS)
 
-    # -- link -------------------------------------------------------------------------------
-    def _open(self) -> None:
-        self.conn = connect(self.cfg.url, self.cfg.sysid, self.cfg.compid)
-        if self.cfg.signing_key is not None:
-            self.conn.setup_signing(self.cfg.signing_key, sign_outgoing=True)
-        if self.cfg.dry_run:  # nothing leaves this process: every send becomes a no-op
-            self.conn.mav.send = lambda *a, **k: None
-        else:
-            self.conn.mav.set_send_callback(self._on_send)
+    # -- what the link hands us ----------------------------------------------------------------
+    def _frame(self, topic: str, data: bytes) -> None:
+        if self.log is not None:
+            self.log.frame(topic, time.time_ns(), encode_frame(data))
 
-    def _on_send(self, msg) -> None:
-        self._log_frame("/mavlink/tx", msg)
+    def _text(self, severity: int, text: str) -> None:
+        """Every STATUSTEXT goes to /acv/log (and PreArm reasons and warnings to the user)."""
+        level = "error" if severity <= mavlink.MAV_SEVERITY_ERROR else (
+            "warning" if severity <= mavlink.MAV_SEVERITY_WARNING else "info")
+        if self.log is not None:
+            self.log.event(self._t(), level, f"vehicle: {text}")
+        if level != "info" or text.startswith(("PreArm", "Arm")):
+            self.say(f"  vehicle says: {text}")
 
-    def _log_frame(self, topic: str, msg) -> None:
-        log = getattr(self, "log", None)
-        if log is None:
-            return
-        log.frame(topic, time.time_ns(), encode_frame(msg.get_msgbuf()))
+    def _t(self) -> float | None:
+        """Tick time once the loop runs; None (now, on the wall clock) before."""
+        ex = self.executive
+        return ex.cycle / self.cfg.rate if ex is not None else None
 
-    def _heartbeat(self) -> None:
-        self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                     mavlink.MAV_STATE_ACTIVE)
+    def warn(self, message: str) -> None:
+        self.warnings.append(message)
+        self.say(f"warning: {message}")
+        if self.log is not None:
+            self.log.event(self._t(), "warning", message)
 
-    def _receive(self) -> list:
-        msgs = []
-        while (msg := self.conn.recv_msg()) is not None:
-            kind = msg.get_type()
-            if kind == "BAD_DATA":
-                self.counts["bad_data"] = self.counts.get("bad_data", 0) + 1
-                continue
-            self._log_frame("/mavlink/rx", msg)
-            if self.target_system and msg.get_srcSystem() != self.target_system:
-                self.counts["other_systems"] = self.counts.get("other_systems", 0) + 1
-                continue
-            self.counts[kind] = self.counts.get(kind, 0) + 1
-            now = time.monotonic()
-            if kind == "LOCAL_POSITION_NED":
-                self.pos, self.pos_time = (msg.x, msg.y, msg.vx, msg.vy), now
-            elif kind == "ATTITUDE":
-                self.att, self.att_time = (msg.yaw, msg.yawspeed), now
-            msgs.append(msg)
-        return msgs
-
-    def _wait_for_vehicle(self) -> None:
-        deadline = time.monotonic() + self.cfg.heartbeat_wait
-        last_beat = -math.inf
-        while time.monotonic() < deadline:
-            if time.monotonic() - last_beat >= 1.0:
-                self._heartbeat()
-                last_beat = time.monotonic()
-            for msg in self._receive():
-                if msg.get_type() == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS:
-                    self.target_system = msg.get_srcSystem()
-                    return
-            time.sleep(0.01)
-        raise UserError(f"no vehicle heartbeat on {self.cfg.url} within {self.cfg.heartbeat_wait:g} s")
-
-    def _command(self, command: int, *params: float, timeout: float = 3.0) -> int | None:
-        """COMMAND_LONG and its COMMAND_ACK result (None: no answer)."""
-        p = list(params) + [0.0] * (7 - len(params))
-        self.conn.mav.command_long_send(self.target_system, 1, command, 0, *p)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for msg in self._receive():
-                if msg.get_type() == "COMMAND_ACK" and msg.command == command:
-                    return msg.result
-            time.sleep(0.005)
-        return None
-
-    def _require(self, what: str, command: int, *params: float) -> None:
-        result = self._command(command, *params)
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            why = "no COMMAND_ACK" if result is None else f"COMMAND_ACK result {result}"
-            raise UserError(f"the vehicle refused to {what} ({why})")
-
-    def _prepare(self) -> None:
-        interval_us = 1e6 / max(self.cfg.rate, 1.0)
-        for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
-            self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
-        if self.cfg.autopilot == "ardupilot":
-            self._require("enter MANUAL mode", mavlink.MAV_CMD_DO_SET_MODE, 1, ARDUPILOT_MODES["MANUAL"])
-        else:
-            self._require("enter MANUAL mode", mavlink.MAV_CMD_DO_SET_MODE, 1, px4_custom_mode("MANUAL") >> 16)
-        if self.cfg.arm:
-            self._require("arm", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-
-    # -- the run ----------------------------------------------------------------------------
-    def state(self) -> list[float] | None:
-        now = time.monotonic()
-        if self.pos is None or self.att is None:
-            return None
-        if now - self.pos_time > self.cfg.telemetry_timeout or now - self.att_time > self.cfg.telemetry_timeout:
-            return None
-        n, e, vn, ve = self.pos
-        yaw, yawspeed = self.att
-        return list(ned_to_spec(NedState(north=n, east=e, yaw=yaw, vn=vn, ve=ve, yawspeed=yawspeed)))
-
-    def run(self) -> BridgeResult:
+    # -- the run -----------------------------------------------------------------------------
+    def _spec(self) -> LogSpec:
         cfg = self.cfg
-        self._open()
-        spec = LogSpec(path=self.out, start_ns=time.time_ns(),
+        return LogSpec(path=self.out, start_ns=time.time_ns(),
                        metadata=run_metadata(self.scenario, "wall", "wall clock", link=cfg.url, autopilot=cfg.autopilot,
                                              method=cfg.method, dry_run=cfg.dry_run, calibration=self.cal.describe(),
                                              command_bound=[self.cal.T_max, self.cal.delta_max]),
@@ -191,92 +157,136 @@ class HilBridge:
                        extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
                                        ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF)],
                        writer_cpus=control_cpu_split()[1])
-        self.log = RunLog(spec, realtime=True)
-        sender = None
-        status, message, ticks, stale = "completed", "", 0, 0
+
+    def run(self, log: RunLog | None = None, after_ready=None) -> BridgeResult:
+        """Fly the run. `log`: an open log to write into (its owner closes it with
+        `self.control_result`); `after_ready(link)`: called once the vehicle is ready, before arming."""
+        cfg = self.cfg
+        self.owns_log = log is None
+        self.log = log or RunLog(self._spec(), realtime=True)
+        self.after_ready = after_ready
+        status, message, ticks, sender = "completed", "", 0, None
         try:
-            self._wait_for_vehicle()
-            sender = ActuatorSender(self.conn.mav, cfg.autopilot, cfg.method, self.cal, self.target_system)
+            try:
+                self.link = VehicleLink(cfg.url, cfg.sysid, cfg.compid, cfg.signing_key, cfg.dry_run,
+                                        on_frame=self._frame, on_text=self._text)
+            except OSError as exc:
+                raise UserError(f"cannot open {cfg.url}: {exc.strerror or exc}") from None
+            try:
+                self.link.wait_for_vehicle(cfg.heartbeat_wait)
+            except TimeoutError as exc:
+                raise UserError(str(exc)) from None
+            sender = ActuatorSender(self.link.mav, cfg.autopilot, cfg.method, self.cal, self.link.target_system,
+                                    self.link.target_component)
             if not cfg.dry_run:
-                self._prepare()
-            self.log.event(0.0, "info", f"connected to system {self.target_system}; {cfg.method} at {cfg.rate:g} Hz")
+                self._prepare(sender)
+            self.log.event(None, "info", f"connected to system {self.link.target_system}; {cfg.method} at "
+                                        f"{cfg.rate:g} Hz")
             with realtime_settings(True):
-                ticks, stale, status, message = self._loop(sender)
+                ticks = self._loop(sender)
+        except RunEnded as exc:
+            status, message = exc.status, str(exc)
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted by the user (Ctrl-C)"
+        except Refused as exc:
+            status, message = "refused", str(exc)
+        except LogWriteError as exc:
+            status, message = "log_failed", str(exc)
         except UserError as exc:
             status, message = "refused", str(exc)
+        except Exception as exc:  # a bug must still leave the craft safe: shut down, then report it
+            status, message = "failed", f"{type(exc).__name__}: {exc}"
         finally:
-            if sender is not None:
-                self._shut_down(sender)
-            self.log.event(ticks / cfg.rate, "warning" if status != "completed" else "info", message or "done")
-            timing = self.executive.stats.report() if self.executive is not None else {}
-            self.result = self.log.close({"status": status, "message": message, "ticks": ticks, "stale_ticks": stale,
-                                          **timing})
-            self.conn.close()
-        return BridgeResult(status, message, ticks, stale, self.out, dict(self.counts))
+            ticks = self.executive.stats.cycles if self.executive is not None else ticks
+            self._shut_down(sender)
+            result = self._finish(status, message, ticks)
+        return BridgeResult(status, message, ticks, self.stale, self.out, dict(self.link.tel.counts) if self.link
+                            else {}, self.warnings, result)
 
-    def _loop(self, sender: ActuatorSender) -> tuple[int, int, str, str]:
-        cfg = self.cfg
-        dt = 1.0 / cfg.rate
-        cycles = round(cfg.duration * cfg.rate) if cfg.duration else 1 << 40
-        row = self.log.row
-        beat_every = max(1, round(cfg.rate))
-        stale_since: list[float | None] = [None]
-        result = {"stale": 0, "status": "completed", "message": ""}
-        executive: Executive
+    def _prepare(self, sender: ActuatorSender) -> None:
+        cfg, link = self.cfg, self.link
+        if cfg.autopilot == "px4":  # PX4 arms in Manual only while MANUAL_CONTROL is arriving
+            last = [0.0]
 
-        def cycle(k: int) -> None:
-            self._receive()
-            if k % beat_every == 0:
-                self._heartbeat()
-            t = k * dt
-            state = self.state()
-            if state is None:  # stale or no telemetry yet: neutral, and give up if it lasts
-                sender.neutral()
-                result["stale"] += 1
-                now = time.monotonic()
-                if stale_since[0] is None:
-                    stale_since[0] = now
-                    self.log.event(t, "warning", f"tick {k}: telemetry older than {cfg.telemetry_timeout:g} s: neutral")
-                elif now - stale_since[0] > cfg.abort_after:
-                    result["status"] = "telemetry_lost"
-                    result["message"] = (f"tick {k}: no fresh telemetry for {cfg.abort_after:g} s: stopped, "
-                                         "neutral, overrides released")
-                    executive.stop()
-                thrust = delta = 0.0
-                row[:] = [0.0] * len(row)
-            else:
-                stale_since[0] = None
-                try:
-                    thrust, delta, d = self.loop.command(k, t, state)  # bounded by the calibration
-                except DivergenceError as exc:
+            def neutral_stream() -> None:
+                if time.monotonic() - last[0] >= 0.05:
                     sender.neutral()
-                    result["status"], result["message"] = "refused", f"controller output unusable: {exc}"
-                    executive.stop()
-                    return
-                sender.send(thrust, delta)
-                self.loop.fill_row(row, t, d, thrust, delta)
-            row[0] = t
-            row[17], row[18] = thrust, delta
-            # lateness_us = -1 marks a tick without fresh telemetry: the controller did not run
-            row[19] = STALE if state is None else executive.stats.last_lateness_ns * 1e-3
-            row[20] = task.last_compute_ns * 1e-3
-            self.log.push()
+                    last[0] = time.monotonic()
 
-        task = Task("bridge", cycle, budget_us=dt * 1e6)
-        executive = Executive(dt, [task], WallClock())
-        self.executive = executive
-        ran = executive.run(cycles)
-        return ran, result["stale"], result["status"], result["message"]
+            link.keep_alive = neutral_stream
+        if cfg.autopilot == "ardupilot":  # ArduPilot answers a command once: no second ACK to wait for
+            link.ack_settle = 0.0
+        pre = Preflight(link, cfg.autopilot, self.say)
+        for warning in pre.check_parameters(cfg.sysid, self.cal.steering.channel, self.cal.throttle.channel,
+                                            cfg.rate, cfg.method in ("rc_override", "manual_control"),
+                                            cfg.telemetry_timeout):
+            self.warn(warning)
+        pre.request_telemetry(cfg.rate)
+        pre.wait_ready(cfg.ready_timeout, cfg.telemetry_timeout)
+        if self.after_ready is not None:
+            self.after_ready(link)
+        pre.check_telemetry(cfg.min_telemetry_rate)
+        pre.enter_manual()
+        if cfg.arm:
+            self.armed_by_us = True  # from here on, the shut-down disarms whatever happens
+            pre.arm()
+        link.keep_alive = lambda: None
 
-    def _shut_down(self, sender: ActuatorSender) -> None:
-        """Neutral, overrides released, disarmed when asked: whatever ended the run."""
-        try:
-            for _ in range(3):
-                sender.neutral()
-            sender.release()
-            if self.cfg.disarm_on_exit and self.cfg.arm and not self.cfg.dry_run:
-                self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, timeout=1.0)
-        except OSError:
-            pass  # the link is gone: the vehicle's own override timeout takes over
+    def state(self) -> list[float] | None:
+        """The vehicle's state in SPEC's frames, or None when stale or implausible."""
+        t, now, limits = self.link.tel, time.monotonic(), self.scenario.divergence
+        if t.position is None or t.attitude is None:
+            return None
+        if now - t.position_time > self.cfg.telemetry_timeout or now - t.attitude_time > self.cfg.telemetry_timeout:
+            return None
+        n, e, vn, ve = t.position
+        if max(abs(n), abs(e)) > limits.max_position or max(abs(vn), abs(ve)) > limits.max_speed:
+            return None  # a position beyond the divergence limits is no position of this craft
+        yaw, yawspeed = t.attitude
+        return list(ned_to_spec(NedState(north=n, east=e, yaw=yaw, vn=vn, ve=ve, yawspeed=yawspeed), self.origin))
+
+    def watch(self) -> None:
+        """End the run if the vehicle left MANUAL, disarmed itself or reports a failsafe."""
+        t = self.link.tel
+        if self.cfg.dry_run or time.monotonic() - t.heartbeat_time > 2.0:
+            return
+        if t.system_status in (mavlink.MAV_STATE_CRITICAL, mavlink.MAV_STATE_EMERGENCY):
+            raise RunEnded("failsafe", f"the vehicle reports a failsafe (system status {t.system_status})")
+        if self.armed_by_us and not t.armed:
+            raise RunEnded("disarmed", "the vehicle disarmed during the run")
+        if t.custom_mode is not None and t.custom_mode != self.manual_mode:
+            raise RunEnded("mode_changed", f"the vehicle left MANUAL (custom mode now {t.custom_mode})")
+
+    def _loop(self, sender: ActuatorSender) -> int:
+        from hil.bridge_loop import BridgeLoop
+
+        loop = BridgeLoop(self, sender)
+        self.executive = loop.executive
+        return loop.run()
+
+    def _shut_down(self, sender: ActuatorSender | None) -> None:
+        """Neutral, overrides released, disarmed when asked: whatever ended the run. Each step is
+        tried on its own, so a failing one cannot skip the disarm."""
+        if sender is None or self.link is None:
+            return
+        for step in (sender.neutral, sender.neutral, sender.neutral, sender.release):
+            with contextlib.suppress(Exception):  # the link may be gone: the vehicle's own timeout takes over
+                step()
+        if self.armed_by_us and self.cfg.disarm_on_exit and not self.cfg.dry_run:
+            with contextlib.suppress(Exception):
+                self.link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, timeout=1.0)
+
+    def _finish(self, status: str, message: str, ticks: int) -> dict:
+        if ticks and self.stale / ticks > STALE_WARNING_FRACTION:
+            self.warn(f"{self.stale} of {ticks} ticks ({100 * self.stale / ticks:.1f} %) had no fresh telemetry")
+        timing = self.executive.stats.report() if self.executive is not None else {}
+        self.control_result = {"status": status, "message": message, "ticks": ticks, "stale_ticks": self.stale,
+                               "warnings": self.warnings, **timing}
+        result = self.control_result
+        if self.log is not None:
+            self.log.event(self._t(), "warning" if status != "completed" else "info", message or "done")
+            if self.owns_log:
+                result = self.log.close(self.control_result)
+        if self.link is not None:
+            self.link.close()
+        return result

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import msgspec
 
@@ -65,11 +66,11 @@ class ActuatorCalibration:
     delta_max: float = 0.5
     config: Calibration = field(default_factory=Calibration)
 
-    @property
+    @cached_property
     def steering(self) -> ChannelCalibration:
         return ChannelCalibration(self.config.steering)
 
-    @property
+    @cached_property
     def throttle(self) -> ChannelCalibration:
         return ChannelCalibration(self.config.throttle)
 

@@ -45,14 +45,16 @@ def spec_to_ned(x: float, y: float, theta: float, u: float, v: float, r: float) 
     return NedState(north=y, east=x, yaw=yaw_from_heading(theta), vn=y_dot, ve=x_dot, yawspeed=-r)
 
 
-def ned_to_spec(n: NedState) -> tuple[float, float, float, float, float, float]:
-    """(x, y, theta, u, v, r) from NED position, velocity, yaw and yaw rate."""
+def ned_to_spec(n: NedState, origin: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float, float, float, float,
+                                                                                float]:
+    """(x, y, theta, u, v, r) from NED position, velocity, yaw and yaw rate; `origin` is where the
+    NED frame's origin lies in SPEC's world frame (x, y)."""
     theta = heading_from_yaw(n.yaw)
     c, s = math.cos(theta), math.sin(theta)
     x_dot, y_dot = n.ve, n.vn
     u = c * x_dot + s * y_dot
     v = -s * x_dot + c * y_dot
-    return n.east, n.north, theta, u, v, -n.yawspeed
+    return origin[0] + n.east, origin[1] + n.north, theta, u, v, -n.yawspeed
 
 
 def flu_to_frd(vector: tuple[float, float, float]) -> tuple[float, float, float]:

@@ -37,7 +37,7 @@ def px4_mode_name(custom_mode: int) -> str:
 def connect(url: str, source_system: int, source_component: int = 1):
     """A pymavlink connection (udpin:, udpout:, tcp:, tcpin:, serial device) in MAVLink 2."""
     return mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component,
-                                      dialect="ardupilotmega", autoreconnect=True)
+                                      dialect="ardupilotmega")
 
 
 def frame_header(buf: bytes | bytearray) -> tuple[int, int, int]:

@@ -18,7 +18,6 @@ SITL's parser (libraries/SITL/SIM_JSON.cpp) is hand-written, not a JSON parser: 
 
 from __future__ import annotations
 
-import json
 import socket
 import struct
 import time
@@ -168,13 +167,14 @@ class SitlPhysics:
         self.plant.set_inputs(self.thrust, self.delta)
 
     def _reply(self, out) -> bytes:
+        """One JSON line as SIM_JSON.cpp parses it: no blanks, finite numbers (repr of a finite
+        float is a valid JSON number)."""
         x, y, theta, u, v, r, _, _, u_dot, v_dot, _ = out
         ned = spec_to_ned(x, y, theta, u, v, r)
-        gyro, accel = imu_frd(u, v, r, u_dot, v_dot)
-        message = {"timestamp": self.time, "imu": {"gyro": list(gyro), "accel_body": list(accel)},
-                   "position": [ned.north, ned.east, 0.0], "velocity": [ned.vn, ned.ve, 0.0],
-                   "attitude": [0.0, 0.0, ned.yaw]}
-        return ("\n" + json.dumps(message, separators=(",", ":"), allow_nan=False) + "\n").encode()
+        (g0, g1, g2), (a0, a1, a2) = imu_frd(u, v, r, u_dot, v_dot)
+        return (f'\n{{"timestamp":{self.time!r},"imu":{{"gyro":[{g0!r},{g1!r},{g2!r}],'
+                f'"accel_body":[{a0!r},{a1!r},{a2!r}]}},"position":[{ned.north!r},{ned.east!r},0.0],'
+                f'"velocity":[{ned.vn!r},{ned.ve!r},0.0],"attitude":[0.0,0.0,{ned.yaw!r}]}}\n').encode()
 
 
 def serve(physics: SitlPhysics, host: str, port: int, duration: float | None = None,

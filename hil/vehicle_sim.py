@@ -1,15 +1,16 @@
-"""`acv vehicle`: a MAVLink 2 vehicle backed by the hovercraft FMU, in wall-clock time, speaking
-the way the autopilot it imitates does, so the HIL bridge (and any ground station) can be tested
-against something that behaves like a craft.
+"""`acv vehicle`: a MAVLink 2 vehicle backed by the hovercraft FMU, in wall-clock time, that
+behaves as the autopilot it imitates does (hil.vehicle_flavours: ArduPilot Rover or PX4), so the
+HIL bridge and any ground station (MAVProxy, MAVSDK, QGroundControl) can be tested against
+something that behaves like a craft.
 
-ArduPilot Rover (boat frame): HEARTBEAT as MAV_TYPE_SURFACE_BOAT / ARDUPILOTMEGA with the armed
-flag and custom mode; RC_CHANNELS_OVERRIDE honoured only from the GCS system id, 0 releases a
-channel, 65535 leaves it, and overrides lapse after RC_OVERRIDE_TIME; MANUAL_CONTROL (y steering,
-z throttle, -1000..1000). PX4: MANUAL_CONTROL (z 0..1000 is throttle -1..1) and
-MAV_CMD_DO_SET_ACTUATOR. Both: arm/disarm, mode changes and message intervals by COMMAND_LONG,
-answered with COMMAND_ACK; no thrust while disarmed. Malformed datagrams and frames from another
-system id are ignored and counted.
-"""
+It answers the parameter protocol (hil.vehicle_params), mode changes by DO_SET_MODE and SET_MODE
+with the autopilot's own mode numbers, arming, message intervals (refused above 0.8 x its loop
+rate, as Rover does), RC_CHANNELS_OVERRIDE (only from the GCS id; 0 releases, 65535 leaves;
+lapsing after RC_OVERRIDE_TIME), MANUAL_CONTROL, and on PX4 DO_SET_ACTUATOR and
+SET_ACTUATOR_CONTROL_TARGET. Commands from any other system id are ignored and counted, as are
+malformed frames; no value a frame carries (NaN, infinities, out of range) reaches the plant.
+It reports as an EKF does: LOCAL_POSITION_NED from where the craft started, GLOBAL_POSITION_INT
+from home at --lat/--lon, every sensor present and healthy."""
 
 from __future__ import annotations
 
@@ -22,18 +23,14 @@ from controller_runtime.runtime import Executive, PlantFMU, Task, WallClock
 from controller_runtime.scenario import Scenario
 from hil.calibration import ActuatorCalibration, calibration_of
 from hil.frames import spec_to_ned
-from hil.mavlink import ARDUPILOT_MODES, connect, mavlink, px4_custom_mode
+from hil.mavlink import connect, mavlink
+from hil.signing import install_signing
+from hil.vehicle_flavours import flavour
+from hil.vehicle_params import ParameterTable
+from hil.vehicle_telemetry import DEFAULT_INTERVALS, TelemetrySender
 
-EARTH_RADIUS = 6_378_137.0
-# message id -> default interval [s]
-DEFAULT_INTERVALS = {
-    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.1,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.1,
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.2,
-    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 0.1,
-}
+MAX_RATE_OF_LOOP = 0.8  # Rover grants message intervals up to 0.8 x SCHED_LOOP_RATE
+FTP_NAK, FTP_UNKNOWN_COMMAND = 129, 7  # MAVLink FTP opcode and error code
 
 
 @dataclass
@@ -43,6 +40,7 @@ class VehicleCounters:
     wrong_system: int = 0
     overrides: int = 0
     override_timeouts: int = 0
+    refused: int = 0
     commands: dict[int, int] = field(default_factory=dict)
 
 
@@ -55,29 +53,62 @@ class SimulatedVehicle:
                  physics_rate: float = 100.0, signing_key: bytes | None = None) -> None:
         if autopilot not in ("ardupilot", "px4"):
             raise ValueError(f"autopilot must be ardupilot or px4, got {autopilot!r}")
-        self.autopilot = autopilot
+        self.autopilot, self.flavour = autopilot, flavour(autopilot)
         self.scenario = scenario
         self.cal = calibration or calibration_of(scenario)
-        self.gcs_id = gcs_id
+        self.gcs_id, self.system_id = gcs_id, system_id
         self.override_timeout = override_timeout
-        self.origin = origin
+        self.rate = physics_rate
         self.dt = 1.0 / physics_rate
         self.conn = connect(url, source_system=system_id, source_component=1)
-        if signing_key is not None:  # then unsigned or wrongly signed frames are refused by pymavlink
-            self.conn.setup_signing(signing_key, sign_outgoing=True)
-        self.system_id = system_id
+        if signing_key is not None:  # then unsigned or wrongly signed frames are refused
+            install_signing(self.conn, signing_key)
         self.plant = PlantFMU(fmu_path, scenario.plant_parameters(), instance_name="vehicle")
         self.counters = VehicleCounters()
         self.armed = False
-        self.custom_mode = ARDUPILOT_MODES["MANUAL"] if autopilot == "ardupilot" else px4_custom_mode("MANUAL")
-        self.steer_pwm = self.cal.steering.pwm_trim
-        self.throttle_pwm = self.cal.throttle.pwm_trim
+        self.custom_mode = self.flavour.boot_mode()
+        self.steer_pwm, self.throttle_pwm = self.cal.steering.pwm_trim, self.cal.throttle.pwm_trim
         self.last_override = -math.inf  # when the last command arrived (any kind)
-        self.intervals = dict(DEFAULT_INTERVALS)
-        self.next_send = dict.fromkeys(self.intervals, 0.0)
-        self.t0 = time.monotonic()
+        self.last_manual_control = -math.inf
         self.k = 0
         self.thrust = self.delta = 0.0
+        self.telemetry = TelemetrySender(self, origin)
+        self.params = self._parameters()
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _parameters(self) -> ParameterTable:
+        table = ParameterTable()
+        steer, thr = self.cal.config.steering, self.cal.config.throttle
+
+        def set_gcs(value: float) -> None:
+            self.gcs_id = int(value)
+
+        def set_timeout(value: float) -> None:
+            self.override_timeout = value if value > 0 else math.inf
+
+        if self.autopilot == "ardupilot":
+            table.add("SYSID_THISMAV", self.system_id)
+            table.add("MAV_GCS_SYSID", self.gcs_id, set_gcs)
+            table.add("RC_OVERRIDE_TIME", self.override_timeout, set_timeout)
+            table.add("SCHED_LOOP_RATE", self.rate)
+            table.add("FRAME_CLASS", 2)
+            for prefix, ch in (("RC", steer), ("RC", thr), ("SERVO", steer), ("SERVO", thr)):
+                for key, value in (("MIN", ch.pwm_min), ("TRIM", ch.pwm_trim), ("MAX", ch.pwm_max)):
+                    table.add(f"{prefix}{ch.channel}_{key}", value)
+            table.add(f"RC{steer.channel}_DZ", 0)
+            table.add(f"RC{thr.channel}_DZ", 0)
+            table.add(f"SERVO{steer.channel}_FUNCTION", 26)
+            table.add(f"SERVO{thr.channel}_FUNCTION", 70)
+            table.add("MOT_SLEWRATE", 0)
+        else:
+            table.add("MAV_SYS_ID", self.system_id)
+            table.add("COM_RC_LOSS_T", self.override_timeout, set_timeout)
+        for name, value in self.scenario.plant.fmu_parameters().items():  # the plant, fixed at instantiation
+            table.add(f"SIM_ACV_{name.upper()}", value)
+        return table
+
+    def text(self, severity: int, message: str) -> None:
+        self.conn.mav.statustext_send(severity, message.encode()[:50])
 
     # -- commands in ------------------------------------------------------------------------
     def poll(self, now: float) -> None:
@@ -85,13 +116,13 @@ class SimulatedVehicle:
         while True:
             try:
                 msg = self.conn.recv_msg()
-            except (OSError, ValueError):  # a datagram pymavlink cannot even frame
+            except (OSError, ValueError, IndexError, TypeError, AttributeError):  # bytes pymavlink cannot frame
                 self.counters.malformed += 1
                 continue
             if msg is None:
                 break
             kind = msg.get_type()
-            if kind == "BAD_DATA":
+            if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
                 self.counters.malformed += 1
                 continue
             self.counters.received += 1
@@ -101,30 +132,35 @@ class SimulatedVehicle:
         kind = msg.get_type()
         if kind == "HEARTBEAT":
             return
-        targeted = hasattr(msg, "target_system")
-        if targeted and msg.target_system not in (0, self.system_id):
+        if hasattr(msg, "target_system") and msg.target_system not in (0, self.system_id):
             return  # meant for another vehicle
-        if kind == "RC_CHANNELS_OVERRIDE":
-            if msg.get_srcSystem() != self.gcs_id:  # ArduPilot honours SYSID_MYGCS alone
-                self.counters.wrong_system += 1
-                return
+        if msg.get_srcSystem() != self.gcs_id:  # only its ground station commands it
+            self.counters.wrong_system += 1
+            return
+        if kind.startswith("PARAM_"):
+            self.params.handle(self.conn.mav, msg, self.text)
+        elif kind == "RC_CHANNELS_OVERRIDE":
             self._override(msg, now)
         elif kind == "MANUAL_CONTROL":
-            if msg.get_srcSystem() != self.gcs_id:
-                self.counters.wrong_system += 1
-                return
             self._manual(msg, now)
         elif kind == "COMMAND_LONG":
             self._command(msg, now)
+        elif kind == "SET_MODE":
+            self._set_mode(msg, 0.0, float(msg.custom_mode), 0.0, mavlink.MAVLINK_MSG_ID_SET_MODE)
         elif kind == "SET_ACTUATOR_CONTROL_TARGET" and self.autopilot == "px4" and msg.group_mlx == 0:
-            if msg.get_srcSystem() != self.gcs_id:
-                self.counters.wrong_system += 1
-                return
-            steer, throttle = (max(-1.0, min(1.0, c)) for c in (msg.controls[2], msg.controls[3]))
-            self.steer_pwm = self.cal.steering.to_pwm(steer)
-            self.throttle_pwm = self.cal.throttle.to_pwm(throttle)
-            self.counters.overrides += 1
-            self.last_override = now
+            self._actuators(msg.controls[2], msg.controls[3], now)
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self._ftp_refused(msg)
+
+    def _ftp_refused(self, msg) -> None:
+        """MAVLink FTP is not served: NAK UnknownCommand, so a ground station falls back to the
+        parameter protocol at once instead of timing out."""
+        request = bytes(msg.payload)
+        seq = int.from_bytes(request[0:2], "little")
+        reply = ((seq + 1) & 0xFFFF).to_bytes(2, "little") + bytes([request[2], FTP_NAK, 1, request[3], 0, 0])
+        reply += bytes(4) + bytes([FTP_UNKNOWN_COMMAND])
+        self.conn.mav.file_transfer_protocol_send(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                  list(reply.ljust(251, b"\0")))
 
     def _override(self, msg, now: float) -> None:
         channels = [getattr(msg, f"chan{i}_raw") for i in range(1, 19)]
@@ -135,54 +171,60 @@ class SimulatedVehicle:
             if value == release:
                 setattr(self, attr, cal.pwm_trim)
             elif value not in ignore:
-                setattr(self, attr, value)
+                setattr(self, attr, value if cal.valid(value) else cal.pwm_trim)  # out of range: no command
         self.counters.overrides += 1
         self.last_override = now
 
     def _manual(self, msg, now: float) -> None:
-        steer = max(-1.0, min(1.0, msg.y / 1000.0))
+        steer = msg.y / 1000.0
         throttle = msg.z / 500.0 - 1.0 if self.autopilot == "px4" else msg.z / 1000.0
-        throttle = max(-1.0, min(1.0, throttle))
-        self.steer_pwm = self.cal.steering.to_pwm(steer)
-        self.throttle_pwm = self.cal.throttle.to_pwm(throttle)
+        self._actuators(steer, throttle, now)
+        self.last_manual_control = now
+
+    def _actuators(self, steer: float, throttle: float, now: float) -> None:
+        """Normalized steering and throttle; a non-finite value leaves its channel neutral."""
+        self.steer_pwm = self.cal.steering.to_pwm(steer if math.isfinite(steer) else 0.0)
+        self.throttle_pwm = self.cal.throttle.to_pwm(throttle if math.isfinite(throttle) else 0.0)
         self.counters.overrides += 1
         self.last_override = now
 
-    def _ack(self, msg, result: int) -> None:
-        self.conn.mav.command_ack_send(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+    def _ack(self, msg, command: int, result: int) -> None:
+        self.conn.mav.command_ack_send(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+
+    def _set_mode(self, msg, p1: float, p2: float, p3: float, command: int) -> None:
+        mode, why = self.flavour.requested_mode(p1, p2, p3)
+        if mode is None:
+            self.counters.refused += 1
+            self.text(mavlink.MAV_SEVERITY_WARNING, why)
+            self.flavour.answer_refusal(lambda result: self._ack(msg, command, result))
+            return
+        self.custom_mode = mode
+        self._ack(msg, command, mavlink.MAV_RESULT_ACCEPTED)
 
     def _command(self, msg, now: float) -> None:
         cmd = msg.command
         self.counters.commands[cmd] = self.counters.commands.get(cmd, 0) + 1
-        accepted, unsupported = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED
+        ok = mavlink.MAV_RESULT_ACCEPTED
         if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            self.armed = msg.param1 >= 0.5
-            self._ack(msg, accepted)
-        elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            self.custom_mode = int(msg.param2)
-            self._ack(msg, accepted)
-        elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            msg_id, interval_us = int(msg.param1), msg.param2
-            if msg_id not in DEFAULT_INTERVALS:
-                self._ack(msg, mavlink.MAV_RESULT_DENIED)
+            arm = msg.param1 == 1.0
+            why = self.flavour.arming_refusal(self.custom_mode, now - self.last_manual_control) if arm else ""
+            if why or msg.param1 not in (0.0, 1.0):
+                self.text(mavlink.MAV_SEVERITY_CRITICAL, why or "Arm: bad param1")
+                self._ack(msg, cmd, mavlink.MAV_RESULT_DENIED)
                 return
-            if interval_us < 0:
-                self.intervals[msg_id] = math.inf
-            elif interval_us == 0:
-                self.intervals[msg_id] = DEFAULT_INTERVALS[msg_id]
-            else:
-                self.intervals[msg_id] = interval_us * 1e-6
-            self.next_send[msg_id] = now
-            self._ack(msg, accepted)
+            self.armed = arm
+            self._ack(msg, cmd, ok)
+        elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            self._set_mode(msg, msg.param1, msg.param2, msg.param3, cmd)
+        elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._ack(msg, cmd, self.telemetry.set_interval(msg.param1, msg.param2, now, MAX_RATE_OF_LOOP * self.rate))
         elif cmd == mavlink.MAV_CMD_DO_SET_ACTUATOR and self.autopilot == "px4":
-            if not math.isnan(msg.param1):
-                self.steer_pwm = self.cal.steering.to_pwm(max(-1.0, min(1.0, msg.param1)))
-            if not math.isnan(msg.param2):
-                self.throttle_pwm = self.cal.throttle.to_pwm(max(-1.0, min(1.0, msg.param2)))
-            self.last_override = now
-            self._ack(msg, accepted)
+            steer = msg.param1 if math.isfinite(msg.param1) else (self.cal.steering_norm(self.delta))
+            throttle = msg.param2 if math.isfinite(msg.param2) else self.cal.thrust_to_norm(self.thrust)
+            self._actuators(steer, throttle, now)
+            self._ack(msg, cmd, ok)
         else:
-            self._ack(msg, unsupported)
+            self._ack(msg, cmd, mavlink.MAV_RESULT_UNSUPPORTED)
 
     # -- physics and telemetry ----------------------------------------------------------------
     def step(self, now: float) -> None:
@@ -192,59 +234,27 @@ class SimulatedVehicle:
             self.last_override = -math.inf
             self.steer_pwm, self.throttle_pwm = self.cal.steering.pwm_trim, self.cal.throttle.pwm_trim
         thrust, delta = self.cal.pwm_to_command(self.steer_pwm, self.throttle_pwm)
+        if not self.flavour.manual(self.custom_mode):  # the hold: no thrust, steering centred
+            thrust, delta = 0.0, 0.0
         self.thrust = thrust if self.armed else 0.0  # no thrust while disarmed
         self.delta = delta
         self.plant.set_inputs(self.thrust, self.delta)
         self.k += 1
         self.plant.advance_to(self.k * self.dt)
-        self.send_telemetry(now)
+        self.telemetry.send_due(now)
 
-    def send_telemetry(self, now: float) -> None:
-        for msg_id, interval in self.intervals.items():
-            due = self.next_send[msg_id]
-            if now >= due:
-                # keep the phase, so the rate is what was asked; start afresh after a long gap
-                self.next_send[msg_id] = due + interval if now - due < interval else now + interval
-                self._send(msg_id)
-
-    def _send(self, msg_id: int) -> None:
-        mav = self.conn.mav
-        out = self.plant.read_outputs()
-        boot_ms = int(self.k * self.dt * 1000) & 0xFFFFFFFF
-        ned = spec_to_ned(*out[0:6])
-        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-            if self.armed:
-                base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-            ap = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self.autopilot == "ardupilot" else mavlink.MAV_AUTOPILOT_PX4
-            state = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
-            mav.heartbeat_send(mavlink.MAV_TYPE_SURFACE_BOAT, ap, base, self.custom_mode, state)
-        elif msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            mav.sys_status_send(0, 0, 0, 100, 12600, -1, -1, 0, 0, 0, 0, 0, 0)
-        elif msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
-            mav.attitude_send(boot_ms, 0.0, 0.0, ned.yaw, 0.0, 0.0, ned.yawspeed)
-        elif msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            mav.local_position_ned_send(boot_ms, ned.north, ned.east, 0.0, ned.vn, ned.ve, 0.0)
-        elif msg_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            lat0, lon0 = self.origin
-            lat = lat0 + math.degrees(ned.north / EARTH_RADIUS)
-            lon = lon0 + math.degrees(ned.east / (EARTH_RADIUS * math.cos(math.radians(lat0))))
-            hdg = round(math.degrees(ned.yaw) % 360 * 100) % 36000
-            mav.global_position_int_send(boot_ms, round(lat * 1e7), round(lon * 1e7), 0, 0, round(ned.vn * 100),
-                                         round(ned.ve * 100), 0, hdg)
-        elif msg_id == mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
-            servo = [0] * 16
-            servo[self.cal.steering.channel - 1] = self.steer_pwm
-            servo[self.cal.throttle.channel - 1] = self.throttle_pwm if self.armed else self.cal.throttle.pwm_trim
-            mav.servo_output_raw_send(int(self.k * self.dt * 1e6) & 0xFFFFFFFF, 0, *servo)
+    def state_ned(self):
+        return spec_to_ned(*self.plant.read_outputs()[0:6])
 
     def close(self) -> None:
         self.plant.close()
-        self.conn.close()
+        with contextlib.suppress(Exception):
+            self.conn.close()
 
 
 def run_vehicle(vehicle: SimulatedVehicle, duration: float | None = None, stop=lambda: False) -> VehicleCounters:
     """Wall-clock loop at the physics rate (sleep, then spin to the deadline)."""
+
     def cycle(k: int) -> None:
         now = time.monotonic()
         vehicle.poll(now)
@@ -257,3 +267,6 @@ def run_vehicle(vehicle: SimulatedVehicle, duration: float | None = None, stop=l
     with contextlib.suppress(KeyboardInterrupt):
         executive.run(cycles)
     return vehicle.counters
+
+
+__all__ = ["DEFAULT_INTERVALS", "SimulatedVehicle", "VehicleCounters", "run_vehicle"]

@@ -70,10 +70,11 @@ def test_hil_tracks_the_vehicle_scenario_and_logs_both_directions(tmp_path, fmu3
 
 def test_hil_tracks_the_paper_scenario_at_1_khz(tmp_path, fmu3):
     port = _port()
-    args = ("--scenario", "paper_mavlink", "--rate", "1000")
-    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", *args, "--duration", "40")
-    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", *args, "--duration", "5",
-               "--out", str(tmp_path / "paper.mcap"))
+    # physics at 1250 Hz: like Rover, acv vehicle grants telemetry up to 0.8 x its loop rate, 1 kHz here
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--scenario", "paper_mavlink", "--rate", "1250",
+                   "--duration", "40")
+    hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--scenario",
+               "paper_mavlink", "--rate", "1000", "--duration", "5", "--out", str(tmp_path / "paper.mcap"))
     _, err = hil.communicate(timeout=90)
     vehicle.send_signal(signal.SIGINT)
     vehicle.communicate(timeout=30)
@@ -93,7 +94,7 @@ def test_hil_tracks_the_paper_scenario_at_1_khz(tmp_path, fmu3):
 
 def test_bridge_goes_neutral_when_the_vehicle_goes_away(tmp_path):
     port = _port()
-    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "5")
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "8")
     hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "30",
                "--out", str(tmp_path / "lost.mcap"))
     _out, err = hil.communicate(timeout=90)
@@ -110,7 +111,7 @@ def test_bridge_goes_neutral_when_the_vehicle_goes_away(tmp_path):
     assert np.all(after["thrust"] == 0.0) and np.all(after["delta"] == 0.0)
     tx = [m for m in _frames(record, "/mavlink/tx") if m.get_type() == "RC_CHANNELS_OVERRIDE"]
     assert (tx[-4].chan1_raw, tx[-4].chan3_raw) == (1500, 1500)  # neutral before the release
-    assert any("telemetry older than" in m for m in log_messages(record))
+    assert any("no fresh, plausible telemetry" in m for m in log_messages(record))
 
 
 def test_vehicle_override_times_out_when_the_bridge_goes_away(tmp_path):
@@ -195,6 +196,6 @@ def test_signed_link_works_and_an_unsigned_bridge_is_refused(tmp_path):
     _, err = unsigned.communicate(timeout=60)
     vehicle.send_signal(signal.SIGINT)
     vehicle.communicate(timeout=30)
-    assert unsigned.returncode == 5 and "refused to enter MANUAL mode" in err
+    assert unsigned.returncode == 5 and "the vehicle does not answer commands" in err
     signed = read_run(tmp_path / "signed.mcap")
     assert signed.ticks.size + signed.result()["missed_cycles"] == 150

@@ -82,14 +82,63 @@ def _hil(args: argparse.Namespace) -> int:
                           telemetry_timeout=args.telemetry_timeout, arm=not args.no_arm,
                           disarm_on_exit=not args.keep_armed, dry_run=args.dry_run, sysid=args.sysid,
                           duration=args.duration if args.duration is not None else scenario.duration,
+                          ready_timeout=args.ready_timeout, min_telemetry_rate=args.min_telemetry_rate,
+                          origin=args.origin,
                           signing_key=load_signing_key(args.signing_key) if args.signing_key else None)
-    bridge = HilBridge(scenario, config, Path(args.out) if args.out else None)
-    print(f"acv hil: {args.autopilot} on {args.connect}, {config.method} at {config.rate:g} Hz"
-          f"{' (dry run: nothing is sent)' if args.dry_run else ''}", flush=True)
-    result = bridge.run()
-    r = bridge.result or {}
-    print(f"  ticks {result.ticks}, stale {result.stale_ticks}, RMS position error "
+    bridge = HilBridge(scenario, config, Path(args.out) if args.out else None, say=_say)
+    _say(f"acv hil: {args.autopilot} on {args.connect}, {config.method} at {config.rate:g} Hz"
+         f"{' (dry run: nothing is sent)' if args.dry_run else ''}")
+    return report_bridge(bridge.run())
+
+
+def _sitl(args: argparse.Namespace) -> int:
+    from controller_runtime.scenario import load_scenario, with_overrides
+    from hil.bridge import BridgeConfig
+    from hil.preflight import Refused
+    from hil.sitl_launcher import in_private_netns, rerun_in_private_netns, run_sitl
+
+    scenario = with_overrides(load_scenario(args.scenario, args.config), None, args.rate)
+    config = BridgeConfig(url="tcp:127.0.0.1:5760", autopilot="ardupilot", method=args.method, rate=scenario.rate,
+                          duration=args.duration if args.duration is not None else scenario.duration,
+                          ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout)
+    config.check()  # every option is refused here, before a namespace or SITL is made
+    try:
+        if not in_private_netns():
+            return rerun_in_private_netns(sys.argv[1:] if args.argv is None else args.argv)
+        binary = Path(args.ardupilot) if args.ardupilot else _default_ardupilot()
+        out = Path(args.out) if args.out else None
+        result = run_sitl(scenario, binary, config, out, boot_speedup=args.speedup,
+                          extra_parms=tuple(Path(p) for p in args.param_file), say=_say)
+    except Refused as exc:
+        print(f"acv sitl: {exc}", file=sys.stderr)
+        return 5
+    return report_bridge(result)
+
+
+def _default_ardupilot() -> Path:
+    import os
+
+    from controller_runtime.errors import UserError
+
+    checkout = Path(__file__).resolve().parents[2]
+    for candidate in (os.environ.get("ACV_ARDUPILOT"), "../shared/ardupilot-sitl/ardurover",
+                      checkout.parent / "shared" / "ardupilot-sitl" / "ardurover"):
+        if candidate and Path(candidate).is_file():
+            return Path(candidate).resolve()
+    raise UserError("give --ardupilot PATH (ArduPilot's SITL binary, ardurover) or set ACV_ARDUPILOT")
+
+
+def _say(text: str) -> None:
+    print(text, flush=True)
+
+
+def report_bridge(result) -> int:
+    """The summary of a HIL run (acv hil, acv sitl), and its exit status."""
+    r = result.result
+    print(f"  ticks {result.ticks}, stale {result.stale_ticks}, missed {r.get('missed_cycles', 0)}, RMS position error "
           f"{r.get('rms_position_error_m', float('nan')):.4g} m, messages in {sum(result.counts.values())}")
+    for warning in result.warnings:
+        print(f"  warning: {warning}")
     print(f"log: {result.log_path.resolve()}")
     if result.status != "completed":
         print(f"acv hil: {result.message}", file=sys.stderr)
@@ -97,6 +146,22 @@ def _hil(args: argparse.Namespace) -> int:
 
 
 def add(sub) -> None:
+    sitl_cmd = sub.add_parser("sitl", help="ArduPilot SITL flying the plant FMU under the controller, in one command")
+    sitl_cmd.add_argument("--ardupilot", help="ArduPilot Rover SITL binary (default: $ACV_ARDUPILOT, "
+                                              "../shared/ardupilot-sitl/ardurover)")
+    sitl_cmd.add_argument("--scenario", default="vehicle", help="scenario (plant, controller, reference, calibration)")
+    sitl_cmd.add_argument("--config", help="scenario TOML file (instead of --scenario)")
+    sitl_cmd.add_argument("--duration", type=float, help="seconds to fly (default: the scenario's duration)")
+    sitl_cmd.add_argument("--rate", type=float, default=50.0, help="control rate [Hz] (default 50)")
+    sitl_cmd.add_argument("--speedup", type=float, default=10.0, help="SITL speedup while it boots (default 10); "
+                                                                       "the run itself is at 1")
+    sitl_cmd.add_argument("--method", choices=("rc_override", "manual_control"), default="rc_override")
+    sitl_cmd.add_argument("--param-file", action="append", default=[], help="more ArduPilot parameter files")
+    sitl_cmd.add_argument("--ready-timeout", type=float, default=120.0, help="wait for EKF and prearm [s]")
+    sitl_cmd.add_argument("--telemetry-timeout", type=float, default=0.5, help="state older than this is stale [s]")
+    sitl_cmd.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
+    sitl_cmd.set_defaults(func=_sitl, argv=None)
+
     sitl = sub.add_parser("sitl-physics", help="answer ArduPilot SITL's JSON physics backend with the plant FMU")
     sitl.add_argument("--listen", default="127.0.0.1:9002", help="UDP HOST:PORT (default 127.0.0.1:9002)")
     sitl.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
@@ -115,8 +180,8 @@ def add(sub) -> None:
     veh.add_argument("--sysid", type=int, default=1, help="the vehicle's system id (default 1)")
     veh.add_argument("--gcs-sysid", type=int, default=255, help="the GCS system id whose overrides count (255)")
     veh.add_argument("--override-timeout", type=float, default=3.0, help="RC_OVERRIDE_TIME [s] (default 3)")
-    veh.add_argument("--lat", type=float, default=47.397742, help="latitude of the local origin [deg]")
-    veh.add_argument("--lon", type=float, default=8.545594, help="longitude of the local origin [deg]")
+    veh.add_argument("--lat", type=float, default=47.397742, help="latitude of home, where the craft starts [deg]")
+    veh.add_argument("--lon", type=float, default=8.545594, help="longitude of home, where the craft starts [deg]")
     veh.add_argument("--rate", type=float, default=100.0, help="physics rate [Hz] (default 100)")
     veh.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
     veh.add_argument("--signing-key", help="MAVLink 2 signing key file: sign, and refuse unsigned frames")
@@ -137,5 +202,12 @@ def add(sub) -> None:
     hil.add_argument("--dry-run", action="store_true", help="compute and log, send nothing")
     hil.add_argument("--signing-key", help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     hil.add_argument("--sysid", type=int, default=255, help="our system id (the vehicle's MAV_GCS_SYSID)")
+    hil.add_argument("--origin", choices=("initial", "world"), default="initial",
+                     help="where LOCAL_POSITION_NED's origin lies: the scenario's initial (x, y), where the craft "
+                          "started and its EKF set its origin (default), or the scenario's world origin")
+    hil.add_argument("--ready-timeout", type=float, default=120.0,
+                     help="wait this long for the vehicle to be ready (EKF, prearm) before arming [s] (default 120)")
+    hil.add_argument("--min-telemetry-rate", type=float, default=10.0,
+                     help="refuse to start when position/attitude come slower than this [Hz] (default 10)")
     hil.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
     hil.set_defaults(func=_hil)

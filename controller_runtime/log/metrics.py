@@ -153,7 +153,7 @@ class MetricsSink:
             self.metrics.update(self._buf[: self._n])
             self._n = 0
 
-    def event(self, t: float, level: str, message: str) -> None:
+    def event(self, t: float | None, level: str, message: str) -> None:
         pass
 
     def check(self) -> None:

@@ -13,8 +13,9 @@ import numpy as np
 
 _serial = itertools.count()
 
-_HEADER = 3  # int64 slots: rows written, rows read, writer state
+_HEADER = 4  # int64 slots: rows written, rows read, writer state, tick epoch
 WRITER_FAILED = 1  # header[2]: the consumer could not write what it drained
+TICK_EPOCH = 3  # header[3]: ns from the log's start to t = 0 of the ticks (a HIL loop starts after its preflight)
 
 
 class TickRing:

@@ -14,12 +14,9 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import json
 import multiprocessing as mp
 import os
 import queue
-import signal
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -27,25 +24,13 @@ from pathlib import Path
 from typing import Any
 
 from controller_runtime.errors import UserError
-from controller_runtime.log.messages import (
-    FOXGLOVE_TOPICS,
-    TICK_FIELDS,
-    TICK_MSGDEF,
-    TICK_SCHEMA,
-    TICK_TOPIC,
-    encode_tick,
-    foxglove_schema,
-    frame_transform,
-    log_event,
-    scene_line,
-)
-from controller_runtime.log.metrics import TickMetrics
-from controller_runtime.log.tick_ring import WRITER_FAILED, TickRing, remove_orphaned_rings
+from controller_runtime.log.messages import TICK_FIELDS
+from controller_runtime.log.tick_ring import TICK_EPOCH, WRITER_FAILED, TickRing, remove_orphaned_rings
+from controller_runtime.log.writer_process import writer_main
 
-TF_MAX_HZ = 50.0
-FLUSH_EVERY_S = 0.5
-CHUNK_SIZE = 256 * 1024
 READY_TIMEOUT_S = 60.0
+FRAME_BATCH = 64
+FRAME_BATCH_S = 0.05
 
 
 class LogWriteError(RuntimeError):
@@ -64,144 +49,6 @@ class LogSpec:
     extra_channels: list[tuple[str, str, str, str]] = field(default_factory=list)  # topic, schema, encoding, def
     progress_total: int = 0  # > 0: draw a progress bar on a terminal's stderr, from the writer
     writer_cpus: set[int] = field(default_factory=set)  # CPUs for the writer process (empty: any)
-
-
-def json_metadata(values: dict[str, Any]) -> dict[str, str]:
-    return {k: json.dumps(v, allow_nan=True) for k, v in values.items()}
-
-
-class _Channels:
-    def __init__(self, writer, spec: LogSpec) -> None:
-        tick_schema = writer.register_schema(TICK_SCHEMA, "ros2msg", TICK_MSGDEF.encode())
-        self.tick = writer.register_channel(TICK_TOPIC, "cdr", tick_schema)
-        self.topics = {}
-        for topic in FOXGLOVE_TOPICS:
-            name, encoding, data = foxglove_schema(topic)
-            self.topics[topic] = writer.register_channel(topic, encoding, writer.register_schema(name, encoding, data))
-        for topic, name, encoding, definition in spec.extra_channels:
-            sid = writer.register_schema(name, "ros2msg", definition.encode())
-            self.topics[topic] = writer.register_channel(topic, encoding, sid)
-
-
-def _progress(done: int, total: int) -> None:
-    frac = min(1.0, done / total) if total else 1.0
-    sys.stderr.write(f"\r[{'#' * int(30 * frac):<30}] {100 * frac:5.1f} %  {done}/{total} ticks")
-    sys.stderr.flush()
-
-
-class _Writer:
-    """The writer process's state: the MCAP writer, the counters and the metrics."""
-
-    def __init__(self, spec: LogSpec, stream) -> None:
-        from mcap.writer import CompressionType, Writer
-
-        self.spec, self.stream = spec, stream
-        self.mcap = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.LZ4)
-        self.mcap.start(profile="", library="acv-cosim")
-        self.ch = _Channels(self.mcap, spec)
-        self.mcap.add_metadata("acv.run", json_metadata(spec.metadata))
-        for name, media_type, data in spec.attachments:
-            self.mcap.add_attachment(spec.start_ns, spec.start_ns, name, media_type, data)
-        if spec.reference_path:
-            self.mcap.add_message(self.ch.topics["/acv/reference_path"], spec.start_ns,
-                                  scene_line(spec.start_ns, spec.reference_path), spec.start_ns)
-        self.mcap.flush()
-        self.ticks = self.extra = 0
-        self.next_tf_ns = 0
-        self.tf_every_ns = round(1e9 / TF_MAX_HZ)
-        self.metrics = TickMetrics()
-
-    def ticks_out(self, rows) -> None:
-        self.metrics.update(rows)
-        add, tick_ch, tf_ch, start = self.mcap.add_message, self.ch.tick, self.ch.topics["/tf"], self.spec.start_ns
-        for row in rows:
-            ns = start + round(row[0] * 1e9)
-            add(tick_ch, ns, encode_tick(row), ns, sequence=self.ticks)
-            if ns >= self.next_tf_ns:  # /tf at most TF_MAX_HZ, whatever the tick rate
-                add(tf_ch, ns, frame_transform(ns, row[1], row[2], row[3]), ns, sequence=self.ticks)
-                self.next_tf_ns = ns + self.tf_every_ns
-            self.ticks += 1
-
-    def item_out(self, item) -> None:
-        topic, ns, payload = item
-        sequence = 0
-        if topic == "/acv/log":
-            payload = log_event(ns, *payload)
-        else:
-            self.extra += 1
-            sequence = self.extra
-        self.mcap.add_message(self.ch.topics[topic], ns, payload, ns, sequence=sequence)
-
-    def finish(self, result: dict[str, Any]) -> dict[str, Any]:
-        result = {**result, **self.metrics.result(), "log_ticks": self.ticks}
-        self.mcap.add_metadata("acv.result", json_metadata(result))
-        self.mcap.finish()
-        return result
-
-
-def _writer_main(spec: LogSpec, fd: int, ring_name: str, width: int, capacity: int, events: mp.Queue,
-                 done: mp.Queue, parent_pid: int) -> None:
-    """Body of the writer process: drain ticks and events into the MCAP file until told to stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the control process's to handle
-    if hasattr(os, "sched_setscheduler"):  # a helper runs at normal priority, never the loop's
-        with contextlib.suppress(OSError):
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    if spec.writer_cpus:  # keep off the control loop's core
-        os.sched_setaffinity(0, spec.writer_cpus)
-    ring = TickRing(width, capacity, name=ring_name)
-    stream = os.fdopen(fd, "wb", buffering=1 << 16)
-    try:
-        w = _Writer(spec, stream)
-    except (OSError, ValueError) as exc:
-        done.put({"error": f"cannot write the log {spec.path}: {getattr(exc, 'strerror', None) or exc}"})
-        ring.release()
-        return
-    done.put("ready")  # the control loop starts only now, not while this process is starting
-    result: dict[str, Any] = {}
-    show_progress = spec.progress_total > 0 and sys.stderr.isatty()
-    last_flush = time.monotonic()
-    orphaned = stop_requested = False
-    try:
-        while True:
-            rows = ring.pop_all()
-            w.ticks_out(rows)
-            while not stop_requested:
-                try:
-                    item = events.get_nowait()
-                except queue.Empty:
-                    break
-                if item is None:  # the control process is done: everything it sent came before this
-                    stop_requested = True
-                elif item[0] == "__result__":
-                    result = item[1]
-                else:
-                    w.item_out(item)
-            now = time.monotonic()
-            if now - last_flush >= FLUSH_EVERY_S:
-                w.mcap.flush()
-                stream.flush()
-                last_flush = now
-                if show_progress:
-                    _progress(w.ticks, spec.progress_total)
-            if os.getppid() != parent_pid:
-                orphaned = True  # the control process died: keep what it published, then finish
-            if (stop_requested or orphaned) and not len(rows) and not ring.pending():
-                break
-            if not len(rows):
-                time.sleep(0.002)
-        final = w.finish({**result, "orphaned": orphaned} if orphaned else result)
-        stream.close()
-    except OSError as exc:  # disk full, file system gone: say so, keep what is on disk
-        ring.header[2] = WRITER_FAILED
-        done.put({"error": f"writing the log {spec.path} failed: {exc.strerror or exc}", "log_ticks": w.ticks})
-        ring.release()
-        return
-    if show_progress:
-        _progress(w.ticks, spec.progress_total)
-        sys.stderr.write("\n")
-    del rows
-    ring.release()
-    done.put(final)
 
 
 def open_log_file(path: Path) -> int:
@@ -237,9 +84,11 @@ class RunLog:
         self.row = [0.0] * self.width  # filled by the control task, copied into the ring by push()
         ctx = mp.get_context("fork")
         self._events, self._done = ctx.Queue(), ctx.Queue()
-        self.proc = ctx.Process(target=_writer_main, name="acv-log-writer", daemon=False,
+        self.proc = ctx.Process(target=writer_main, name="acv-log-writer", daemon=False,
                                 args=(spec, fd, self.ring.name, self.width, self.ring.capacity, self._events,
                                       self._done, os.getpid()))
+        self._frames: list[tuple[str, int, bytes]] = []
+        self._frames_since = time.monotonic()
         self.stalls = 0  # pushes that waited for the writer (simulated clock)
         self.dropped = 0  # rows lost because the writer fell a whole ring behind (wall clock)
         self.result: dict | None = None
@@ -296,17 +145,38 @@ class RunLog:
         if self.ring.header[2] == WRITER_FAILED or not self.proc.is_alive():
             raise LogWriteError(f"the log writer stopped: {self.spec.path} holds what it wrote so far")
 
-    def event(self, t: float, level: str, message: str) -> None:
-        ns = self.spec.start_ns + round(t * 1e9)
+    def start_ticks_now(self) -> None:
+        """Ticks' t = 0 is now (their log time is the log's start + this offset + t)."""
+        self.ring.header[TICK_EPOCH] = time.time_ns() - self.spec.start_ns
+
+    def tick_ns(self, t: float) -> int:
+        return self.spec.start_ns + int(self.ring.header[TICK_EPOCH]) + round(t * 1e9)
+
+    def event(self, t: float | None, level: str, message: str) -> None:
+        """A foxglove.Log event at tick time t (None: now, on the wall clock)."""
+        ns = time.time_ns() if t is None else self.tick_ns(t)
+        self.flush_frames()  # what came before the event stays before it
         self._events.put(("/acv/log", ns, (level, message)))
 
     def frame(self, topic: str, ns: int, payload: bytes) -> None:
-        self._events.put((topic, ns, payload))
+        """A message of an extra channel (MAVLink frames, servo frames): batched, one queue put
+        per FRAME_BATCH frames or FRAME_BATCH_S seconds (a put costs tens of microseconds)."""
+        self._frames.append((topic, ns, payload))
+        now = time.monotonic()
+        if len(self._frames) >= FRAME_BATCH or now - self._frames_since >= FRAME_BATCH_S:
+            self.flush_frames(now)
+
+    def flush_frames(self, now: float | None = None) -> None:
+        if self._frames:
+            self._events.put(("__frames__", self._frames))
+            self._frames = []
+        self._frames_since = time.monotonic() if now is None else now
 
     def close(self, result: dict[str, Any] | None = None, timeout: float = 60.0) -> dict:
         """Send the run's result, tell the writer to finish, wait for it; its counts and metrics."""
         if self.result is not None:
             return self.result
+        self.flush_frames()
         self._events.put(("__result__", dict(result or {})))
         self._events.put(None)  # the writer stops at this sentinel, after every row and event sent before it
         deadline = time.monotonic() + timeout

@@ -1,0 +1,179 @@
+"""The log writer's process: it drains the ticks from the shared-memory ring and the other
+messages from the queue, encodes them (log.messages) into the MCAP file, keeps the metrics
+(log.metrics) as the ticks pass, flushes a chunk at least every FLUSH_EVERY_S, and at the end
+writes `acv.result`. Started by log.writer.RunLog; runs at normal priority off the control CPU."""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import queue
+import signal
+import sys
+import time
+from typing import Any
+
+from controller_runtime.log.messages import (
+    FOXGLOVE_TOPICS,
+    TICK_MSGDEF,
+    TICK_SCHEMA,
+    TICK_TOPIC,
+    encode_tick,
+    foxglove_schema,
+    frame_transform,
+    log_event,
+    scene_line,
+)
+from controller_runtime.log.metrics import TickMetrics
+from controller_runtime.log.tick_ring import TICK_EPOCH, WRITER_FAILED, TickRing
+
+TF_MAX_HZ = 50.0
+FLUSH_EVERY_S = 0.5
+CHUNK_SIZE = 256 * 1024
+
+
+def json_metadata(values: dict[str, Any]) -> dict[str, str]:
+    import json
+
+    return {k: json.dumps(v, allow_nan=True) for k, v in values.items()}
+
+
+class _Channels:
+    def __init__(self, writer, spec) -> None:
+        tick_schema = writer.register_schema(TICK_SCHEMA, "ros2msg", TICK_MSGDEF.encode())
+        self.tick = writer.register_channel(TICK_TOPIC, "cdr", tick_schema)
+        self.topics = {}
+        for topic in FOXGLOVE_TOPICS:
+            name, encoding, data = foxglove_schema(topic)
+            self.topics[topic] = writer.register_channel(topic, encoding, writer.register_schema(name, encoding, data))
+        for topic, name, encoding, definition in spec.extra_channels:
+            sid = writer.register_schema(name, "ros2msg", definition.encode())
+            self.topics[topic] = writer.register_channel(topic, encoding, sid)
+
+
+def _progress(done: int, total: int) -> None:
+    frac = min(1.0, done / total) if total else 1.0
+    sys.stderr.write(f"\r[{'#' * int(30 * frac):<30}] {100 * frac:5.1f} %  {done}/{total} ticks")
+    sys.stderr.flush()
+
+
+class _Writer:
+    """The writer process's state: the MCAP writer, the counters and the metrics."""
+
+    def __init__(self, spec, stream) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        self.spec, self.stream = spec, stream
+        self.mcap = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.LZ4)
+        self.mcap.start(profile="", library="acv-cosim")
+        self.ch = _Channels(self.mcap, spec)
+        self.mcap.add_metadata("acv.run", json_metadata(spec.metadata))
+        for name, media_type, data in spec.attachments:
+            self.mcap.add_attachment(spec.start_ns, spec.start_ns, name, media_type, data)
+        if spec.reference_path:
+            self.mcap.add_message(self.ch.topics["/acv/reference_path"], spec.start_ns,
+                                  scene_line(spec.start_ns, spec.reference_path), spec.start_ns)
+        self.mcap.flush()
+        self.ticks = self.extra = 0
+        self.next_tf_ns = 0
+        self.tf_every_ns = round(1e9 / TF_MAX_HZ)
+        self.metrics = TickMetrics()
+
+    def ticks_out(self, rows, epoch_ns: int = 0) -> None:
+        self.metrics.update(rows)
+        add, tick_ch, tf_ch = self.mcap.add_message, self.ch.tick, self.ch.topics["/tf"]
+        start = self.spec.start_ns + epoch_ns
+        for row in rows:
+            ns = start + round(row[0] * 1e9)
+            add(tick_ch, ns, encode_tick(row), ns, sequence=self.ticks)
+            if ns >= self.next_tf_ns:  # /tf at most TF_MAX_HZ, whatever the tick rate
+                add(tf_ch, ns, frame_transform(ns, row[1], row[2], row[3]), ns, sequence=self.ticks)
+                self.next_tf_ns = ns + self.tf_every_ns
+            self.ticks += 1
+
+    def item_out(self, item) -> None:
+        topic, ns, payload = item
+        sequence = 0
+        if topic == "/acv/log":
+            payload = log_event(ns, *payload)
+        else:
+            self.extra += 1
+            sequence = self.extra
+        self.mcap.add_message(self.ch.topics[topic], ns, payload, ns, sequence=sequence)
+
+    def finish(self, result: dict[str, Any]) -> dict[str, Any]:
+        result = {**result, **self.metrics.result(), "log_ticks": self.ticks}
+        self.mcap.add_metadata("acv.result", json_metadata(result))
+        self.mcap.finish()
+        return result
+
+
+def writer_main(spec, fd: int, ring_name: str, width: int, capacity: int, events: mp.Queue,
+                 done: mp.Queue, parent_pid: int) -> None:
+    """Body of the writer process: drain ticks and events into the MCAP file until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the control process's to handle
+    if hasattr(os, "sched_setscheduler"):  # a helper runs at normal priority, never the loop's
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    if spec.writer_cpus:  # keep off the control loop's core
+        os.sched_setaffinity(0, spec.writer_cpus)
+    ring = TickRing(width, capacity, name=ring_name)
+    stream = os.fdopen(fd, "wb", buffering=1 << 16)
+    try:
+        w = _Writer(spec, stream)
+    except (OSError, ValueError) as exc:
+        done.put({"error": f"cannot write the log {spec.path}: {getattr(exc, 'strerror', None) or exc}"})
+        ring.release()
+        return
+    done.put("ready")  # the control loop starts only now, not while this process is starting
+    result: dict[str, Any] = {}
+    show_progress = spec.progress_total > 0 and sys.stderr.isatty()
+    last_flush = time.monotonic()
+    orphaned = stop_requested = False
+    try:
+        while True:
+            rows = ring.pop_all()
+            w.ticks_out(rows, int(ring.header[TICK_EPOCH]))
+            while not stop_requested:
+                try:
+                    item = events.get_nowait()
+                except queue.Empty:
+                    break
+                if item is None:  # the control process is done: everything it sent came before this
+                    stop_requested = True
+                elif item[0] == "__result__":
+                    result = item[1]
+                elif item[0] == "__frames__":
+                    for frame in item[1]:
+                        w.item_out(frame)
+                else:
+                    w.item_out(item)
+            now = time.monotonic()
+            if now - last_flush >= FLUSH_EVERY_S:
+                w.mcap.flush()
+                stream.flush()
+                last_flush = now
+                if show_progress:
+                    _progress(w.ticks, spec.progress_total)
+            if os.getppid() != parent_pid:
+                orphaned = True  # the control process died: keep what it published, then finish
+            if (stop_requested or orphaned) and not len(rows) and not ring.pending():
+                break
+            if not len(rows):
+                time.sleep(0.002)
+        final = w.finish({**result, "orphaned": orphaned} if orphaned else result)
+        stream.close()
+    except OSError as exc:  # disk full, file system gone: say so, keep what is on disk
+        ring.header[2] = WRITER_FAILED
+        done.put({"error": f"writing the log {spec.path} failed: {exc.strerror or exc}", "log_ticks": w.ticks})
+        ring.release()
+        return
+    if show_progress:
+        _progress(w.ticks, spec.progress_total)
+        sys.stderr.write("\n")
+    del rows
+    ring.release()
+    done.put(final)
+
+

@@ -1,0 +1,74 @@
+"""The fixed-rate loop of `acv hil`: one executive task that reads the link, watches the vehicle,
+runs the closed loop's control tick on fresh telemetry (neutral otherwise) and logs the tick."""
+
+from __future__ import annotations
+
+import time
+
+from controller_runtime.errors import DivergenceError
+from controller_runtime.log.messages import STALE
+from controller_runtime.runtime import Executive, Task, WallClock
+from hil.actuator_messages import ActuatorSender
+
+
+class BridgeLoop:
+    def __init__(self, bridge, sender: ActuatorSender) -> None:
+        self.bridge, self.sender = bridge, sender
+        cfg = bridge.cfg
+        self.dt = 1.0 / cfg.rate
+        self.cycles = round(cfg.duration * cfg.rate)
+        self.beat_every = max(1, round(cfg.rate))
+        self.stale_since: float | None = None
+        self.task = Task("bridge", self.cycle, budget_us=self.dt * 1e6)
+        self.executive = Executive(self.dt, [self.task], WallClock(), on_skip=self.on_skip)
+        self.skips_logged = 0
+
+    def run(self) -> int:
+        self.bridge.log.start_ticks_now()  # the ticks' t = 0 is the loop's start, after the preflight
+        return self.executive.run(self.cycles)
+
+    def on_skip(self, k: int, missed: int, late_ns: int) -> None:
+        if self.skips_logged < 1000:
+            self.bridge.log.event(k * self.dt, "warning", f"cycle {k} started {late_ns / 1e6:.3f} ms late: {missed} "
+                                                           f"period{'s' if missed > 1 else ''} dropped")
+        self.skips_logged += 1
+
+    def cycle(self, k: int) -> None:
+        from hil.bridge import RunEnded
+
+        b, sender, row = self.bridge, self.sender, self.bridge.log.row
+        b.link.receive()
+        if k % self.beat_every == 0:
+            b.link.heartbeat()
+            b.log.check()
+        b.watch()
+        t = k * self.dt
+        state = b.state()
+        if state is None:  # stale, absent or implausible telemetry: neutral, and give up if it lasts
+            sender.neutral()
+            b.stale += 1
+            now = time.monotonic()
+            if self.stale_since is None:
+                self.stale_since = now
+                b.log.event(t, "warning", f"tick {k}: no fresh, plausible telemetry (older than "
+                                          f"{b.cfg.telemetry_timeout:g} s or out of range): neutral")
+            elif now - self.stale_since > b.cfg.abort_after:
+                raise RunEnded("telemetry_lost", f"tick {k}: no fresh telemetry for {b.cfg.abort_after:g} s: "
+                                                 "stopped, neutral, overrides released")
+            thrust = delta = 0.0
+            row[:] = b.zero_row
+        else:
+            self.stale_since = None
+            try:
+                thrust, delta, d = b.loop.command(k, t, state)  # bounded by the calibration
+            except DivergenceError as exc:
+                sender.neutral()
+                raise RunEnded("failed", f"controller output unusable: {exc}") from None
+            sender.send(thrust, delta)
+            b.loop.fill_row(row, t, d, thrust, delta)
+        row[0] = t
+        row[17], row[18] = thrust, delta
+        # lateness_us = -1 marks a tick without fresh telemetry: the controller did not run
+        row[19] = STALE if state is None else self.executive.stats.last_lateness_ns * 1e-3
+        row[20] = self.task.last_compute_ns * 1e-3
+        b.log.push()

@@ -1,0 +1,193 @@
+"""What `acv hil` does before the loop starts, as a person next to the craft would: ask for
+telemetry fast enough and take what the autopilot grants (refusing to fly when it is too slow),
+read the parameters that decide whether our commands will be obeyed and say where they
+contradict the bridge, wait until the vehicle is ready (booted, EKF with a position, prearm
+checks passing) with the autopilot's own reasons shown, then enter MANUAL and arm, each
+confirmed by the vehicle's ACK and by its HEARTBEAT."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+from controller_runtime.errors import UserError
+from hil.link import VehicleLink
+from hil.mavlink import ARDUPILOT_MODES, PX4_MODES, mavlink, px4_custom_mode
+
+EKF_NEEDED = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_POS_HORIZ_ABS)
+EKF_BAD = mavlink.EKF_CONST_POS_MODE | mavlink.EKF_UNINITIALIZED
+TELEMETRY = (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE)
+RATE_WINDOW_S = 1.0
+STEERING_FUNCTIONS = {26: "GroundSteering"}
+THROTTLE_FUNCTIONS = {70: "Throttle", 73: "ThrottleLeft", 74: "ThrottleRight"}
+
+
+class Refused(UserError):
+    """The vehicle refused, or would not obey: the run does not start (exit 5)."""
+
+
+class Preflight:
+    def __init__(self, link: VehicleLink, autopilot: str, say: Callable[[str], None]) -> None:
+        self.link, self.autopilot, self.say = link, autopilot, say
+        self.params: dict[str, float | None] = {}
+
+    # -- telemetry ---------------------------------------------------------------------------
+    def request_telemetry(self, rate: float) -> float:
+        """Ask for LOCAL_POSITION_NED and ATTITUDE at `rate` Hz; when refused, at the fastest the
+        autopilot allows. Returns the rate granted."""
+        granted = rate
+        for msg_id in TELEMETRY:
+            result = self.link.request_interval(msg_id, rate)
+            if result is None:
+                raise Refused("the vehicle does not answer commands (no COMMAND_ACK to SET_MESSAGE_INTERVAL): "
+                              "is the link signed (--signing-key), or is --sysid not its ground station?")
+            if result != mavlink.MAV_RESULT_ACCEPTED:
+                granted = min(granted, self._fallback(msg_id, rate, result))
+        self.granted = (rate, granted)
+        return granted
+
+    def check_telemetry(self, min_rate: float) -> float:
+        """The rate position and attitude arrive at (measured once the vehicle is ready); Refused
+        below `min_rate`."""
+        rate, granted = getattr(self, "granted", (0.0, 0.0))
+        got = self.measure_rate()
+        note = "" if granted == rate else f" (asked {rate:g} Hz, refused; the autopilot allows {granted:g} Hz)"
+        self.say(f"telemetry: LOCAL_POSITION_NED and ATTITUDE at {got:.1f} Hz{note}")
+        if got < min_rate:
+            raise Refused(f"telemetry comes at {got:.1f} Hz, below --min-telemetry-rate {min_rate:g} Hz"
+                          + (" (raise SCHED_LOOP_RATE: ArduPilot grants intervals up to 0.8 x its loop rate)"
+                             if self.autopilot == "ardupilot" else ""))
+        return got
+
+    def _fallback(self, msg_id: int, rate: float, result: int | None) -> float:
+        """The fastest rate the autopilot grants below `rate` (0 if none)."""
+        if self.autopilot == "ardupilot":
+            loop = self.param("SCHED_LOOP_RATE")
+            candidates = [math.floor(0.8 * loop)] if loop else []
+        else:
+            candidates = []
+        candidates += [rate / 2, rate / 4, rate / 8]
+        for hz in candidates:
+            if 0 < hz < rate and self.link.request_interval(msg_id, hz) == mavlink.MAV_RESULT_ACCEPTED:
+                return float(hz)
+        return 0.0
+
+    def measure_rate(self, window: float = RATE_WINDOW_S) -> float:
+        counts = self.link.tel.counts
+        before = [counts.get(k, 0) for k in ("LOCAL_POSITION_NED", "ATTITUDE")]
+        self.link.pump(window)
+        return min((counts.get(k, 0) - b) / window for k, b in zip(("LOCAL_POSITION_NED", "ATTITUDE"), before,
+                                                                  strict=True))
+
+    # -- parameters --------------------------------------------------------------------------
+    def param(self, name: str) -> float | None:
+        if name not in self.params:
+            self.params[name] = self.link.read_param(name)
+        return self.params[name]
+
+    def check_parameters(self, sysid: int, steering: int, throttle: int, rate: float, uses_overrides: bool,
+                         telemetry_timeout: float) -> list[str]:
+        """ArduPilot's parameters against the bridge's configuration: Refused where our commands
+        would be ignored; the list of warnings otherwise (printed and logged by the caller)."""
+        if self.autopilot != "ardupilot":
+            return []
+        warnings = []
+        gcs = self.param("MAV_GCS_SYSID")
+        gcs = gcs if gcs is not None else self.param("SYSID_MYGCS")
+        if gcs is None:
+            return ["the vehicle answers no parameter request (MAV_GCS_SYSID, SYSID_MYGCS): its parameters are not "
+                    "checked"]
+        if uses_overrides and gcs is not None and int(gcs) != sysid:
+            raise Refused(f"the vehicle takes overrides only from MAV_GCS_SYSID {int(gcs)}, and acv hil sends as "
+                          f"system {sysid}: every command would be ignored (use --sysid {int(gcs)})")
+        timeout = self.param("RC_OVERRIDE_TIME")
+        if timeout is not None and timeout <= 0:
+            warnings.append(f"RC_OVERRIDE_TIME is {timeout:g}: overrides never lapse, so if this process dies "
+                            "the vehicle keeps its last command")
+        loop = self.param("SCHED_LOOP_RATE")
+        if loop is not None and 0.8 * loop < rate:
+            warnings.append(f"SCHED_LOOP_RATE {loop:g} Hz grants telemetry up to {0.8 * loop:g} Hz, slower than the "
+                            f"{rate:g} Hz control rate")
+        for channel, functions, what in ((steering, STEERING_FUNCTIONS, "steering"),
+                                         (throttle, THROTTLE_FUNCTIONS, "throttle")):
+            function = self.param(f"SERVO{channel}_FUNCTION")
+            if function is not None and int(function) not in functions:
+                warnings.append(f"SERVO{channel}_FUNCTION is {int(function)}, not {' or '.join(map(str, functions))} "
+                                f"({'/'.join(functions.values())}): output {channel} will not carry the {what}")
+            dead = self.param(f"RC{channel}_DZ")
+            if dead:
+                warnings.append(f"RC{channel}_DZ is {dead:g} us: {what} commands that small are swallowed")
+        slew = self.param("MOT_SLEWRATE")
+        if slew:
+            warnings.append(f"MOT_SLEWRATE limits throttle to {slew:g} %/s: the craft will not see the controller's "
+                            "thrust steps (0 turns the limit off)")
+        return warnings
+
+    # -- readiness, mode, arming -------------------------------------------------------------
+    def not_ready(self, telemetry_timeout: float) -> str:
+        """Why the vehicle cannot fly yet, in words ('' once it can)."""
+        t, now = self.link.tel, time.monotonic()
+        if t.system_status in (mavlink.MAV_STATE_UNINIT, mavlink.MAV_STATE_BOOT, mavlink.MAV_STATE_CALIBRATING):
+            return "booting"
+        if t.ekf_flags is not None and ((t.ekf_flags & EKF_NEEDED) != EKF_NEEDED or t.ekf_flags & EKF_BAD):
+            return f"waiting for the EKF to have a position (EKF_STATUS_REPORT flags {t.ekf_flags:#x})"
+        if now - t.position_time > telemetry_timeout or now - t.attitude_time > telemetry_timeout:
+            return "waiting for position and attitude telemetry"
+        if t.sensors is not None:
+            present, _enabled, health = t.sensors
+            if present & mavlink.MAV_SYS_STATUS_PREARM_CHECK and not health & mavlink.MAV_SYS_STATUS_PREARM_CHECK:
+                return "prearm checks failing"
+        return ""
+
+    def wait_ready(self, timeout: float, telemetry_timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        shown = None
+        while time.monotonic() < deadline:
+            why = self.not_ready(telemetry_timeout)
+            if not why:
+                self.say("vehicle ready")
+                return
+            if why != shown:
+                self.say(f"vehicle: {why}")
+                shown = why
+            self.link.pump(0.25)
+        raise Refused(f"the vehicle was not ready within --ready-timeout {timeout:g} s: {shown}")
+
+    def enter_manual(self) -> None:
+        if self.autopilot == "ardupilot":
+            wanted = ARDUPILOT_MODES["MANUAL"]
+            result = self.link.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, wanted)
+        else:
+            _, main, sub = PX4_MODES["MANUAL"]
+            wanted = px4_custom_mode("MANUAL")
+            result = self.link.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main,
+                                       sub)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise Refused(f"the vehicle refused to enter MANUAL mode ({_ack(result)})")
+        if not self.link.pump(3.0, until=lambda: self.link.tel.custom_mode == wanted):
+            raise Refused(f"the vehicle acknowledged MANUAL but its HEARTBEAT still reports custom mode "
+                          f"{self.link.tel.custom_mode} after 3 s")
+        self.say("mode: MANUAL")
+
+    def arm(self) -> None:
+        """Arm, confirmed by ACK and HEARTBEAT (the link's keep-alive streams the neutral command
+        meanwhile: PX4 wants MANUAL_CONTROL arriving before it arms in Manual)."""
+        result = None
+        for _ in range(3):
+            result = self.link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                break
+            self.link.pump(1.0)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise Refused(f"the vehicle refused to arm ({_ack(result)})")
+        if not self.link.pump(3.0, until=lambda: self.link.tel.armed):
+            raise Refused("the vehicle acknowledged arming but its HEARTBEAT does not report armed after 3 s")
+        self.say("armed")
+
+
+def _ack(result: int | None) -> str:
+    if result is None:
+        return "no COMMAND_ACK"
+    name = mavlink.enums["MAV_RESULT"].get(result)
+    return f"COMMAND_ACK result {result} {name.name if name else ''}".rstrip()

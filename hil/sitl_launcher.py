@@ -1,0 +1,202 @@
+"""`acv sitl`: what ArduPilot's sim_vehicle.py does for its users, for our plant, in one command.
+
+It starts the physics backend (hil.sitl_physics, a process of its own), starts ArduPilot SITL in
+a scratch directory with ArduPilot's default Rover parameters and hil/ardupilot/hovercraft.parm,
+boots it at a higher speedup until the vehicle is ready and returns it to 1 before the run,
+flies the bridge (hil.bridge), and stops everything in order on the end, on Ctrl-C and on any
+error: the bridge's neutral/release/disarm, then SITL (SIGTERM while its physics still answers;
+SIGKILL if it lingers), then the physics. One MCAP holds /acv/tick, /sitl/servo, /sitl/plant,
+/mavlink/rx, /mavlink/tx and /acv/log; SITL's console output is saved beside it.
+
+SITL listens on 0.0.0.0, so `acv sitl` runs it inside a private network namespace of its own
+(`unshare --net`, as root); where one cannot be made it says why and starts nothing."""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from controller_runtime.errors import UserError
+from controller_runtime.log.writer import LogSpec, RunLog
+from controller_runtime.runtime import run_metadata
+from controller_runtime.runtime.realtime import control_cpu_split
+from controller_runtime.scenario import Scenario
+from hil.bridge import BridgeConfig, BridgeResult, HilBridge
+from hil.calibration import ActuatorCalibration
+from hil.mavlink import FRAME_MSGDEF, FRAME_SCHEMA
+from hil.preflight import Refused
+from hil.sitl_physics import SERVO_MSGDEF, SitlPhysics, encode_servo_cdr, serve
+
+NETNS_ENV = "ACV_SITL_NETNS"
+PHYSICS_PORT = 9002
+MAVLINK_PORT = 5760
+PLANT_MSGDEF = "".join(f"float64 {name}\n" for name in ("t", "x", "y", "theta", "u", "v", "r", "thrust", "delta"))
+HOVERCRAFT_PARM = Path(__file__).resolve().parent / "ardupilot" / "hovercraft.parm"
+SITL_STOP_S = 10.0
+
+
+def in_private_netns() -> bool:
+    return os.environ.get(NETNS_ENV) == "1"
+
+
+def rerun_in_private_netns(argv: list[str]) -> int:
+    """This command again, inside a new network namespace with loopback up; Refused where
+    none can be made (no unshare or ip, or not allowed)."""
+    unshare, ip = shutil.which("unshare"), shutil.which("ip")
+    if not unshare or not ip:
+        raise Refused("acv sitl runs SITL in a private network namespace (it listens on 0.0.0.0) and needs "
+                      "`unshare` and `ip` (util-linux, iproute2) for that; start the three processes by hand instead")
+    probe = subprocess.run([unshare, "--net", "true"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        why = probe.stderr.strip() or f"exit status {probe.returncode}"
+        raise Refused(f"acv sitl will not start SITL outside a private network namespace (it listens on 0.0.0.0), "
+                      f"and none can be made here: {why} (run as root)")
+    cmd = [unshare, "--net", "--", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", sys.executable, "-m",
+           "controller_runtime.cli", *argv]
+    child = subprocess.Popen(cmd, env={**os.environ, NETNS_ENV: "1"})
+    while True:
+        try:
+            return child.wait()
+        except KeyboardInterrupt:  # the terminal sent it to the child too: wait for its orderly stop
+            continue
+
+
+def _encode_plant(t: float, out, thrust: float, delta: float) -> bytes:
+    return struct.pack("<4s9d", b"\x00\x01\x00\x00", t, *out[0:6], thrust, delta)
+
+
+def _physics_main(fmu: Path, scenario: Scenario, calibration: ActuatorCalibration, log: RunLog, stop,
+                  ready) -> None:
+    """The physics backend's process: SITL's frames answered, each logged with the wall clock."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher stops us, after SITL
+    physics = SitlPhysics(fmu, scenario, calibration)
+
+    def on_step(frame, t: float, thrust: float, delta: float, out) -> None:
+        ns = time.time_ns()
+        log.frame("/sitl/servo", ns, encode_servo_cdr(frame))
+        log.frame("/sitl/plant", ns, _encode_plant(t, out, thrust, delta))
+
+    physics.on_step = on_step
+    try:
+        serve(physics, "127.0.0.1", PHYSICS_PORT, stop=stop.is_set, ready=lambda address: ready.set())
+    finally:
+        physics.close()
+        log.flush_frames()  # this process's batch, before it exits
+
+
+def _wait_for_port(port: int, proc: subprocess.Popen, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise Refused(f"SITL exited at start (exit status {proc.returncode}); see its output")
+        with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), timeout=0.5):
+            return
+        time.sleep(0.1)
+    raise Refused(f"SITL did not open its MAVLink port {port} within {timeout:g} s")
+
+
+def _stop_sitl(proc: subprocess.Popen | None) -> None:
+    """SIGTERM while the physics still answers (SITL ignores signals once its physics is gone)."""
+    if proc is None or proc.poll() is not None:
+        return
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGTERM)
+    try:
+        proc.wait(timeout=SITL_STOP_S)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=5)
+
+
+def sitl_command(binary: Path, speedup: float, parm_files: list[Path]) -> list[str]:
+    return [str(binary), "--model", "JSON:127.0.0.1", "--speedup", f"{speedup:g}", "-I0",
+            "--defaults", ",".join(str(p) for p in parm_files)]
+
+
+def default_parm_files(binary: Path, extra: list[Path]) -> list[Path]:
+    """ArduPilot's default Rover SITL parameters (rover.parm beside the binary, when there),
+    then ours, then the user's."""
+    beside = binary.resolve().parent / "rover.parm"
+    return [p for p in (beside,) if p.is_file()] + [HOVERCRAFT_PARM, *extra]
+
+
+def _normal_speed(link, boot_speedup: float, say) -> None:
+    """Once the vehicle is ready: SIM_SPEEDUP back to 1 for the wall-clock run."""
+    if boot_speedup == 1:
+        return
+    value = link.set_param("SIM_SPEEDUP", 1.0)
+    if value != 1.0:
+        raise Refused(f"SITL did not take SIM_SPEEDUP = 1 (it reports {value})")
+    say("SITL: speedup 1 for the run")
+
+
+def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, boot_speedup: float = 10.0,
+             extra_parms: tuple[Path, ...] = (), say=print) -> BridgeResult:
+    """Inside a private network namespace: physics, SITL and the bridge, stopped in order."""
+    from fmu_plant.build import ensure_fmu
+    from hil.calibration import calibration_of
+
+    binary = Path(binary).resolve()
+    if not (binary.is_file() and os.access(binary, os.X_OK)):
+        raise UserError(f"--ardupilot {binary} is not an executable ArduPilot SITL binary (ardurover)")
+    if not 1 <= boot_speedup <= 100:
+        raise UserError(f"--speedup must be in [1, 100], got {boot_speedup}")
+    config.url = f"tcp:127.0.0.1:{MAVLINK_PORT}"
+    bridge = HilBridge(scenario, config, out, say)
+    fmu = ensure_fmu(scenario.fmu.fmi)
+    parms = default_parm_files(binary, list(extra_parms))
+    spec = LogSpec(path=bridge.out, start_ns=time.time_ns(),
+                   metadata=run_metadata(scenario, "wall", "wall clock", link=config.url, autopilot="ardupilot",
+                                         method=config.method, dry_run=False, calibration=bridge.cal.describe(),
+                                         command_bound=[bridge.cal.T_max, bridge.cal.delta_max], sitl=str(binary),
+                                         sitl_parameters=[p.name for p in parms]),
+                   attachments=[(scenario.source_name or "scenario.toml", "application/toml", scenario.source.encode()),
+                                (fmu.name, "application/zip", fmu.read_bytes()),
+                                (HOVERCRAFT_PARM.name, "text/plain", HOVERCRAFT_PARM.read_bytes())],
+                   extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
+                                   ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
+                                   ("/sitl/servo", "acv_msgs/msg/SitlServo", "cdr", SERVO_MSGDEF),
+                                   ("/sitl/plant", "acv_msgs/msg/SitlPlant", "cdr", PLANT_MSGDEF)],
+                   writer_cpus=control_cpu_split()[1])
+    log = RunLog(spec, realtime=True)
+    ctx = mp.get_context("fork")
+    stop, ready = ctx.Event(), ctx.Event()
+    physics = ctx.Process(target=_physics_main, name="acv-sitl-physics",
+                          args=(fmu, scenario, calibration_of(scenario), log, stop, ready))
+    workdir = Path(tempfile.mkdtemp(prefix="acv-sitl-"))
+    console = bridge.out.with_name(bridge.out.stem + ".sitl.txt")
+    sitl: subprocess.Popen | None = None
+    result: BridgeResult | None = None
+    try:
+        physics.start()
+        if not ready.wait(30):
+            raise Refused("the physics backend did not start")
+        say(f"SITL: {binary.name} in {workdir}, booting at speedup {boot_speedup:g}")
+        with open(console, "wb") as sink:
+            sitl = subprocess.Popen(sitl_command(binary, boot_speedup, parms), cwd=workdir, stdout=sink,
+                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        _wait_for_port(MAVLINK_PORT, sitl)
+        result = bridge.run(log=log, after_ready=lambda link: _normal_speed(link, boot_speedup, say))
+    finally:
+        _stop_sitl(sitl)
+        stop.set()
+        if physics.pid is not None:
+            physics.join(timeout=5)
+            if physics.is_alive():
+                physics.kill()
+        final = log.close({**getattr(bridge, "control_result", {}), "sitl_console": console.name})
+        shutil.rmtree(workdir, ignore_errors=True)
+    result.result = final
+    say(f"SITL console: {console.resolve()}")
+    return result

@@ -1,0 +1,40 @@
+"""A ground station for the real-SITL tests, run inside their network namespace:
+
+  sitl_gcs.py ready [--speedup 1]     wait until ArduPilot is ready (our VehicleLink and
+                                      Preflight), then set SIM_SPEEDUP; prints "ready"
+  sitl_gcs.py params NAME...          read each parameter back; prints JSON {name: value|null}
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from hil.link import VehicleLink
+from hil.preflight import Preflight
+
+
+def main() -> int:
+    link = VehicleLink("tcp:127.0.0.1:5760")
+    link.wait_for_vehicle(60)
+    if sys.argv[1] == "ready":
+        pre = Preflight(link, "ardupilot", say=lambda text: None)
+        pre.request_telemetry(50)
+        pre.wait_ready(120, 0.5)
+        if "--speedup" in sys.argv:
+            value = float(sys.argv[sys.argv.index("--speedup") + 1])
+            if link.set_param("SIM_SPEEDUP", value) != value:
+                print("SIM_SPEEDUP not taken")
+                return 1
+        print("ready", flush=True)
+    elif sys.argv[1] == "params":
+        print(json.dumps({name: link.read_param(name, timeout=1.0, tries=4) for name in sys.argv[2:]}))
+    link.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

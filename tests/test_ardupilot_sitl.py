@@ -1,0 +1,140 @@
+"""Against the real autopilot: ArduPilot Rover 4.7 SITL (../shared/ardupilot-sitl or
+ACV_ARDUPILOT), flying the plant FMU through `acv sitl-physics` and `acv hil` (the README's
+three-terminal recipe), and through `acv sitl` in one command. Skipped, with the reason, where
+the binary or a network namespace is missing; CI has both."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from conftest import acv_run, log_messages, mavlink_frames
+from sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
+
+from controller_runtime.log.reader import read_run
+from controller_runtime.runtime import run_cosim
+from controller_runtime.scenario import load_scenario, with_overrides
+
+ARDUPILOT = ardupilot_binary()
+REASON = ("no ArduPilot SITL binary (set ACV_ARDUPILOT or provide ../shared/ardupilot-sitl/ardurover)"
+          if ARDUPILOT is None else netns_problem())
+pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
+PARM = ROOT / "hil" / "ardupilot" / "hovercraft.parm"
+DURATION = 30.0
+RATE = 50.0
+FACTOR = 2.0
+
+
+def _parm_values() -> dict[str, float]:
+    rows = [line.split() for line in PARM.read_text().splitlines() if line.strip() and not line.startswith("#")]
+    return {name: float(value) for name, value in rows}
+
+
+@pytest.fixture(scope="module")
+def sim_rms(fmu3) -> float:
+    """acv sim on the same scenario, rate and duration."""
+    ticks = read_run(run_cosim(with_overrides(load_scenario("vehicle"), duration=DURATION, rate=RATE),
+                               ROOT / "logs" / "sitl-reference.mcap", fmu_path=fmu3).log_path).ticks
+    return math.sqrt(np.mean(ticks["x_e"] ** 2 + ticks["y_e"] ** 2))
+
+
+@pytest.fixture(scope="module")
+def sitl(tmp_path_factory):
+    """The three-terminal recipe in one namespace: acv sitl-physics, then ardurover (booted at
+    speedup 10 until ready, then at 1); yields (netns, workdir)."""
+    work = tmp_path_factory.mktemp("ardupilot")
+    with Netns() as ns:
+        physics = ns.acv("sitl-physics", "--listen", "127.0.0.1:9002", "--duration", "600", "--out",
+                         str(work / "physics.mcap"))
+        console = open(work / "sitl.txt", "wb")  # noqa: SIM115 - closed at teardown
+        ns.popen(str(ARDUPILOT), "--model", "JSON:127.0.0.1", "--speedup", "10", "-I0", "--defaults",
+                 f"{ARDUPILOT.parent / 'rover.parm'},{PARM}", cwd=work, stdout=console)
+        time.sleep(1.0)
+        boot = ns.python("sitl_gcs.py", "ready", "--speedup", "1")
+        assert boot.returncode == 0 and "ready" in boot.stdout, boot.stdout + boot.stderr
+        yield ns, work, physics
+        console.close()
+
+
+def test_hovercraft_parm_names_are_all_known_to_this_ardupilot(sitl):
+    ns, _, _ = sitl
+    wanted = _parm_values()
+    got = json.loads(ns.python("sitl_gcs.py", "params", *wanted).stdout)
+    unknown = sorted(name for name, value in got.items() if value is None)
+    assert not unknown, f"ArduPilot does not know {unknown}"
+    assert {name: got[name] for name in wanted} == pytest.approx(wanted)
+
+
+def _check_flight(log, sim_rms: float) -> None:
+    record = read_run(log)
+    assert record.complete
+    ticks, result = record.ticks, record.result()
+    assert ticks.size + result["missed_cycles"] == DURATION * RATE
+    assert result["stale_ticks"] <= 0.05 * ticks.size
+    rms = result["rms_position_error_m"]
+    assert rms <= FACTOR * sim_rms, f"SITL {rms:.3f} m vs acv sim {sim_rms:.3f} m"
+    assert ticks["thrust"].max() <= 2.0 and np.abs(ticks["delta"]).max() <= 0.5
+    tx = mavlink_frames(record, "/mavlink/tx")
+    overrides = [m for m in tx if m.get_type() == "RC_CHANNELS_OVERRIDE"]
+    assert len(overrides) >= 0.95 * DURATION * RATE
+    assert (overrides[-1].chan1_raw, overrides[-1].chan3_raw) == (0, 0)  # released at the end
+    verify = acv_run("replay", str(log), "--verify")
+    assert verify.returncode == 0 and f"verify: {ticks.size} ticks reproduced bit for bit" in verify.stdout
+
+
+def test_acv_hil_flies_real_ardupilot_through_acv_sitl_physics(sitl, sim_rms):
+    ns, work, _ = sitl
+    log = work / "hil.mcap"
+    hil = ns.acv("hil", "--connect", "tcp:127.0.0.1:5760", "--autopilot", "ardupilot", "--scenario", "vehicle",
+                 "--rate", str(RATE), "--duration", str(DURATION), "--out", str(log))
+    out, _ = hil.communicate(timeout=DURATION + 90)
+    assert hil.returncode == 0, out
+    assert "telemetry: LOCAL_POSITION_NED and ATTITUDE at" in out and "armed" in out
+    _check_flight(log, sim_rms)
+    console = (work / "sitl.txt").read_text(errors="replace")
+    assert "JSON received:" in console
+    assert not re.search(r"Failed to parse|Did not receive|Did not contain", console), console[-2000:]
+    record = read_run(log)
+    assert any(m.startswith("vehicle: ") for m in log_messages(record))  # STATUSTEXT reach /acv/log
+
+
+def test_a_killed_sitl_ends_the_run_neutral_with_telemetry_lost(sitl):
+    ns, work, _ = sitl
+    log = work / "killed.mcap"
+    hil = ns.acv("hil", "--connect", "tcp:127.0.0.1:5760", "--autopilot", "ardupilot", "--duration", "120",
+                 "--out", str(log))
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 200_000):
+        time.sleep(0.5)  # flying: the log grows with the MAVLink traffic
+    sitl_proc = ns.procs[1]
+    sitl_proc.send_signal(signal.SIGKILL)
+    out, _ = hil.communicate(timeout=60)
+    assert hil.returncode == 4, out
+    assert "Traceback" not in out
+    assert "no fresh telemetry" in out
+    record = read_run(log)
+    assert record.complete
+    ticks = record.ticks
+    stale = ticks["lateness_us"] == -1
+    assert stale[-10:].all() and np.all(ticks["thrust"][-10:] == 0.0)  # neutral once telemetry stopped
+
+
+def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
+    log = tmp_path / "sitl.mcap"
+    result = acv_run("sitl", "--ardupilot", str(ARDUPILOT), "--duration", str(DURATION), "--rate", str(RATE),
+                     "--out", str(log), timeout=DURATION + 150)
+    assert result.returncode == 0, result.stdout + result.stderr
+    for stage in ("booting at speedup 10", "vehicle ready", "speedup 1 for the run", "armed"):
+        assert stage in result.stdout
+    _check_flight(log, sim_rms)
+    record = read_run(log)
+    assert {"/acv/tick", "/sitl/servo", "/sitl/plant", "/mavlink/rx", "/mavlink/tx", "/acv/log"} <= set(record.counts)
+    assert (tmp_path / "sitl.sitl.txt").read_text().count("Starting sketch 'Rover'") == 1
+    left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    assert not left, "acv sitl left processes behind"
