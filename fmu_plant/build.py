@@ -23,13 +23,12 @@ from fmu_plant.variables import SOURCE_DIR, read_config
 PACKAGE_DIR = Path(__file__).resolve().parent
 FMI_VERSIONS = (2, 3)
 # Everything a binary depends on: a change to any of these triggers a rebuild.
-_FINGERPRINT_FILES = [*md.HEADERS, "model.c", "fmi2_functions.c", "fmi3_functions.c"]
+_FINGERPRINT_FILES = [*md.HEADERS, "model.c", "plant_math.c", "fmi2_functions.c", "fmi3_functions.c"]
 _CMAKE_OPTIONS = {
     "CMAKE_C_STANDARD:STRING": "99",
     "CMAKE_C_FLAGS:STRING": "-Wall -Wextra -Werror",
     "CMAKE_C_VISIBILITY_PRESET:STRING": "hidden",  # only the FMI functions are exported
-    "CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm",
-}
+}  # no libraries: the model needs none (src/plant_math.c), so any importer's rebuild loads anywhere
 
 
 class FmuBuildError(RuntimeError):

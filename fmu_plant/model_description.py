@@ -5,7 +5,16 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from fmu_plant.variables import Variable, derivatives, event_indicators, read_config, read_variables, states
+from fmu_plant.variables import (
+    Variable,
+    dependencies,
+    derivatives,
+    event_indicators,
+    read_config,
+    read_variables,
+    reinit_states,
+    states,
+)
 
 DESCRIPTION = (
     "Air-cushion vehicle (hovercraft) plant of Karami & Ghasemi (2020), eq. (3): planar 3-DOF "
@@ -32,8 +41,8 @@ BASE_UNITS: dict[str, dict[str, int]] = {
     "N.s/m": {"kg": 1, "s": -1},
     "N.m.s": {"kg": 1, "m": 2, "s": -1},
 }
-SOURCES = {2: ["model.c", "fmi2_functions.c"], 3: ["model.c", "fmi3_functions.c"]}
-HEADERS = ["model.h", "variables.h", "config.h"]
+SOURCES = {2: ["model.c", "plant_math.c", "fmi2_functions.c"], 3: ["model.c", "plant_math.c", "fmi3_functions.c"]}
+HEADERS = ["model.h", "plant_math.h", "variables.h", "config.h"]
 
 
 def _fmt(value: float) -> str:
@@ -131,18 +140,39 @@ def fmi3_model_description() -> str:
             attrs["unit"] = v.unit
         if v.derivative_of is not None:
             attrs["derivative"] = str(v.derivative_of)
+        if v.name in reinit_states():
+            attrs["reinit"] = "true"
         ET.SubElement(mv, "Float64", attrs)
     ms = ET.SubElement(root, "ModelStructure")
+    vr = {v.name: v.vr for v in variables}
     for v in variables:
         if v.causality == "output":
-            ET.SubElement(ms, "Output", valueReference=str(v.vr))
+            ET.SubElement(ms, "Output", valueReference=str(v.vr), **_fmi3_dependencies(v, vr))
     for v in derivatives(variables):
-        ET.SubElement(ms, "ContinuousStateDerivative", valueReference=str(v.vr))
+        ET.SubElement(ms, "ContinuousStateDerivative", valueReference=str(v.vr), **_fmi3_dependencies(v, vr))
     for v in _initial_unknowns(variables):
         ET.SubElement(ms, "InitialUnknown", valueReference=str(v.vr))
     for v in event_indicators(variables):
         ET.SubElement(ms, "EventIndicator", valueReference=str(v.vr))
     return _serialize(root)
+
+
+def _fmi3_dependencies(v: Variable, vr: dict[str, int]) -> dict[str, str]:
+    """FMI 3: the value references v depends on (states and inputs), all of kind `dependent`."""
+    names = dependencies().get(v.name)
+    if names is None:
+        return {}
+    return {"dependencies": " ".join(str(vr[n]) for n in names),
+            "dependenciesKind": " ".join(["dependent"] * len(names))}
+
+
+def _fmi2_dependencies(v: Variable, index: dict[str, int]) -> dict[str, str]:
+    """FMI 2: the same, by 1-based index."""
+    names = dependencies().get(v.name)
+    if names is None:
+        return {}
+    return {"dependencies": " ".join(str(index[n]) for n in names),
+            "dependenciesKind": " ".join(["dependent"] * len(names))}
 
 
 def fmi2_model_description() -> str:
@@ -176,8 +206,11 @@ def fmi2_model_description() -> str:
             attrs["unit"] = v.unit
         if v.derivative_of is not None:
             attrs["derivative"] = str(index[v.derivative_of])
+        if v.name in reinit_states():
+            attrs["reinit"] = "true"
         ET.SubElement(sv, "Real", attrs)
     ms = ET.SubElement(root, "ModelStructure")
+    by_name = {v.name: index[v.vr] for v in variables}
     for tag, group in (
         ("Outputs", [v for v in variables if v.causality == "output"]),
         ("Derivatives", derivatives(variables)),
@@ -185,7 +218,8 @@ def fmi2_model_description() -> str:
     ):
         el = ET.SubElement(ms, tag)
         for v in group:
-            ET.SubElement(el, "Unknown", index=str(index[v.vr]))
+            deps = _fmi2_dependencies(v, by_name) if tag != "InitialUnknowns" else {}
+            ET.SubElement(el, "Unknown", index=str(index[v.vr]), **deps)
     return _serialize(root)
 
 

@@ -19,6 +19,7 @@ _ROW = re.compile(
     r"\s*\"(?P<description>[^\"]*)\"\s*\)"
 )
 _DEFINE = re.compile(r'#define\s+(\w+)\s+"([^"]*)"')
+_DEPENDENCY = re.compile(r'D\(\s*(?P<enum>VR_\w+)\s*,\s*"(?P<names>[^"]*)"\s*\)')
 
 
 @dataclass(frozen=True)
@@ -91,3 +92,16 @@ def event_indicators(variables: list[Variable]) -> list[Variable]:
 def value_references(source_dir: Path = SOURCE_DIR) -> dict[str, int]:
     """Variable name -> value reference."""
     return {v.name: v.vr for v in read_variables(source_dir)}
+
+
+def dependencies(source_dir: Path = SOURCE_DIR) -> dict[str, list[str]]:
+    """Variable name -> the names (states and inputs) it depends on, from MODEL_DEPENDENCIES."""
+    text = (source_dir / "variables.h").read_text()
+    by_enum = {v.enum: v.name for v in read_variables(source_dir)}
+    return {by_enum[m["enum"]]: m["names"].split() for m in _DEPENDENCY.finditer(text)}
+
+
+def reinit_states(source_dir: Path = SOURCE_DIR) -> list[str]:
+    """The states declared reinit="true" (REINIT_STATES of variables.h)."""
+    match = re.search(r'#define\s+REINIT_STATES\s+"([^"]*)"', (source_dir / "variables.h").read_text())
+    return match[1].split() if match else []

@@ -28,7 +28,7 @@ from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.runtime import PlantFMU
 from controller_runtime.scenario import Scenario
 from hil.calibration import ActuatorCalibration
-from hil.frames import imu_frd, spec_to_ned
+from hil.frames import imu_frd, yaw_from_heading
 
 MAGIC_16, MAGIC_32 = 18458, 29569
 FORMATS = {MAGIC_16: struct.Struct("<HHI16H"), MAGIC_32: struct.Struct("<HHI32H")}
@@ -169,12 +169,11 @@ class SitlPhysics:
     def _reply(self, out) -> bytes:
         """One JSON line as SIM_JSON.cpp parses it: no blanks, finite numbers (repr of a finite
         float is a valid JSON number)."""
-        x, y, theta, u, v, r, _, _, u_dot, v_dot, _ = out
-        ned = spec_to_ned(x, y, theta, u, v, r)
+        x, y, theta, u, v, r, x_dot, y_dot, u_dot, v_dot, _ = out  # the plant's own world velocities
         (g0, g1, g2), (a0, a1, a2) = imu_frd(u, v, r, u_dot, v_dot)
         return (f'\n{{"timestamp":{self.time!r},"imu":{{"gyro":[{g0!r},{g1!r},{g2!r}],'
-                f'"accel_body":[{a0!r},{a1!r},{a2!r}]}},"position":[{ned.north!r},{ned.east!r},0.0],'
-                f'"velocity":[{ned.vn!r},{ned.ve!r},0.0],"attitude":[0.0,0.0,{ned.yaw!r}]}}\n').encode()
+                f'"accel_body":[{a0!r},{a1!r},{a2!r}]}},"position":[{y!r},{x!r},0.0],'
+                f'"velocity":[{y_dot!r},{x_dot!r},0.0],"attitude":[0.0,0.0,{yaw_from_heading(theta)!r}]}}\n').encode()
 
 
 def serve(physics: SitlPhysics, host: str, port: int, duration: float | None = None,

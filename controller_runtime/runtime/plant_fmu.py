@@ -10,7 +10,9 @@ from __future__ import annotations
 import collections
 import contextlib
 import ctypes
+import itertools
 import shutil
+import weakref
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -25,6 +27,19 @@ OUTPUTS = (*STATE_NAMES, "x_dot", "y_dot", "u_dot", "v_dot", "r_dot")
 
 class FmuError(RuntimeError):
     """An FMI call failed; the message is the FMU's own explanation."""
+
+
+# fmpy's FMI 2 logger proxy (a C library that formats the FMU's printf-style messages) keeps one
+# logger for the whole process: the latest instance's. Every FMI 2 instance therefore gets a
+# unique name, and one logger hands each message to the instance it names.
+_FMI2_INSTANCES: weakref.WeakValueDictionary[str, PlantFMU] = weakref.WeakValueDictionary()
+_names = itertools.count()
+
+
+def _fmi2_log(env, instance_name, status, category, message) -> None:
+    owner = _FMI2_INSTANCES.get((instance_name or b"").decode("utf-8", "replace"))
+    if owner is not None:
+        owner.messages.append(message.decode("utf-8", "replace"))
 
 
 def fmi_functions(fmu: Any) -> dict[str, Any]:
@@ -42,6 +57,7 @@ class PlantFMU:
     def __init__(self, fmu_path: str | Path, parameters: Mapping[str, float | bool] | None = None,
                  start_time: float = 0.0, instance_name: str = "plant") -> None:
         self.path = Path(fmu_path)
+        instance_name = f"{instance_name}#{next(_names)}"
         self.messages: collections.deque[str] = collections.deque(maxlen=64)  # the FMU's newest log lines
         self._unzipdir = extract(str(self.path))
         self._fmu = None
@@ -80,7 +96,8 @@ class PlantFMU:
 
             self._fmu = FMU2Slave(**common)
             cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(self._on_log2)
+            _FMI2_INSTANCES[instance_name] = self
+            cb.logger = fmi2CallbackLoggerTYPE(_fmi2_log)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             addLoggerProxy(ctypes.byref(cb))
@@ -122,9 +139,6 @@ class PlantFMU:
 
     # -- logging ----------------------------------------------------------------------------
     def _on_log3(self, env, status, category, message) -> None:
-        self.messages.append(message.decode("utf-8", "replace"))
-
-    def _on_log2(self, env, instance_name, status, category, message) -> None:
         self.messages.append(message.decode("utf-8", "replace"))
 
     def last_message(self) -> str:

@@ -179,7 +179,10 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     BEGIN(fmi2SetFMUstate, STATE_ANY)
-    if (!FMUstate) return (fmi2Status)model_fail(M);
+    if (!FMUstate) {
+        model_log(M, MODEL_ERROR, "fmi2SetFMUstate: the FMU state is NULL");
+        return (fmi2Status)model_fail(M);
+    }
     M->d = *(const ModelData *)FMUstate;
     return fmi2OK;
 }

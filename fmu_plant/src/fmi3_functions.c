@@ -318,7 +318,10 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     BEGIN(fmi3SetFMUState, STATE_ANY)
-    if (!FMUState) return (fmi3Status)model_fail(M);
+    if (!FMUState) {
+        model_log(M, MODEL_ERROR, "fmi3SetFMUState: the FMU state is NULL");
+        return (fmi3Status)model_fail(M);
+    }
     M->d = *(const ModelData *)FMUState;
     return fmi3OK;
 }

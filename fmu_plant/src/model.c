@@ -1,10 +1,11 @@
 /* Pure model logic of the HovercraftPlant FMU; see model.h. */
 #include "model.h"
 
-#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
+
+#include "plant_math.h"
 
 typedef enum { TYPE_REAL, TYPE_BOOL } VarType;
 typedef enum { CAUS_INDEPENDENT, CAUS_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_LOCAL } VarCausality;
@@ -98,13 +99,14 @@ static const int FRICTION_STATE[3] = {3, 4, 5};
  * the body-frame terms v*r and -u*r of eq. (3) multiplied through by m. */
 static void other_forces(const double *v, const double s[NUM_STATES], double f[3]) {
     const double u = s[3], vv = s[4], r = s[5];
-    double T = v[VR_T], delta = v[VR_delta], fv;
+    double T = v[VR_T], delta = v[VR_delta], fv, sd, cd;
     if (v[VR_limits] != 0.0) {
         T = clamp(T, v[VR_T_min], v[VR_T_max]);
         delta = clamp(delta, -v[VR_delta_max], v[VR_delta_max]);
     }
-    fv = v[VR_b_f] * T * sin(delta);
-    f[0] = -v[VR_d_u] * u + v[VR_b_f] * T * cos(delta) + v[VR_F_wu] + v[VR_m] * vv * r;
+    pm_sincos(delta, &sd, &cd);
+    fv = v[VR_b_f] * T * sd;
+    f[0] = -v[VR_d_u] * u + v[VR_b_f] * T * cd + v[VR_F_wu] + v[VR_m] * vv * r;
     f[1] = -v[VR_d_v] * vv + fv + v[VR_F_wv] - v[VR_m] * u * r;
     f[2] = -v[VR_d_r] * r - v[VR_a] * fv + v[VR_M_wr];
 }
@@ -116,15 +118,15 @@ static int mode_at_rest(double d, double f_other) { return f_other > d ? 1 : (f_
 
 static double friction(const double *v, int i, double z, double f_other, int mode) {
     const double d = v[COULOMB_VR[i]];
-    if (v[VR_sign_eps] > 0.0) return d * tanh(z / v[VR_sign_eps]);
+    if (v[VR_sign_eps] > 0.0) return d * pm_tanh(z / v[VR_sign_eps]);
     if (mode != 0) return d * mode;
     return clamp(f_other, -d, d);
 }
 
 void model_derivatives(const double *v, const int mode[3], const double s[NUM_STATES], double ds[NUM_STATES]) {
-    double f[3];
-    const double c = cos(s[2]), sn = sin(s[2]);
+    double f[3], c, sn;
     int i;
+    pm_sincos(s[2], &sn, &c);
     other_forces(v, s, f);
     ds[0] = c * s[3] - sn * s[4];
     ds[1] = sn * s[3] + c * s[4];
@@ -133,15 +135,21 @@ void model_derivatives(const double *v, const int mode[3], const double s[NUM_ST
         ds[3 + i] = (f[i] - friction(v, i, s[3 + i], f[i], mode[i])) / (i < 2 ? v[VR_m] : v[VR_J]);
 }
 
-/* Event indicators: positive while every friction mode holds, crossing zero where one ends. */
+/* Event indicators: positive while every friction mode holds, crossing zero where one ends. A
+ * moving mode's indicator is mode * z shifted by MODE_EPS, so that it is never exactly zero after
+ * an event (a z that just started sliding from rest is 0): FMI importers find events by a sign
+ * change between steps and cannot see one that starts at zero. The mode thus ends MODE_EPS past
+ * z = 0, where z is set to exactly 0. */
+#define MODE_EPS 1e-10
+
 static void mode_indicators(const double *v, const int mode[3], const double s[NUM_STATES], double g[3]) {
     double f[3];
     int i;
     other_forces(v, s, f);
     for (i = 0; i < 3; i++) {
         if (!uses_modes(v, i)) g[i] = 1.0;
-        else if (mode[i] != 0) g[i] = mode[i] * s[FRICTION_STATE[i]];
-        else g[i] = v[COULOMB_VR[i]] - fabs(f[i]);
+        else if (mode[i] != 0) g[i] = mode[i] * s[FRICTION_STATE[i]] + MODE_EPS;
+        else g[i] = v[COULOMB_VR[i]] - pm_fabs(f[i]);
     }
 }
 
@@ -252,29 +260,27 @@ static ModelStatus check_settable(ModelInstance *M, unsigned int vr) {
     return model_fail(M);
 }
 
+/* The rule a parameter's value breaks (NULL: none): non-finite values, and each range. */
+static const char *range_rule(unsigned int vr, double value) {
+    if (!pm_isfinite(value)) return "finite";
+    switch (vr) {
+        case VR_m: case VR_J: case VR_b_f: case VR_h: case VR_delta_max:
+            return value > 0.0 ? NULL : "> 0";
+        case VR_d_u: case VR_d_v: case VR_d_r: case VR_d_us: case VR_d_vs: case VR_d_rs: case VR_sign_eps:
+            return value >= 0.0 ? NULL : ">= 0";
+        default:
+            return NULL;
+    }
+}
+
 /* Range of each parameter, checked as it is set (the message names it, its unit and the value). */
 static ModelStatus check_range(ModelInstance *M, unsigned int vr, double value) {
     const VarInfo *info = &VARS[vr];
-    const char *rule = NULL;
-    if (!isfinite(value)) {
-        model_log(M, MODEL_ERROR, "%s must be finite, got %g", info->name, value);
-        return model_fail(M);
-    }
-    switch (vr) {
-        case VR_m: case VR_J: case VR_b_f: case VR_h: case VR_delta_max:
-            if (!(value > 0.0)) rule = "> 0";
-            break;
-        case VR_d_u: case VR_d_v: case VR_d_r: case VR_d_us: case VR_d_vs: case VR_d_rs: case VR_sign_eps:
-            if (!(value >= 0.0)) rule = ">= 0";
-            break;
-        default:
-            break;
-    }
-    if (rule) {
-        model_log(M, MODEL_ERROR, "%s must be %s %s, got %g", info->name, rule, info->unit, value);
-        return model_fail(M);
-    }
-    return MODEL_OK;
+    const char *rule = range_rule(vr, value);
+    if (!rule) return MODEL_OK;
+    if (!pm_isfinite(value)) model_log(M, MODEL_ERROR, "%s must be finite, got %g", info->name, value);
+    else model_log(M, MODEL_ERROR, "%s must be %s %s, got %g", info->name, rule, info->unit, value);
+    return model_fail(M);
 }
 
 ModelStatus model_set_real(ModelInstance *M, unsigned int vr, double value) {
@@ -369,7 +375,7 @@ static int integrate_step(ModelData *d, double s[NUM_STATES], double h) {
 static ModelStatus check_states_finite(ModelInstance *M, const double s[NUM_STATES], double t) {
     int i;
     for (i = 0; i < NUM_STATES; i++) {
-        if (!isfinite(s[i])) {
+        if (!pm_isfinite(s[i])) {
             model_log(M, MODEL_ERROR, "state %s became non-finite at t = %.9g s", VARS[STATE_VR[i]].name, t);
             return model_fail(M);
         }
@@ -383,15 +389,15 @@ ModelStatus model_do_step(ModelInstance *M, double t, double dt) {
     double s[NUM_STATES], n_real, rest;
     long k, n;
     int ok = 1;
-    if (!isfinite(t) || !isfinite(dt) || dt < 0.0) {
+    if (!pm_isfinite(t) || !pm_isfinite(dt) || dt < 0.0) {
         model_log(M, MODEL_ERROR, "communication step from t = %g by %g s is not a finite, non-negative step", t, dt);
         return model_fail(M);
     }
-    if (fabs(t - now) > 1e-9 * fmax(1.0, fabs(now))) {
+    if (pm_fabs(t - now) > 1e-9 * pm_fmax(1.0, pm_fabs(now))) {
         model_log(M, MODEL_ERROR, "currentCommunicationPoint %.17g s differs from the FMU time %.17g s", t, now);
         return model_fail(M);
     }
-    n_real = floor(dt / h * (1.0 + 1e-12));
+    n_real = pm_floor_nonneg(dt / h * (1.0 + 1e-12));
     if (n_real > 1e9) {
         model_log(M, MODEL_ERROR, "communication step %g s needs more than 1e9 internal steps of h_internal = %g s", dt, h);
         return model_fail(M);
@@ -423,7 +429,7 @@ int model_event_update(ModelInstance *M) {
 }
 
 ModelStatus model_set_time(ModelInstance *M, double t) {
-    if (!isfinite(t)) {
+    if (!pm_isfinite(t)) {
         model_log(M, MODEL_ERROR, "time must be finite, got %g", t);
         return model_fail(M);
     }
@@ -474,6 +480,42 @@ ModelStatus model_get_nominals(ModelInstance *M, double *nominals, size_t n) {
     return MODEL_OK;
 }
 
+/* A state read from outside (deserialization) holds only values this model can be in: every
+ * variable finite, each parameter in its range, Booleans 0 or 1, friction modes -1, 0 or 1, a
+ * known instance state. Anything else is refused, naming the value, before it can be set. */
+static ModelStatus validate_data(ModelInstance *M, const ModelData *d) {
+    unsigned int vr;
+    int i;
+    const char *rule;
+    for (vr = 0; vr < VR_COUNT; vr++) {
+        const double value = d->v[vr];
+        if (VARS[vr].type == TYPE_BOOL) rule = (value == 0.0 || value == 1.0) ? NULL : "0 or 1";
+        else rule = VARS[vr].causality == CAUS_PARAMETER ? range_rule(vr, value) : (pm_isfinite(value) ? NULL : "finite");
+        if (rule) {
+            model_log(M, MODEL_ERROR, "serialized FMU state: %s must be %s, got %g", VARS[vr].name, rule, value);
+            return model_fail(M);
+        }
+    }
+    for (i = 0; i < 3; i++) {
+        if (d->mode[i] < -1 || d->mode[i] > 1) {
+            model_log(M, MODEL_ERROR, "serialized FMU state: friction mode %d must be -1, 0 or 1, got %d", i, d->mode[i]);
+            return model_fail(M);
+        }
+    }
+    if ((d->outputs_valid != 0 && d->outputs_valid != 1) || d->state <= 0 || d->state > STATE_ERROR ||
+        (d->state & (d->state - 1)) != 0) {
+        model_log(M, MODEL_ERROR, "serialized FMU state: instance state %d / flag %d is not one this model has",
+                  d->state, d->outputs_valid);
+        return model_fail(M);
+    }
+    if (d->v[VR_limits] != 0.0 && !(d->v[VR_T_max] > d->v[VR_T_min])) {
+        model_log(M, MODEL_ERROR, "serialized FMU state: T_max (%g N) must be greater than T_min (%g N)",
+                  d->v[VR_T_max], d->v[VR_T_min]);
+        return model_fail(M);
+    }
+    return MODEL_OK;
+}
+
 /* Serialized FMU state: magic, format version, payload size, then the ModelData bytes. */
 #define STATE_MAGIC "ACVPLNT"
 #define STATE_FORMAT 1u
@@ -504,5 +546,5 @@ ModelStatus model_deserialize(ModelInstance *M, const unsigned char *buffer, siz
         return model_fail(M);
     }
     memcpy(d, buffer + HEADER_SIZE, sizeof(ModelData));
-    return MODEL_OK;
+    return validate_data(M, d);
 }

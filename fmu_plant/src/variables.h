@@ -58,6 +58,27 @@ X(VR_z_u,     39, "z_u",      REAL, LOCAL,       CONTINUOUS, CALCULATED, 1.0,   
 X(VR_z_v,     40, "z_v",      REAL, LOCAL,       CONTINUOUS, CALCULATED, 1.0,    "",       NO_VR,    "Friction-mode indicator of v: mode*v while it moves, d_vs - |other forces| at rest; 1 without Coulomb friction") \
 X(VR_z_r,     41, "z_r",      REAL, LOCAL,       CONTINUOUS, CALCULATED, 1.0,    "",       NO_VR,    "Friction-mode indicator of r: mode*r while it moves, d_rs - |other forces| at rest; 1 without Coulomb friction")
 
+/* What each output and state derivative depends on directly (eq. 3), among the continuous states
+ * and the inputs: the model descriptions' Dependencies (so an importer sees no feedthrough from
+ * an input to the positions, velocities and heading, and no false algebraic loop).
+ * D(variable, "names it depends on") */
+#define MODEL_DEPENDENCIES(D) \
+D(VR_x,     "x") \
+D(VR_y,     "y") \
+D(VR_theta, "theta") \
+D(VR_u,     "u") \
+D(VR_v,     "v") \
+D(VR_r,     "r") \
+D(VR_x_dot, "theta u v") \
+D(VR_y_dot, "theta u v") \
+D(VR_u_dot, "u v r T delta F_wu") \
+D(VR_v_dot, "u v r T delta F_wv") \
+D(VR_r_dot, "r T delta M_wr")
+
+/* The states the FMU sets at events (a friction mode that ends sets its velocity to exactly 0):
+ * declared reinit="true" in model exchange. */
+#define REINIT_STATES "u v r"
+
 #define NO_VR (-1)
 
 typedef enum {
