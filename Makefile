@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test fmu lint bench clean
+.PHONY: run test fmu lint jsdeps bench clean
 
 # pip's own chatter goes to a file, shown only if the install fails
 $(STAMP): pyproject.toml
@@ -24,7 +24,12 @@ run: fmu
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-test: fmu lint
+# Foxglove's own TypeScript readers, for tests/test_foxglove_readers.py (skipped without npm)
+jsdeps:
+	@if command -v npm > /dev/null; then npm ci --prefix tests/js --no-audit --no-fund --loglevel=error \
+		> $(VENV)/npm-install.log 2>&1 || (tail -20 $(VENV)/npm-install.log; exit 1); fi
+
+test: fmu lint jsdeps
 	$(BIN)/python -m pytest -q
 
 bench: fmu

@@ -8,6 +8,7 @@ already exists (a fingerprint file beside it records what it was built from).
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import os
 import shutil
@@ -109,12 +110,29 @@ def _compile(root: Path, work: Path) -> None:
 
 
 def _pack(root: Path, fmu_path: Path) -> None:
-    tmp = fmu_path.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        for path in sorted(root.rglob("*")):
-            if path.is_file():
-                zf.write(path, path.relative_to(root).as_posix())
-    os.replace(tmp, fmu_path)
+    """Zip into a file of this process's own, then rename: a reader never sees half an FMU."""
+    fd, tmp = tempfile.mkstemp(prefix=fmu_path.name + ".", suffix=".part", dir=fmu_path.parent)
+    try:
+        with os.fdopen(fd, "wb") as raw, zipfile.ZipFile(raw, "w", zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(root.rglob("*")):
+                if path.is_file():
+                    zf.write(path, path.relative_to(root).as_posix())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, fmu_path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
+def _build_lock(fmu_path: Path) -> Iterator[None]:
+    """One build of an FMU at a time: a second `acv fmu build` waits, then finds it up to date."""
+    with open(fmu_path.with_name(fmu_path.name + ".lock"), "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def build_fmu(fmi_version: int = 3, out_dir: Path | None = None, force: bool = False) -> tuple[Path, bool]:
@@ -125,16 +143,18 @@ def build_fmu(fmi_version: int = 3, out_dir: Path | None = None, force: bool = F
     fmu_path = out_dir / fmu_filename(fmi_version)
     stamp = fmu_path.with_name(fmu_path.name + ".fingerprint")
     wanted = fingerprint(fmi_version)
-    if not force and fmu_path.is_file() and stamp.is_file() and stamp.read_text().strip() == wanted:
-        return fmu_path, False
-    with tempfile.TemporaryDirectory(prefix="acv-fmu-") as tmp:
-        work = Path(tmp)
-        root = work / "fmu"
-        root.mkdir()
-        _stage(fmi_version, root)
-        _compile(root, work)
-        _pack(root, fmu_path)
-    stamp.write_text(wanted + "\n")
+    with _build_lock(fmu_path):  # checked under the lock: a build we waited for may have made it
+        if not force and fmu_path.is_file() and stamp.is_file() and stamp.read_text().strip() == wanted:
+            return fmu_path, False
+        with tempfile.TemporaryDirectory(prefix="acv-fmu-") as tmp:
+            work = Path(tmp)
+            root = work / "fmu"
+            root.mkdir()
+            _stage(fmi_version, root)
+            _compile(root, work)
+            stamp.unlink(missing_ok=True)
+            _pack(root, fmu_path)
+        stamp.write_text(wanted + "\n")
     return fmu_path, True
 
 

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 from controller_runtime.errors import UserError
 from hil.link import VehicleLink
-from hil.mavlink import ARDUPILOT_MODES, PX4_MODES, mavlink, px4_custom_mode
+from hil.mavlink import ARDUPILOT_MODES, PX4_MODES, mavlink
 
 EKF_NEEDED = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_POS_HORIZ_ABS)
 EKF_BAD = mavlink.EKF_CONST_POS_MODE | mavlink.EKF_UNINITIALIZED
@@ -156,19 +156,23 @@ class Preflight:
 
     def enter_manual(self) -> None:
         if self.autopilot == "ardupilot":
-            wanted = ARDUPILOT_MODES["MANUAL"]
-            result = self.link.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, wanted)
+            self.enter_mode("MANUAL", ARDUPILOT_MODES["MANUAL"])
         else:
             _, main, sub = PX4_MODES["MANUAL"]
-            wanted = px4_custom_mode("MANUAL")
-            result = self.link.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main,
-                                       sub)
+            self.enter_mode("MANUAL", main, sub)
+
+    def enter_mode(self, name: str, main: int, sub: int = 0) -> None:
+        """DO_SET_MODE as each autopilot reads it (ArduPilot: p2 = custom mode; PX4: p2 = main mode,
+        p3 = sub mode), confirmed by the final COMMAND_ACK (PX4 acknowledges a mode it then refuses
+        ACCEPTED first) and by HEARTBEAT.custom_mode."""
+        wanted = main if self.autopilot == "ardupilot" else main << 16 | sub << 24
+        result = self.link.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
         if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise Refused(f"the vehicle refused to enter MANUAL mode ({_ack(result)})")
+            raise Refused(f"the vehicle refused to enter {name} mode ({_ack(result)})")
         if not self.link.pump(3.0, until=lambda: self.link.tel.custom_mode == wanted):
-            raise Refused(f"the vehicle acknowledged MANUAL but its HEARTBEAT still reports custom mode "
+            raise Refused(f"the vehicle acknowledged {name} but its HEARTBEAT still reports custom mode "
                           f"{self.link.tel.custom_mode} after 3 s")
-        self.say("mode: MANUAL")
+        self.say(f"mode: {name}")
 
     def arm(self) -> None:
         """Arm, confirmed by ACK and HEARTBEAT (the link's keep-alive streams the neutral command

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from controller_runtime.errors import UserError
 from controller_runtime.log.writer import LogSpec, RunLog
-from controller_runtime.runtime import run_metadata
+from controller_runtime.runtime import reference_path, run_metadata
 from controller_runtime.runtime.realtime import control_cpu_split
 from controller_runtime.scenario import Scenario
 from hil.bridge import BridgeConfig, BridgeResult, HilBridge
@@ -168,7 +168,7 @@ def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, 
                                    ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
                                    ("/sitl/servo", "acv_msgs/msg/SitlServo", "cdr", SERVO_MSGDEF),
                                    ("/sitl/plant", "acv_msgs/msg/SitlPlant", "cdr", PLANT_MSGDEF)],
-                   writer_cpus=control_cpu_split()[1])
+                   reference_path=reference_path(scenario), writer_cpus=control_cpu_split()[1])
     log = RunLog(spec, realtime=True)
     ctx = mp.get_context("fork")
     stop, ready = ctx.Event(), ctx.Event()

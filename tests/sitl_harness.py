@@ -86,3 +86,22 @@ def _suppress():
     import contextlib
 
     return contextlib.suppress(ProcessLookupError, PermissionError)
+
+
+def px4_rootfs(work: Path) -> dict[str, str]:
+    """A scratch rootfs for PX4 SITL: etc/ linked from the shared folder, bin/ with the px4-*
+    command links its start-up script calls (the shared copy holds them as plain files). Nothing
+    is ever written into the shared folder. Returns the environment to start `px4 -d` with."""
+    shared = px4_dir()
+    assert shared is not None
+    bin_dir = work / "bin"
+    bin_dir.mkdir(parents=True, exist_ok=True)
+    (work / "etc").symlink_to(shared / "etc")
+    for entry in (shared / "bin").iterdir():
+        target = entry if entry.name.endswith(".sh") else shared / "bin" / "px4"  # scripts as they are, commands -> px4
+        (bin_dir / entry.name).symlink_to(target)
+    stale = Path("/tmp/px4-sock-0")  # PX4's server socket lives in /tmp, whatever the network namespace
+    if stale.exists() and subprocess.run(["pgrep", "-f", "bin/px4 -d"], capture_output=True).returncode != 0:
+        stale.unlink()
+    return {**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}", "PX4_SIMULATOR": "sihsim",
+            "PX4_SIM_MODEL": "sihsim_rover_ackermann"}

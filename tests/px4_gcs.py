@@ -1,0 +1,40 @@
+"""A second ground station for the PX4 SITL tests, run inside their network namespace:
+
+  px4_gcs.py URL mode MAIN SUB   ask for a mode with our Preflight (final ACK and HEARTBEAT
+                                 checked); prints "refused: ..." or "mode: ..."
+  px4_gcs.py URL disarm          force a disarm (MAV_CMD_COMPONENT_ARM_DISARM, 21196), as a pilot
+                                 with a second ground station would
+
+PX4 sends its ground-station stream to UDP 14550 and its onboard stream to 14540 (and listens on
+18570 and 14580): a second station takes the onboard link while `acv hil` holds 14550.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from hil.link import VehicleLink
+from hil.mavlink import mavlink
+from hil.preflight import Preflight, Refused
+
+
+def main() -> int:
+    url, action, *args = sys.argv[1:]
+    link = VehicleLink(url, sysid=254)
+    link.wait_for_vehicle(30)
+    if action == "mode":
+        try:
+            Preflight(link, "px4", say=print).enter_mode(f"main {args[0]} sub {args[1]}", int(args[0]), int(args[1]))
+        except Refused as exc:
+            print(f"refused: {exc}")
+    elif action == "disarm":
+        print("ack", link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196))
+    link.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
