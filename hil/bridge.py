@@ -23,7 +23,7 @@ from typing import Any
 from controller_runtime.errors import UserError
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
-from controller_runtime.runtime import ClosedLoop, Executive, default_log_path, run_metadata
+from controller_runtime.runtime import ClosedLoop, Executive, default_log_path, reference_path, run_metadata
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.scenario import Scenario
 from hil.actuator_messages import METHODS, ActuatorSender
@@ -147,16 +147,19 @@ class HilBridge:
 
     # -- the run -----------------------------------------------------------------------------
     def _spec(self) -> LogSpec:
+        from fmu_plant.build import ensure_fmu
+
         cfg = self.cfg
+        fmu = ensure_fmu(self.scenario.fmu.fmi)  # the plant a resimulation of this run uses
         return LogSpec(path=self.out, start_ns=time.time_ns(),
                        metadata=run_metadata(self.scenario, "wall", "wall clock", link=cfg.url, autopilot=cfg.autopilot,
                                              method=cfg.method, dry_run=cfg.dry_run, calibration=self.cal.describe(),
                                              command_bound=[self.cal.T_max, self.cal.delta_max]),
                        attachments=[(self.scenario.source_name or "scenario.toml", "application/toml",
-                                     self.scenario.source.encode())],
+                                     self.scenario.source.encode()), (fmu.name, "application/zip", fmu.read_bytes())],
                        extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
                                        ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF)],
-                       writer_cpus=control_cpu_split()[1])
+                       reference_path=reference_path(self.scenario), writer_cpus=control_cpu_split()[1])
 
     def run(self, log: RunLog | None = None, after_ready=None) -> BridgeResult:
         """Fly the run. `log`: an open log to write into (its owner closes it with
@@ -172,6 +175,9 @@ class HilBridge:
                                         on_frame=self._frame, on_text=self._text)
             except OSError as exc:
                 raise UserError(f"cannot open {cfg.url}: {exc.strerror or exc}") from None
+            limits = self.scenario.divergence
+            self.link.max_position, self.link.max_speed, self.link.max_yaw_rate = (
+                limits.max_position, limits.max_speed, limits.max_yaw_rate)
             try:
                 self.link.wait_for_vehicle(cfg.heartbeat_wait)
             except TimeoutError as exc:
@@ -234,14 +240,12 @@ class HilBridge:
 
     def state(self) -> list[float] | None:
         """The vehicle's state in SPEC's frames, or None when stale or implausible."""
-        t, now, limits = self.link.tel, time.monotonic(), self.scenario.divergence
+        t, now = self.link.tel, time.monotonic()
         if t.position is None or t.attitude is None:
             return None
         if now - t.position_time > self.cfg.telemetry_timeout or now - t.attitude_time > self.cfg.telemetry_timeout:
             return None
-        n, e, vn, ve = t.position
-        if max(abs(n), abs(e)) > limits.max_position or max(abs(vn), abs(ve)) > limits.max_speed:
-            return None  # a position beyond the divergence limits is no position of this craft
+        n, e, vn, ve = t.position  # plausible: the link dropped anything beyond the divergence limits
         yaw, yawspeed = t.attitude
         return list(ned_to_spec(NedState(north=n, east=e, yaw=yaw, vn=vn, ve=ve, yawspeed=yawspeed), self.origin))
 
@@ -281,7 +285,8 @@ class HilBridge:
             self.warn(f"{self.stale} of {ticks} ticks ({100 * self.stale / ticks:.1f} %) had no fresh telemetry")
         timing = self.executive.stats.report() if self.executive is not None else {}
         self.control_result = {"status": status, "message": message, "ticks": ticks, "stale_ticks": self.stale,
-                               "warnings": self.warnings, **timing}
+                               "warnings": self.warnings, **timing,
+                               "counts": dict(self.link.tel.counts) if self.link is not None else {}}
         result = self.control_result
         if self.log is not None:
             self.log.event(self._t(), "warning" if status != "completed" else "info", message or "done")

@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from hil.mavlink import connect, mavlink
+from hil.mavlink import connect, mavlink, next_message
 from hil.signing import install_signing
 
 ACK_SETTLE_S = 0.4  # PX4 answers a refused mode ACCEPTED first and the real result right after
@@ -44,6 +44,13 @@ class Telemetry:
         self.counts[kind] = self.counts.get(kind, 0) + 1
 
 
+DROPPED_KINDS = ("bad_data", "unknown_ids", "other_systems", "implausible")  # counted, not used
+
+
+def _within(values, limit: float) -> bool:
+    return all(abs(v) <= limit for v in values)  # False for NaN too
+
+
 class VehicleLink:
     def __init__(self, url: str, sysid: int = 255, compid: int = 190, signing_key: bytes | None = None,
                  dry_run: bool = False, on_frame: Callable[[str, bytes], None] | None = None,
@@ -71,6 +78,8 @@ class VehicleLink:
         self.keep_alive: Callable[[], None] = lambda: None  # run while waiting (our heartbeat, PX4's stream)
         self.ack_settle = ACK_SETTLE_S  # how long to wait for a second COMMAND_ACK (PX4 sends two)
         self._last_beat = -math.inf
+        # a state beyond these (NaN, 3e38 m, a 1e6 m jump) is no state of this craft: dropped, counted
+        self.max_position = self.max_speed = self.max_yaw_rate = math.inf
 
     def _peer_gone(self) -> None:
         self.lost = True
@@ -81,7 +90,7 @@ class VehicleLink:
         msgs = []
         while not self.lost:
             try:
-                msg = self.conn.recv_msg()
+                msg = next_message(self.conn)
             except (OSError, ValueError, IndexError, TypeError, AttributeError):  # transport gone, or bad bytes
                 self.tel.count("bad_data")
                 break
@@ -107,11 +116,15 @@ class VehicleLink:
         now, t = time.monotonic(), self.tel
         if kind == "LOCAL_POSITION_NED":
             values = (msg.x, msg.y, msg.vx, msg.vy)
-            if all(math.isfinite(v) for v in values):
+            if _within(values[:2], self.max_position) and _within(values[2:], self.max_speed):
                 t.position, t.position_time = values, now
+            else:
+                t.count("implausible")
         elif kind == "ATTITUDE":
-            if math.isfinite(msg.yaw) and math.isfinite(msg.yawspeed):
+            if _within((msg.yaw,), 2 * math.pi) and _within((msg.yawspeed,), self.max_yaw_rate):
                 t.attitude, t.attitude_time = (msg.yaw, msg.yawspeed), now
+            else:
+                t.count("implausible")
         elif kind == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS and msg.get_srcComponent() == \
                 self.target_component:
             t.custom_mode, t.base_mode, t.system_status, t.heartbeat_time = (msg.custom_mode, msg.base_mode,

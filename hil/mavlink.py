@@ -40,6 +40,30 @@ def connect(url: str, source_system: int, source_component: int = 1):
                                       dialect="ardupilotmega")
 
 
+def next_message(conn):
+    """The next message waiting on a pymavlink connection, or None when nothing is waiting. On
+    UDP every datagram is parsed on its own, as MAVLink over UDP sends whole frames: pymavlink's
+    parser would carry a truncated frame over into the next datagram, so one bad datagram of
+    anyone's would cost a good peer its next frame. A truncated frame comes back as BAD_DATA."""
+    if not isinstance(conn, mavutil.mavudp):
+        return conn.recv_msg()
+    mav = conn.mav
+    if not mav.buf_len():
+        data = conn.recv()
+        if not data:
+            return None
+        if conn.first_byte:
+            conn.auto_mavlink_version(data)
+        mav.buf.extend(data)
+    msg = mav.parse_char(b"")  # the next frame of this datagram
+    if msg is not None:
+        conn.post_message(msg)
+        return msg
+    partial = bytes(mav.buf[mav.buf_index:])  # the rest is no whole frame: dropped with its datagram
+    mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, mavlink.HEADER_LEN_V1 + 2
+    return mavlink.MAVLink_bad_data(partial, "truncated frame")
+
+
 def frame_header(buf: bytes | bytearray) -> tuple[int, int, int]:
     """(msgid, sysid, compid) read from a raw MAVLink 1 or 2 frame's header, whatever the message
     (pymavlink reports unknown ids as -2 and garbage as -1); (-1, 0, 0) if it is no frame."""

@@ -78,6 +78,7 @@ class Counters:
     rate_changes: int = 0
     lost_frames: int = 0
     refused: dict[str, int] = field(default_factory=dict)
+    log_error: str = ""  # the log writer failed (disk full, ...): serving stopped
 
     def refuse(self, reason: str) -> None:
         key = reason.split(":")[0].split(" (")[0]
@@ -204,7 +205,7 @@ def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host:
                      fmu_path: Path | None = None) -> Counters:
     """`acv sitl-physics`: serve SITL and log every frame (/acv/tick with the plant's state and
     the applied commands, /sitl/servo with the raw PWM); the log is finished however it ends."""
-    from controller_runtime.log.writer import LogSpec, RunLog
+    from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
     from controller_runtime.runtime import run_metadata
     from controller_runtime.runtime.realtime import control_cpu_split
     from fmu_plant.build import ensure_fmu
@@ -228,17 +229,22 @@ def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host:
         row[17], row[18] = thrust, delta
         log.push()
         log.frame("/sitl/servo", spec.start_ns + round(t * 1e9), encode_servo_cdr(frame))
+        if physics.counters.frames % 256 == 0:
+            log.check()  # a run that cannot be recorded stops (LogWriteError), it does not fly on unlogged
 
     physics.on_step = on_step
-    counters = physics.counters
     status = "completed"
     try:
-        counters = serve(physics, host, port, duration=duration, stop=stop, ready=ready)
+        serve(physics, host, port, duration=duration, stop=stop, ready=ready)
     except KeyboardInterrupt:
         status = "interrupted"
+    except LogWriteError:
+        status = "log_failed"
     finally:
         physics.close()
-        log.close({"status": status, "frames": counters.frames, "replies": counters.replies,
-                   "resends": counters.resends, "restarts": counters.restarts, "refused": counters.refused})
-    return counters
+        c = physics.counters
+        result = log.close({"status": status, "frames": c.frames, "replies": c.replies, "resends": c.resends,
+                            "restarts": c.restarts, "refused": c.refused})
+        c.log_error = result.get("error", "")
+    return c
 

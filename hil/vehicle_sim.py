@@ -23,7 +23,7 @@ from controller_runtime.runtime import Executive, PlantFMU, Task, WallClock
 from controller_runtime.scenario import Scenario
 from hil.calibration import ActuatorCalibration, calibration_of
 from hil.frames import spec_to_ned
-from hil.mavlink import connect, mavlink
+from hil.mavlink import connect, mavlink, next_message
 from hil.signing import install_signing
 from hil.vehicle_flavours import flavour
 from hil.vehicle_params import ParameterTable
@@ -112,10 +112,12 @@ class SimulatedVehicle:
 
     # -- commands in ------------------------------------------------------------------------
     def poll(self, now: float) -> None:
-        """Read everything waiting on the link."""
+        """Read everything waiting on the link (each UDP datagram on its own). Like an autopilot
+        on a shared link it streams to every peer that has sent it a datagram; only its ground
+        station commands it (handle)."""
         while True:
             try:
-                msg = self.conn.recv_msg()
+                msg = next_message(self.conn)
             except (OSError, ValueError, IndexError, TypeError, AttributeError):  # bytes pymavlink cannot frame
                 self.counters.malformed += 1
                 continue

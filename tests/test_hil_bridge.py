@@ -199,3 +199,49 @@ def test_signed_link_works_and_an_unsigned_bridge_is_refused(tmp_path):
     assert unsigned.returncode == 5 and "the vehicle does not answer commands" in err
     signed = read_run(tmp_path / "signed.mcap")
     assert signed.ticks.size + signed.result()["missed_cycles"] == 150
+
+
+def test_a_bug_in_flight_still_ends_neutral_released_and_disarmed(tmp_path, monkeypatch):
+    """A fault in the command path (as a bad channel once raised IndexError on every send, the
+    shut-down's neutral included): the run ends 'failed' naming it, and the disarm still goes out."""
+    from hil import actuator_messages
+    from hil.bridge import BridgeConfig, HilBridge
+
+    port = _port()
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "30")
+    sends = {"n": 0}
+    real_send = actuator_messages.ActuatorSender.send
+
+    def failing_send(self, thrust, delta):
+        sends["n"] += 1
+        if sends["n"] > 100:
+            raise IndexError("list index out of range (injected)")
+        real_send(self, thrust, delta)
+
+    def failing_neutral(self):
+        raise IndexError("list index out of range (injected)")
+
+    monkeypatch.setattr(actuator_messages.ActuatorSender, "send", failing_send)
+    scenario = load_scenario("vehicle")
+    bridge = HilBridge(scenario, BridgeConfig(url=f"udpout:127.0.0.1:{port}", autopilot="ardupilot", rate=50.0,
+                                              duration=10.0), tmp_path / "bug.mcap", say=lambda _: None)
+    original_prepare = bridge._prepare
+
+    def prepare_then_break_neutral(sender):
+        original_prepare(sender)
+        monkeypatch.setattr(actuator_messages.ActuatorSender, "neutral", failing_neutral)
+
+    bridge._prepare = prepare_then_break_neutral
+    result = bridge.run()
+    vehicle.send_signal(signal.SIGINT)
+    vehicle.communicate(timeout=30)
+    assert result.status == "failed" and result.exit_code == 1 and "IndexError" in result.message
+    assert 100 <= result.ticks < 150  # it stopped at the fault, not at the end of the run
+    record = read_run(tmp_path / "bug.mcap")
+    assert record.complete
+    tx, rx = _frames(record, "/mavlink/tx"), _frames(record, "/mavlink/rx")
+    last = [m for m in tx if m.get_type() in ("RC_CHANNELS_OVERRIDE", "COMMAND_LONG")][-2:]
+    assert (last[0].chan1_raw, last[0].chan3_raw) == (0, 0)  # released: the vehicle's own neutral takes over
+    assert last[1].command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and last[1].param1 == 0.0
+    acks = [m for m in rx if m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
+    assert acks[-1].result == mavlink.MAV_RESULT_ACCEPTED  # the vehicle confirmed the disarm

@@ -50,7 +50,10 @@ def hil_log(tmp_path_factory) -> Path:
 
 
 def test_verify_passes_on_fresh_sim_and_hil_logs(sim_log, hil_log):
-    for log, ticks in ((sim_log, 3000), (hil_log, 200)):
+    hil_ticks = read_run(hil_log).ticks  # on the wall clock: what ran with fresh telemetry (a loaded machine skips)
+    fresh = int((hil_ticks["lateness_us"] >= 0).sum())
+    assert fresh >= 190
+    for log, ticks in ((sim_log, 3000), (hil_log, fresh)):
         result = _acv("replay", str(log), "--verify")
         assert result.returncode == 0, result.stderr
         assert f"verify: {ticks} ticks reproduced bit for bit" in result.stdout

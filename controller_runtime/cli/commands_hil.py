@@ -43,6 +43,9 @@ def _sitl_physics(args: argparse.Namespace) -> int:
     print(f"frames {c.frames}, replies {c.replies}, resends {c.resends}, restarts {c.restarts}, rate changes "
           f"{c.rate_changes}, lost {c.lost_frames}, refused {refused}")
     print(f"log: {out.resolve()}")
+    if c.log_error:
+        print(f"acv sitl-physics: {c.log_error}; stopped serving SITL, what reached the disk is kept", file=sys.stderr)
+        return 6
     return 0
 
 
@@ -134,9 +137,14 @@ def _say(text: str) -> None:
 
 def report_bridge(result) -> int:
     """The summary of a HIL run (acv hil, acv sitl), and its exit status."""
+    from hil.link import DROPPED_KINDS
+
     r = result.result
+    dropped = {k: result.counts.get(k, 0) for k in DROPPED_KINDS}
+    used = sum(result.counts.values()) - sum(dropped.values())
     print(f"  ticks {result.ticks}, stale {result.stale_ticks}, missed {r.get('missed_cycles', 0)}, RMS position error "
-          f"{r.get('rms_position_error_m', float('nan')):.4g} m, messages in {sum(result.counts.values())}")
+          f"{r.get('rms_position_error_m', float('nan')):.4g} m, messages in {used}")
+    print("  dropped: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in dropped.items()))
     for warning in result.warnings:
         print(f"  warning: {warning}")
     print(f"log: {result.log_path.resolve()}")
@@ -146,19 +154,22 @@ def report_bridge(result) -> int:
 
 
 def add(sub) -> None:
+    from controller_runtime.cli import options as opt
+
     sitl_cmd = sub.add_parser("sitl", help="ArduPilot SITL flying the plant FMU under the controller, in one command")
     sitl_cmd.add_argument("--ardupilot", help="ArduPilot Rover SITL binary (default: $ACV_ARDUPILOT, "
                                               "../shared/ardupilot-sitl/ardurover)")
     sitl_cmd.add_argument("--scenario", default="vehicle", help="scenario (plant, controller, reference, calibration)")
     sitl_cmd.add_argument("--config", help="scenario TOML file (instead of --scenario)")
-    sitl_cmd.add_argument("--duration", type=float, help="seconds to fly (default: the scenario's duration)")
-    sitl_cmd.add_argument("--rate", type=float, default=50.0, help="control rate [Hz] (default 50)")
-    sitl_cmd.add_argument("--speedup", type=float, default=10.0, help="SITL speedup while it boots (default 10); "
-                                                                       "the run itself is at 1")
+    sitl_cmd.add_argument("--duration", type=opt.DURATION, help="seconds to fly (default: the scenario's duration)")
+    sitl_cmd.add_argument("--rate", type=opt.RATE, default=50.0, help="control rate [Hz] (default 50)")
+    sitl_cmd.add_argument("--speedup", type=opt.number(0.0, 100.0), default=10.0,
+                          help="SITL speedup while it boots (default 10); the run itself is at 1")
     sitl_cmd.add_argument("--method", choices=("rc_override", "manual_control"), default="rc_override")
     sitl_cmd.add_argument("--param-file", action="append", default=[], help="more ArduPilot parameter files")
-    sitl_cmd.add_argument("--ready-timeout", type=float, default=120.0, help="wait for EKF and prearm [s]")
-    sitl_cmd.add_argument("--telemetry-timeout", type=float, default=0.5, help="state older than this is stale [s]")
+    sitl_cmd.add_argument("--ready-timeout", type=opt.TIMEOUT, default=120.0, help="wait for EKF and prearm [s]")
+    sitl_cmd.add_argument("--telemetry-timeout", type=opt.STALE_AFTER, default=0.5,
+                          help="state older than this is stale [s]")
     sitl_cmd.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
     sitl_cmd.set_defaults(func=_sitl, argv=None)
 
@@ -166,48 +177,56 @@ def add(sub) -> None:
     sitl.add_argument("--listen", default="127.0.0.1:9002", help="UDP HOST:PORT (default 127.0.0.1:9002)")
     sitl.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
     sitl.add_argument("--config", help="scenario TOML file (instead of --scenario)")
-    sitl.add_argument("--steering-channel", type=int, help="servo channel of the steering (default: scenario, 1)")
-    sitl.add_argument("--throttle-channel", type=int, help="servo channel of the throttle (default: scenario, 3)")
-    sitl.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    sitl.add_argument("--steering-channel", type=opt.CHANNEL,
+                      help="servo channel of the steering (default: scenario, 1)")
+    sitl.add_argument("--throttle-channel", type=opt.CHANNEL,
+                      help="servo channel of the throttle (default: scenario, 3)")
+    sitl.add_argument("--duration", type=opt.DURATION, help="stop after this many seconds (default: Ctrl-C)")
     sitl.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-sitl.mcap)")
     sitl.set_defaults(func=_sitl_physics)
 
     veh = sub.add_parser("vehicle", help="a MAVLink vehicle backed by the plant FMU (ArduPilot or PX4 flavour)")
-    veh.add_argument("--listen", default="udpin:127.0.0.1:14550", help="pymavlink URL (default udpin:127.0.0.1:14550)")
+    veh.add_argument("--listen", type=opt.mavlink_url, default="udpin:127.0.0.1:14550",
+                     help="pymavlink URL (default udpin:127.0.0.1:14550)")
     veh.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
     veh.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
     veh.add_argument("--config", help="scenario TOML file (instead of --scenario)")
-    veh.add_argument("--sysid", type=int, default=1, help="the vehicle's system id (default 1)")
-    veh.add_argument("--gcs-sysid", type=int, default=255, help="the GCS system id whose overrides count (255)")
-    veh.add_argument("--override-timeout", type=float, default=3.0, help="RC_OVERRIDE_TIME [s] (default 3)")
-    veh.add_argument("--lat", type=float, default=47.397742, help="latitude of home, where the craft starts [deg]")
-    veh.add_argument("--lon", type=float, default=8.545594, help="longitude of home, where the craft starts [deg]")
-    veh.add_argument("--rate", type=float, default=100.0, help="physics rate [Hz] (default 100)")
-    veh.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    veh.add_argument("--sysid", type=opt.SYSID, default=1, help="the vehicle's system id (default 1)")
+    veh.add_argument("--gcs-sysid", type=opt.SYSID, default=255, help="the GCS system id whose overrides count (255)")
+    veh.add_argument("--override-timeout", type=opt.number(0.0, 120.0), default=3.0,
+                     help="RC_OVERRIDE_TIME [s] (default 3)")
+    veh.add_argument("--lat", type=opt.LATITUDE, default=47.397742,
+                     help="latitude of home, where the craft starts [deg]")
+    veh.add_argument("--lon", type=opt.LONGITUDE, default=8.545594,
+                     help="longitude of home, where the craft starts [deg]")
+    veh.add_argument("--rate", type=opt.number(0.0, 1e4), default=100.0, help="physics rate [Hz] (default 100)")
+    veh.add_argument("--duration", type=opt.DURATION, help="stop after this many seconds (default: Ctrl-C)")
     veh.add_argument("--signing-key", help="MAVLink 2 signing key file: sign, and refuse unsigned frames")
     veh.set_defaults(func=_vehicle)
 
     hil = sub.add_parser("hil", help="fly the controller on a vehicle or SITL over MAVLink")
-    hil.add_argument("--connect", required=True, help="pymavlink URL: udpout:HOST:PORT, udpin:..., tcp:HOST:PORT")
+    hil.add_argument("--connect", type=opt.mavlink_url, required=True,
+                     help="pymavlink URL: udpout:HOST:PORT, udpin:..., tcp:HOST:PORT")
     hil.add_argument("--autopilot", choices=("ardupilot", "px4"), required=True)
     hil.add_argument("--method", help="ardupilot: rc_override (default) or manual_control; px4: manual_control "
                                       "(default), set_actuator or actuator_control_target")
     hil.add_argument("--scenario", default="vehicle", help="controller, reference and calibration (T_max, delta_max)")
     hil.add_argument("--config", help="scenario TOML file (instead of --scenario)")
-    hil.add_argument("--rate", type=float, default=50.0, help="control rate [Hz] (default 50)")
-    hil.add_argument("--duration", type=float, help="seconds to run (default: the scenario's duration)")
-    hil.add_argument("--telemetry-timeout", type=float, default=0.5, help="state older than this is stale [s]")
+    hil.add_argument("--rate", type=opt.RATE, default=50.0, help="control rate [Hz] (default 50)")
+    hil.add_argument("--duration", type=opt.DURATION, help="seconds to run (default: the scenario's duration)")
+    hil.add_argument("--telemetry-timeout", type=opt.STALE_AFTER, default=0.5,
+                     help="state older than this is stale [s]")
     hil.add_argument("--no-arm", action="store_true", help="do not arm (the vehicle must be armed already)")
     hil.add_argument("--keep-armed", action="store_true", help="do not disarm at the end")
     hil.add_argument("--dry-run", action="store_true", help="compute and log, send nothing")
     hil.add_argument("--signing-key", help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
-    hil.add_argument("--sysid", type=int, default=255, help="our system id (the vehicle's MAV_GCS_SYSID)")
+    hil.add_argument("--sysid", type=opt.SYSID, default=255, help="our system id (the vehicle's MAV_GCS_SYSID)")
     hil.add_argument("--origin", choices=("initial", "world"), default="initial",
                      help="where LOCAL_POSITION_NED's origin lies: the scenario's initial (x, y), where the craft "
                           "started and its EKF set its origin (default), or the scenario's world origin")
-    hil.add_argument("--ready-timeout", type=float, default=120.0,
+    hil.add_argument("--ready-timeout", type=opt.number(0.0, 3600.0, low_inclusive=True), default=120.0,
                      help="wait this long for the vehicle to be ready (EKF, prearm) before arming [s] (default 120)")
-    hil.add_argument("--min-telemetry-rate", type=float, default=10.0,
+    hil.add_argument("--min-telemetry-rate", type=opt.number(0.0, 1e4, low_inclusive=True), default=10.0,
                      help="refuse to start when position/attitude come slower than this [Hz] (default 10)")
     hil.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
     hil.set_defaults(func=_hil)

@@ -19,6 +19,10 @@ def _fmu_build(args: argparse.Namespace) -> int:
         except FmuBuildError as exc:
             print(f"acv fmu build: {exc}", file=sys.stderr)
             return 1
+        except (FileExistsError, NotADirectoryError) as exc:
+            raise UserError(f"build: --out {exc.filename} is not a directory") from None
+        except OSError as exc:
+            raise UserError(f"build: cannot write to {exc.filename or args.out}: {exc.strerror or exc}") from None
         print(path if rebuilt else f"{path} (up to date)")
     return 0
 
@@ -45,7 +49,10 @@ def _sim(args: argparse.Namespace) -> int:
     clock = f"wall clock, {result.scheduler}" if args.realtime else "simulated clock"
     print(f"acv sim: scenario {scenario.name} ({scenario.description}); {scenario.controller_type} at "
           f"{scenario.rate:g} Hz, {clock}")
-    print("\n".join(summary_lines(result.result, fxtsmc_bound(scenario.resolved()))))
+    if result.status == "log_failed":  # the metrics are the writer's, and it stopped
+        print(f"  ticks                             {result.ticks} run, the log failed")
+    else:
+        print("\n".join(summary_lines(result.result, fxtsmc_bound(scenario.resolved()))))
     if result.result.get("dropped"):
         print(f"  warning: {result.result['dropped']} ticks were dropped by a full log ring", file=sys.stderr)
     if args.plot and result.log_path is not None and result.status != "log_failed":
@@ -111,6 +118,8 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def add(sub) -> None:
+    from controller_runtime.cli import options as opt
+
     fmu = sub.add_parser("fmu", help="the hovercraft plant FMU")
     fmu_sub = fmu.add_subparsers(dest="fmu_command", required=True)
     build = fmu_sub.add_parser("build", help="compile and pack the FMU from its C sources")
@@ -133,12 +142,13 @@ def add(sub) -> None:
     rep.add_argument("log", help="an MCAP log of acv sim, acv hil or acv sitl-physics")
     rep.add_argument("--verify", action="store_true", help="recompute every command from the logged states")
     rep.add_argument("--resimulate", action="store_true", help="rerun the closed loop with the FMU and compare")
-    rep.add_argument("--tolerance", type=float, default=1e-9, help="--resimulate position tolerance [m]")
+    rep.add_argument("--tolerance", type=opt.number(0.0, 1e6), default=1e-9, help="--resimulate position tolerance [m]")
     rep.add_argument("--plot", metavar="DIR", help="the figures of acv sim --plot, from the log alone")
     rep.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"), help="csv DIR: ticks.csv and events.csv")
     rep.add_argument("--foxglove", action="store_true", help="serve the log over the Foxglove WebSocket protocol")
-    rep.add_argument("--port", type=int, default=8765, help="--foxglove port (default 8765)")
-    rep.add_argument("--speed", type=float, default=1.0, help="playback speed for --foxglove and --mavlink")
-    rep.add_argument("--mavlink", metavar="URL", help="send a HIL log's outgoing frames onto a link again")
+    rep.add_argument("--port", type=opt.PORT, default=8765, help="--foxglove port (default 8765)")
+    rep.add_argument("--speed", type=opt.SPEED, default=1.0, help="playback speed for --foxglove and --mavlink")
+    rep.add_argument("--mavlink", metavar="URL", type=opt.mavlink_url,
+                     help="send a HIL log's outgoing frames onto a link again")
     rep.add_argument("--confirm-send", action="store_true", help="required with --mavlink")
     rep.set_defaults(func=_replay)

@@ -60,6 +60,8 @@ def open_log_file(path: Path) -> int:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+    except (FileExistsError, NotADirectoryError) as exc:
+        raise UserError(f"cannot write the log {path}: {exc.filename} is not a directory") from None
     except OSError as exc:
         raise UserError(f"cannot write the log {path}: {exc.strerror or exc}") from None
     try:

@@ -99,8 +99,9 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
     control_result = {"status": status, "message": message, "ticks": ticks, "wall_s": wall, "scheduler": rt_note,
                       **stats, "overruns": {t.name: t.overruns for t in executive.tasks} if executive else {}}
     result = sink.close(control_result)
-    if result.get("error") and status == "completed":
-        status, message = "log_failed", result["error"]
+    if result.get("error") and status in ("completed", "log_failed"):  # the writer's own words: disk full, ...
+        status = "log_failed"
+        message = f"{result['error']}; what reached the disk before is kept (acv replay {log_path} reads it)"
     return RunResult(log_path=log_path if log else None, status=status, message=message, ticks=ticks, wall_s=wall,
                      result=result, scheduler=rt_note)
 

@@ -1,0 +1,72 @@
+"""Types for the `acv` options: each refuses a bad value at parse time, naming the option and the
+range (argparse prints `acv CMD: error: argument --rate: ...` and exits 2), so no command starts,
+opens a link or a log with a value it cannot use."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+URL_SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")  # pymavlink's network links
+
+
+def number(low: float, high: float, *, low_inclusive: bool = False) -> Callable[[str], float]:
+    """A finite float in (low, high] (or [low, high])."""
+    interval = f"{'[' if low_inclusive else '('}{low:g}, {high:g}]"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number in {interval}, got {text!r}") from None
+        if not (math.isfinite(value) and (low <= value if low_inclusive else low < value) and value <= high):
+            raise argparse.ArgumentTypeError(f"must be a number in {interval}, got {text}")
+        return value
+
+    return parse
+
+
+def integer(low: int, high: int) -> Callable[[str], int]:
+    """An integer in [low, high]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer in {low}..{high}, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be an integer in {low}..{high}, got {value}")
+        return value
+
+    return parse
+
+
+def mavlink_url(text: str) -> str:
+    """A pymavlink connection string: SCHEME:HOST:PORT for the network links, or a serial device
+    path (`/dev/ttyACM0`, optionally `,BAUD`)."""
+    scheme, _, rest = text.partition(":")
+    if scheme in URL_SCHEMES:
+        host, _, port = rest.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) <= 65535:
+            raise argparse.ArgumentTypeError(f"must be {scheme}:HOST:PORT with a port 1..65535, got {text!r}")
+        return text
+    if text.startswith("/") or text.upper().startswith("COM"):
+        _, _, baud = text.partition(",")
+        if baud and not baud.isdigit():
+            raise argparse.ArgumentTypeError(f"serial baud rate must be a whole number, got {baud!r}")
+        return text
+    raise argparse.ArgumentTypeError(f"must be a pymavlink URL ({', '.join(s + ':HOST:PORT' for s in URL_SCHEMES[:2])}"
+                                     f", tcp:HOST:PORT, tcpin:HOST:PORT or a serial device), got {text!r}")
+
+
+DURATION = number(0.0, 1e6)
+RATE = number(0.0, 1e5)
+TIMEOUT = number(0.0, 3600.0)
+SYSID = integer(1, 255)
+PORT = integer(1, 65535)
+STALE_AFTER = number(0.0, 60.0)
+CHANNEL = integer(1, 16)
+LATITUDE = number(-90.0, 90.0, low_inclusive=True)
+LONGITUDE = number(-180.0, 180.0, low_inclusive=True)
+SPEED = number(0.0, 1e3)

@@ -1,0 +1,94 @@
+"""Bad input as a user or an attacker gives it, to every command as a process: each row is the
+exit status and the words of the message it must give, and no row may print a traceback, hang or
+write anything. `{cfg}` is a scenario file holding the row's text, `{tmp}` a scratch folder."""
+
+from __future__ import annotations
+
+import pytest
+from conftest import acv_run
+
+HIL = ["hil", "--connect", "udpout:127.0.0.1:9", "--autopilot", "ardupilot"]
+SIM = ["sim", "--config", "{cfg}", "--out", "{tmp}/x.mcap"]
+P = 'extends = "paper"\n'
+
+CASES = [  # (id, command, scenario file, exit status, message)
+    ("duration-1e9", SIM, P + "duration = 1e9", 2, "duration must be a number <= 1e+06, got 1000000000.0"),
+    ("duration-1e300", SIM, P + "duration = 1e300", 2, "duration must be a number <= 1e+06"),
+    ("plant-rate-1e300", SIM, P + "plant_rate = 1e300", 2, "plant_rate must be a number <= 100000"),
+    ("rates-1e-300", SIM, P + "rate = 1e-300\nplant_rate = 1e-300", 2, "rate must be a number >= 0.1"),
+    ("no-tick", SIM, P + "duration = 1e-6", 2, "must hold at least one tick"),
+    ("plant-rate-not-multiple", SIM, P + "plant_rate = 1500", 2, "must be a whole multiple of rate"),
+    ("fmi-float", SIM, "[fmu]\nfmi = 3.0", 2, "fmu.fmi must be an integer, got 3.0"),
+    ("fmi-4", SIM, "[fmu]\nfmi = 4", 2, "fmu.fmi must be one of 2, 3, got 4"),
+    ("lam-nan", SIM, "[controller]\nlam = nan", 2, "controller.lam must be a finite number, got nan"),
+    ("heading-gain-inf", SIM, "[controller]\nheading_gain = inf", 2, "controller.heading_gain must be a finite"),
+    ("yaw-damping-nan", SIM, "[controller]\nyaw_damping = nan", 2, "controller.yaw_damping must be a finite"),
+    ("turn-thrust-inf", SIM, "[controller]\nturn_thrust = inf", 2, "controller.turn_thrust must be a finite"),
+    ("alpha-negative", SIM, "[controller]\nalpha = -4.0", 2, "controller.alpha"),
+    ("name-path", SIM, 'name = "../evil"', 2, "name must be letters, digits"),
+    ("pwm-70000", SIM, "[calibration.throttle]\npwm_max = 70000", 2,
+     "calibration.throttle.pwm_max must be an integer <= 2200, got 70000"),
+    ("pwm-order", SIM, "[calibration.steering]\npwm_min = 1600", 2, "must increase (min < trim < max)"),
+    ("channel-20", SIM, "[calibration.steering]\nchannel = 20", 2, "calibration.steering.channel must be an integer"),
+    ("channels-equal", SIM, "[calibration.steering]\nchannel = 3", 2, "steering.channel and throttle.channel must"),
+    ("reference-not-table", SIM, "reference = 3", 2, "reference must be a table, got 3"),
+    ("type-list", SIM, '[controller]\ntype = ["fxtsmc"]', 2, "controller.type must be a string"),
+    ("type-unknown", SIM, '[controller]\ntype = "lqr"', 2, "controller.type"),
+    ("sign-epsilon-negative", SIM, "[fmu]\nsign_epsilon = -1", 2, "fmu.sign_epsilon must be a number >= 0"),
+    ("mass-zero", SIM, "[vehicle]\nm = 0", 2, "vehicle.m"),
+    ("unknown-key", SIM, "initial.z = 2.0", 2, "unknown key initial.z"),
+    ("duration-string", SIM, 'duration = "ten"', 2, "duration"),
+    ("not-toml", SIM, "duration = = 3", 2, "is not valid TOML"),
+    ("not-utf8", SIM, b'name = "\xff\xfe"', 2, "is not UTF-8 text"),
+    ("extends-itself", SIM, 'extends = "x.toml"', 2, "extends loops back to"),
+    ("extends-missing", SIM, 'extends = "nothere"', 2, "nothere"),
+    ("disturbance-nan", SIM, "[disturbance]\nF_wu = nan", 2, "disturbance.F_wu"),
+    ("config-missing", ["sim", "--config", "{tmp}/nothere.toml"], None, 2, "cannot read scenario file"),
+    ("scenario-unknown", ["sim", "--scenario", "nothere"], None, 2, "no built-in scenario 'nothere'"),
+    ("sim-duration-nan", ["sim", "--duration", "nan"], None, 2, "duration must be a finite number, got nan"),
+    ("sim-rate-zero", ["sim", "--rate", "0"], None, 2, "rate must be a number >= 0.1"),
+    ("out-is-directory", ["sim", "--duration", "0.1", "--out", "{tmp}"], None, 2, "it is a directory"),
+    ("out-under-a-file", ["sim", "--duration", "0.1", "--out", "{cfg}/x.mcap"], "", 2, "is not a directory"),
+    ("fmu-out-is-file", ["fmu", "build", "--out", "{cfg}"], "", 2, "is not a directory"),
+    ("fmu-fmi-4", ["fmu", "build", "--fmi", "4"], None, 2, "invalid choice: 4"),
+    ("hil-duration-0", [*HIL, "--duration", "0"], None, 2, "argument --duration: must be a number in (0, 1e+06]"),
+    ("hil-stale-nan", [*HIL, "--telemetry-timeout", "nan"], None, 2, "argument --telemetry-timeout: must be a number"),
+    ("hil-rate-negative", [*HIL, "--rate", "-5"], None, 2, "argument --rate: must be a number in (0, 100000]"),
+    ("hil-sysid-300", [*HIL, "--sysid", "300"], None, 2, "argument --sysid: must be an integer in 1..255, got 300"),
+    ("hil-url", ["hil", "--connect", "bogus:zz", "--autopilot", "px4"], None, 2, "must be a pymavlink URL"),
+    ("hil-url-port", ["hil", "--connect", "udpout:127.0.0.1:70000", "--autopilot", "px4"], None, 2,
+     "with a port 1..65535"),
+    ("hil-method", [*HIL[:4], "px4", "--method", "rc_override"], None, 2, "--method for px4 must be one of"),
+    ("hil-key-missing", [*HIL, "--signing-key", "{tmp}/nokey"], None, 2, "cannot read signing key"),
+    ("hil-key-short", [*HIL, "--signing-key", "{cfg}"], "abc", 2, "signing key"),
+    ("hil-scenario-pwm", [*HIL, "--config", "{cfg}"], "[calibration.throttle]\npwm_max = 70000", 2,
+     "calibration.throttle.pwm_max"),
+    ("sitl-physics-channel-17", ["sitl-physics", "--steering-channel", "17"], None, 2,
+     "argument --steering-channel: must be an integer in 1..16, got 17"),
+    ("sitl-physics-listen", ["sitl-physics", "--listen", "127.0.0.1:x"], None, 2, "--listen must be HOST:PORT"),
+    ("sitl-physics-duration-nan", ["sitl-physics", "--duration", "nan"], None, 2, "argument --duration"),
+    ("vehicle-rate-0", ["vehicle", "--rate", "0"], None, 2, "argument --rate: must be a number in (0, 10000]"),
+    ("vehicle-override-nan", ["vehicle", "--override-timeout", "nan"], None, 2, "argument --override-timeout"),
+    ("vehicle-sysid-0", ["vehicle", "--sysid", "0"], None, 2, "argument --sysid: must be an integer in 1..255"),
+    ("vehicle-lat-91", ["vehicle", "--lat", "91"], None, 2, "argument --lat: must be a number in [-90, 90]"),
+    ("vehicle-listen", ["vehicle", "--listen", "udpin:1.2.3"], None, 2, "argument --listen"),
+    ("sitl-speedup", ["sitl", "--speedup", "0"], None, 2, "argument --speedup"),
+    ("replay-missing", ["replay", "{tmp}/nothere.mcap"], None, 2, "no log file at"),
+    ("replay-not-mcap", ["replay", "{cfg}"], "duration = 3", 2, "is not a readable MCAP log"),
+    ("replay-port-0", ["replay", "{cfg}", "--foxglove", "--port", "0"], "", 2, "argument --port"),
+    ("replay-send-unconfirmed", ["replay", "{cfg}", "--mavlink", "udpout:127.0.0.1:9"], "", 2, ""),
+]
+
+
+@pytest.mark.parametrize(("command", "text", "status", "message"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_bad_input_gets_its_exit_status_and_a_message_naming_it(tmp_path, command, text, status, message):
+    cfg = tmp_path / "x.toml"
+    if text is not None:
+        cfg.write_bytes(text if isinstance(text, bytes) else text.encode())
+    args = [a.replace("{cfg}", str(cfg)).replace("{tmp}", str(tmp_path)) for a in command]
+    run = acv_run(*args, timeout=60, cwd=tmp_path)
+    assert run.returncode == status, run.stdout + run.stderr
+    assert message in run.stderr, run.stderr
+    assert "Traceback" not in run.stdout + run.stderr
+    made = sorted(p.name for p in tmp_path.rglob("*") if p != cfg)
+    assert made == [], f"a refused command wrote {made}"  # nothing started: no log, no logs/ folder
