@@ -1,77 +1,137 @@
-"""Co-simulation speed and wall-clock timing.
+"""Co-simulation speed and wall-clock timing, each measured side by side with its baseline in
+the same run.
 
-(1) The paper scenario, 10 s at 1 kHz with full MCAP logging, as fast as possible: wall time and
-    real-time factor, beside fmpy's own `simulate_fmu` driving the same FMU open loop for the
-    same 10 s with the same inputs (the commands the closed loop logged), and their ratio
-    (goal: closed loop / fmpy open loop <= 1.0).
-(2) A wall-clock run at 1 kHz with logging (60 s by default): p50, p99 and max lateness of the
-    cycle starts and missed cycles (goal: none missed, max lateness under 200 us).
+(1) Speed as a user sees it: `acv sim --scenario paper` (10 s at 1 kHz, full MCAP logging, the
+    summary printed) as a whole process, beside a whole process of fmpy's own `simulate_fmu`
+    driving the same FMU open loop with the same inputs (the commands the closed loop logged) and
+    start values (bench/fmpy_open_loop.py). Pairs run alternately; medians of N pairs and their
+    ratio (goal: acv / fmpy <= 0.8).
+(2) Wall-clock timing: a bare sleep-then-spin loop at 1 kHz doing nothing and the runtime's
+    closed loop at 1 kHz with logging, alternately in rounds under the same real-time settings:
+    missed periods per second and lateness p50 / p99 / max of both (medians of the rounds) (goals: the runtime's missed
+    per second <= 2 x the bare loop's + 1, its p99 <= 1.5 x the bare loop's).
 
-usage: python bench/cosim.py [--wall-seconds S] [--repeat N]
+usage: python bench/cosim.py [--pairs N] [--wall-seconds S] [--rounds R]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-from fmpy import simulate_fmu
 
 from controller_runtime.log.reader import read_run
 from controller_runtime.runtime import run_cosim
+from controller_runtime.runtime.executive import LatencyHistogram
+from controller_runtime.runtime.realtime import realtime_settings
 from controller_runtime.scenario import load_scenario, with_overrides
 from fmu_plant.build import ensure_fmu
 
+ROOT = Path(__file__).resolve().parent.parent
 
-def closed_loop(tmp: Path, fmu: Path) -> tuple[float, np.ndarray]:
-    scenario = load_scenario("paper")
+
+def _timed(cmd: list[str]) -> float:
     t0 = time.perf_counter()
-    result = run_cosim(scenario, tmp / "bench.mcap", fmu_path=fmu)  # includes finishing the log
-    wall = time.perf_counter() - t0
-    assert result.status == "completed", result.message
-    return wall, read_run(result.log_path).ticks
-
-
-def fmpy_open_loop(fmu: Path, ticks: np.ndarray) -> float:
-    names = ("T", "delta", "F_wu", "F_wv", "M_wr")
-    table = np.zeros(ticks.size, dtype=[("time", float)] + [(n, float) for n in names])
-    table["time"], table["T"], table["delta"] = ticks["t"], ticks["thrust"], ticks["delta"]
-    t0 = time.perf_counter()
-    simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=10.0, output_interval=1e-3, input=table,
-                 start_values={"x0": 0.5, "y0": -0.5}, output=["x", "y", "theta", "u", "v", "r"])
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
     return time.perf_counter() - t0
 
 
-def wall_clock(tmp: Path, fmu: Path, seconds: float) -> dict:
-    scenario = with_overrides(load_scenario("paper"), duration=seconds)
-    result = run_cosim(scenario, tmp / "wall.mcap", realtime=True, fmu_path=fmu)
-    return {**result.result, "scheduler": result.scheduler}
+def speed(tmp: Path, fmu: Path, pairs: int) -> None:
+    scenario = load_scenario("paper")
+    first = tmp / "inputs.mcap"
+    subprocess.run([sys.executable, "-m", "controller_runtime.cli", "sim", "--scenario", "paper", "--out", str(first)],
+                   check=True, capture_output=True, cwd=ROOT)
+    ticks = read_run(first).ticks
+    table = np.zeros(ticks.size, dtype=[("time", float), ("T", float), ("delta", float)])
+    table["time"], table["T"], table["delta"] = ticks["t"], ticks["thrust"], ticks["delta"]
+    np.save(tmp / "inputs.npy", table)
+    (tmp / "start.json").write_text(json.dumps(scenario.plant_parameters()))
+    fmpy_cmd = [sys.executable, str(ROOT / "bench" / "fmpy_open_loop.py"), str(fmu), str(tmp / "inputs.npy"),
+                str(tmp / "start.json"), f"{scenario.duration:g}"]
+    acv_s, fmpy_s = [], []
+    for i in range(pairs):
+        acv_cmd = [sys.executable, "-m", "controller_runtime.cli", "sim", "--scenario", "paper", "--out",
+                   str(tmp / f"run{i}.mcap")]
+        order = [(acv_cmd, acv_s), (fmpy_cmd, fmpy_s)]
+        for cmd, into in order if i % 2 == 0 else order[::-1]:
+            into.append(_timed(cmd))
+    a, f = statistics.median(acv_s), statistics.median(fmpy_s)
+    wall = read_run(tmp / "run0.mcap").result()["wall_s"]
+    print(f"(1) paper scenario, 10 s at 1 kHz, whole processes (median of {pairs} pairs, run alternately)")
+    print(f"    acv sim, full MCAP logging    {a:6.3f} s   (each: {', '.join(f'{x:.3f}' for x in acv_s)}; "
+          f"control loop {wall:.3f} s, {wall / ticks.size * 1e6:.1f} us per tick)")
+    print(f"    fmpy simulate_fmu, open loop  {f:6.3f} s   (each: {', '.join(f'{x:.3f}' for x in fmpy_s)})")
+    print(f"    ratio acv / fmpy: {a / f:.2f}  (goal <= 0.8)")
+
+
+def bare_loop(seconds: float, rate: float = 1000.0, spin_us: float = 200.0) -> dict:
+    """Sleep to spin_us before each deadline, spin the rest, do nothing; late starts skip as the
+    executive does. Independent of the executive's code: the floor this machine gives."""
+    period = round(1e9 / rate)
+    n, hist, missed = round(seconds * rate), LatencyHistogram(), 0
+    t0 = time.perf_counter_ns() + period
+    k = 0
+    while k < n:
+        deadline = t0 + k * period
+        remaining = deadline - time.perf_counter_ns()
+        if remaining > spin_us * 1e3:
+            time.sleep((remaining - spin_us * 1e3) * 1e-9)
+        while time.perf_counter_ns() < deadline:
+            pass
+        late = time.perf_counter_ns() - deadline
+        if late >= period:
+            skipped = min(late // period, n - 1 - k)
+            k += skipped
+            missed += skipped
+        hist.add(late)
+        k += 1
+    return {"missed_cycles": missed, "lateness_p50_us": hist.percentile_us(50),
+            "lateness_p99_us": hist.percentile_us(99), "lateness_max_us": hist.max_ns / 1e3}
+
+
+def wall_clock(tmp: Path, fmu: Path, seconds: float, rounds: int) -> None:
+    """Bare loop and runtime alternately, `rounds` times `seconds / rounds` each, so a machine
+    whose timing drifts (a VM's neighbours) affects both alike; medians of the rounds."""
+    scenario = with_overrides(load_scenario("paper"), duration=seconds / rounds)
+    bare, run = [], []
+    for _ in range(rounds):
+        with realtime_settings(True) as rt:
+            bare.append(bare_loop(seconds / rounds))
+        run.append(run_cosim(scenario, tmp / "wall.mcap", realtime=True, fmu_path=fmu).result)
+    print(f"(2) wall clock, 1 kHz, {rounds} rounds of {seconds / rounds:g} s each ({rt.description}); medians")
+    med = {}
+    for name, rs in (("bare loop", bare), ("acv runtime, logging", run)):
+        m = med[name] = {k: statistics.median(r[k] for r in rs) for k in
+                         ("missed_cycles", "lateness_p50_us", "lateness_p99_us", "lateness_max_us")}
+        per_s = m["missed_cycles"] / (seconds / rounds)
+        print(f"    {name:22s} missed {per_s:6.2f}/s   lateness p50 {m['lateness_p50_us']:7.1f} us   p99 "
+              f"{m['lateness_p99_us']:7.1f} us   max {m['lateness_max_us']:8.1f} us")
+    b, r = med["bare loop"], med["acv runtime, logging"]
+    m_ok = r["missed_cycles"] <= 2 * b["missed_cycles"] + seconds / rounds
+    p_ok = r["lateness_p99_us"] <= 1.5 * max(b["lateness_p99_us"], 1.0)
+    print(f"    goals: missed/s <= 2 x bare + 1: {'met' if m_ok else 'NOT met'}; p99 <= 1.5 x bare: "
+          f"{'met' if p_ok else 'NOT met'}; cycle overruns {sum(x['cycle_overruns'] for x in run)}, "
+          f"rows dropped {sum(x['dropped'] for x in run)}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=int, default=3)
     parser.add_argument("--wall-seconds", type=float, default=60.0)
-    parser.add_argument("--repeat", type=int, default=3, help="best of N for part (1)")
+    parser.add_argument("--rounds", type=int, default=3, help="alternations of bare loop and runtime in (2)")
     args = parser.parse_args()
     fmu = ensure_fmu(3)
     with tempfile.TemporaryDirectory() as tmp_name:
-        tmp = Path(tmp_name)
-        closed, ticks = min(closed_loop(tmp, fmu) for _ in range(args.repeat))
-        open_loop = min(fmpy_open_loop(fmu, ticks) for _ in range(args.repeat))
-        print(f"(1) paper scenario, 10 s at 1 kHz (best of {args.repeat})")
-        print(f"    acv closed loop, full MCAP logging  {closed:7.3f} s wall   real-time factor {10 / closed:6.1f}")
-        rtf = 10 / open_loop
-        print(f"    fmpy simulate_fmu, open loop        {open_loop:7.3f} s wall   real-time factor {rtf:6.1f}")
-        print(f"    ratio closed / open loop: {closed / open_loop:.2f}  (goal <= 1.0)")
-        print(f"(2) wall clock, 1 kHz for {args.wall_seconds:g} s with logging")
-        w = wall_clock(tmp, fmu, args.wall_seconds)
-        print(f"    scheduler: {w['scheduler']}")
-        print(f"    cycles {w['cycles']}, missed {w['missed_cycles']}, lateness p50 {w['lateness_p50_us']:.1f} us, "
-              f"p99 {w['lateness_p99_us']:.1f} us, max {w['lateness_max_us']:.1f} us  (goal: 0 missed, max < 200 us)")
-        print(f"    task overruns {w['overruns']}, log rows dropped {w['dropped']}")
+        speed(Path(tmp_name), fmu, args.pairs)
+        if args.wall_seconds > 0:
+            wall_clock(Path(tmp_name), fmu, args.wall_seconds, args.rounds)
 
 
 if __name__ == "__main__":

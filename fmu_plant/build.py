@@ -14,17 +14,15 @@ import os
 import shutil
 import sys
 import tempfile
-import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from fmu_plant import model_description as md
-from fmu_plant.variables import SOURCE_DIR, read_config
+from fmu_plant.variables import HEADERS, SOURCE_DIR, SOURCES, read_config
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 FMI_VERSIONS = (2, 3)
 # Everything a binary depends on: a change to any of these triggers a rebuild.
-_FINGERPRINT_FILES = [*md.HEADERS, "model.c", "plant_math.c", "fmi2_functions.c", "fmi3_functions.c"]
+_FINGERPRINT_FILES = [*HEADERS, "model.c", "plant_math.c", "fmi2_functions.c", "fmi3_functions.c"]
 _CMAKE_OPTIONS = {
     "CMAKE_C_STANDARD:STRING": "99",
     "CMAKE_C_FLAGS:STRING": "-Wall -Wextra -Werror",
@@ -67,11 +65,13 @@ def _check_version(fmi_version: int) -> None:
 
 def _stage(fmi_version: int, root: Path) -> None:
     """Lay out the unzipped FMU: model description and sources."""
+    from fmu_plant import model_description as md  # XML tools, only when building
+
     xml = md.fmi3_model_description() if fmi_version == 3 else md.fmi2_model_description()
     (root / "modelDescription.xml").write_text(xml)
     sources = root / "sources"
     sources.mkdir()
-    for name in [*md.SOURCES[fmi_version], *md.HEADERS]:
+    for name in [*SOURCES[fmi_version], *HEADERS]:
         shutil.copy2(SOURCE_DIR / name, sources / name)
     if fmi_version == 3:
         (sources / "buildDescription.xml").write_text(md.fmi3_build_description())
@@ -111,6 +111,8 @@ def _compile(root: Path, work: Path) -> None:
 
 def _pack(root: Path, fmu_path: Path) -> None:
     """Zip into a file of this process's own, then rename: a reader never sees half an FMU."""
+    import zipfile
+
     fd, tmp = tempfile.mkstemp(prefix=fmu_path.name + ".", suffix=".part", dir=fmu_path.parent)
     try:
         with os.fdopen(fd, "wb") as raw, zipfile.ZipFile(raw, "w", zipfile.ZIP_DEFLATED) as zf:

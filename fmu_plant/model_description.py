@@ -6,6 +6,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 from fmu_plant.variables import (
+    SOURCES,
     Variable,
     dependencies,
     derivatives,
@@ -41,8 +42,6 @@ BASE_UNITS: dict[str, dict[str, int]] = {
     "N.s/m": {"kg": 1, "s": -1},
     "N.m.s": {"kg": 1, "m": 2, "s": -1},
 }
-SOURCES = {2: ["model.c", "plant_math.c", "fmi2_functions.c"], 3: ["model.c", "plant_math.c", "fmi3_functions.c"]}
-HEADERS = ["model.h", "plant_math.h", "variables.h", "config.h"]
 
 
 def _fmt(value: float) -> str:

@@ -11,7 +11,7 @@ import zipfile
 import pytest
 from conftest import ROOT, acv
 
-from fmu_plant import model_description as md
+from fmu_plant.variables import HEADERS, SOURCES
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,7 @@ def test_wheel_builds_quietly(wheel):
 def test_wheel_carries_the_fmu_sources_scenarios_and_parameters(wheel):
     path, _ = wheel
     names = set(zipfile.ZipFile(path).namelist())
-    for source in {*md.SOURCES[2], *md.SOURCES[3], *md.HEADERS}:
+    for source in {*SOURCES[2], *SOURCES[3], *HEADERS}:
         assert f"fmu_plant/src/{source}" in names
     assert "controller_runtime/scenario/builtin/paper.toml" in names
     assert "hil/ardupilot/hovercraft.parm" in names

@@ -36,3 +36,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"acv {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def run() -> int:
+    """The `acv` executable: main(), then the interpreter's exit skips a final collection of
+    every object the run left (gc.freeze: tens of milliseconds of a short run's wall time)."""
+    import gc
+
+    status = main()
+    gc.freeze()
+    return status

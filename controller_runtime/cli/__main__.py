@@ -1,5 +1,5 @@
 import sys
 
-from controller_runtime.cli import main
+from controller_runtime.cli import run
 
-sys.exit(main())
+sys.exit(run())

@@ -98,7 +98,8 @@ class RunLog:
             self.proc.start()
             os.close(fd)  # the writer holds its own copy (and the lock with it)
             fd = -1
-            self._wait_ready()
+            if realtime:  # a paced loop starts with its writer running; as fast as possible, the
+                self._wait_ready()  # writer's start overlaps the run (the ring holds 65536 rows)
         except BaseException:  # Ctrl-C or an error while the writer starts: leave nothing behind
             if fd >= 0:
                 os.close(fd)

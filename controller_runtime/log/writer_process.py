@@ -10,8 +10,10 @@ import multiprocessing as mp
 import os
 import queue
 import signal
+import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from controller_runtime.log.messages import (
@@ -58,6 +60,19 @@ def _progress(done: int, total: int) -> None:
     sys.stderr.flush()
 
 
+def git_revision() -> str:
+    """The checkout's commit (with -dirty for uncommitted changes), or "unknown" outside one."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=here)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=5, cwd=here).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    rev = out.stdout.strip() if out.returncode == 0 else ""
+    return (rev + ("-dirty" if dirty else "")) if rev else "unknown"
+
+
 class _Writer:
     """The writer process's state: the MCAP writer, the counters and the metrics."""
 
@@ -68,7 +83,7 @@ class _Writer:
         self.mcap = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.LZ4)
         self.mcap.start(profile="", library="acv-cosim")
         self.ch = _Channels(self.mcap, spec)
-        self.mcap.add_metadata("acv.run", json_metadata(spec.metadata))
+        self.mcap.add_metadata("acv.run", json_metadata({**spec.metadata, "git_revision": git_revision()}))
         for name, media_type, data in spec.attachments:
             self.mcap.add_attachment(spec.start_ns, spec.start_ns, name, media_type, data)
         if spec.reference_path:

@@ -199,6 +199,7 @@ class Executive:
         hist = stats.histogram
         realtime = clock.realtime
         due = [0] * len(tasks)
+        budgets = [t.budget_us * 1e3 for t in tasks]
         k = 0
         while k < cycles and not self._stop:
             late = clock.wait(k * period)
@@ -214,23 +215,23 @@ class Executive:
                 hist.add(late)
             stats.last_lateness_ns = late
             self.cycle = k
-            cycle_ns = 0
+            start = t0 = _now_ns()
             for i, task in enumerate(tasks):
                 if k < due[i]:
                     continue
                 due[i] = (k // task.divider + 1) * task.divider
-                t0 = _now_ns()
                 task.fn(k)
-                dt = _now_ns() - t0
-                cycle_ns += dt
+                t1 = _now_ns()  # one clock read per task: its end is the next one's start
+                dt = t1 - t0
+                t0 = t1
                 task.runs += 1
                 task.last_compute_ns = dt
                 task.compute_ns_total += dt
                 if dt > task.compute_ns_max:
                     task.compute_ns_max = dt
-                if dt > task.budget_us * 1e3:
+                if dt > budgets[i]:
                     task.overruns += 1
-            if cycle_ns > period:
+            if t0 - start > period:
                 stats.cycle_overruns += 1
             stats.cycles += 1
             k += 1

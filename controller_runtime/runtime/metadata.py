@@ -3,9 +3,7 @@ FMU identity, clock), where logs go by default, and the reference path drawn in 
 
 from __future__ import annotations
 
-import subprocess
 from datetime import datetime
-from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -24,21 +22,9 @@ def default_log_path(scenario_name: str, kind: str = "") -> Path:
     return LOG_DIR / f"{stamp}-{scenario_name}{suffix}.mcap"
 
 
-@cache
-def git_revision() -> str:
-    here = Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=here)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=5, cwd=here).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    rev = out.stdout.strip() if out.returncode == 0 else ""
-    return (rev + ("-dirty" if dirty else "")) if rev else "unknown"
-
-
 def run_metadata(scenario: Scenario, clock: str, scheduler: str, **extra: Any) -> dict[str, Any]:
-    """acv.run: values of any JSON type (the writer stores each as a JSON text)."""
+    """acv.run: values of any JSON type (the writer stores each as a JSON text, and adds the git
+    revision, found in its own process while the run starts)."""
     import fmpy
 
     from fmu_plant.variables import read_config
@@ -47,7 +33,7 @@ def run_metadata(scenario: Scenario, clock: str, scheduler: str, **extra: Any) -
     return {"scenario": scenario.resolved(), "scenario_name": scenario.name, "acv_cosim_version": __version__,
             "fmpy_version": fmpy.__version__, "fmu_model_version": cfg["MODEL_VERSION"],
             "fmu_instantiation_token": cfg["INSTANTIATION_TOKEN"], "fmi_version": scenario.fmu.fmi,
-            "git_revision": git_revision(), "clock": clock, "scheduler": scheduler, "tick_fields": list(TICK_FIELDS),
+            "clock": clock, "scheduler": scheduler, "tick_fields": list(TICK_FIELDS),
             **extra}
 
 

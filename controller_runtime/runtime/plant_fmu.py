@@ -51,6 +51,12 @@ def fmi_functions(fmu: Any) -> dict[str, Any]:
     return fmu._functions
 
 
+def _bare(fn: Any) -> Any:
+    """The C function behind a ctypes function pointer, as a pointer that returns int and takes
+    its arguments as given (the caller passes ctypes objects of the right C types)."""
+    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
 class PlantFMU:
     """One co-simulation instance of the plant FMU (FMI 2 or 3, from its model description)."""
 
@@ -124,18 +130,25 @@ class PlantFMU:
         self.inputs = (ctypes.c_double * len(INPUTS))()
         self.outputs = (ctypes.c_double * len(OUTPUTS))()
         f = fmi_functions(self._fmu)
-        self._instance = self._fmu.component
-        if self.fmi_version == 3:
-            self._set = f["fmi3SetFloat64"]
-            self._get = f["fmi3GetFloat64"]
-            self._step = f["fmi3DoStep"]
+        v3 = self.fmi_version == 3
+        # The same C functions through pointers without argtypes, called with ctypes objects made
+        # here once: ctypes then converts nothing per call (a third of the per-tick FMU cost).
+        self._set = _bare(f["fmi3SetFloat64" if v3 else "fmi2SetReal"])
+        self._get = _bare(f["fmi3GetFloat64" if v3 else "fmi2GetReal"])
+        self._step = _bare(f["fmi3DoStep" if v3 else "fmi2DoStep"])
+        self._step_time, self._step_size = ctypes.c_double(), ctypes.c_double()
+        comp = self._fmu.component
+        comp = comp if isinstance(comp, ctypes.c_void_p) else ctypes.c_void_p(comp)
+        n_in, n_out = ctypes.c_size_t(len(INPUTS)), ctypes.c_size_t(len(OUTPUTS))  # size_t in FMI 2 and 3
+        self._set_args = (comp, self._in_vr, n_in, self.inputs, *((n_in,) if v3 else ()))
+        self._get_args = (comp, self._out_vr, n_out, self.outputs, *((n_out,) if v3 else ()))
+        if v3:
             self._flags = [ctypes.c_bool() for _ in range(3)]
             self._last_time = ctypes.c_double()
-            self._step_out = (*(ctypes.byref(f) for f in self._flags), ctypes.byref(self._last_time))
+            self._step_args = (comp, self._step_time, self._step_size, ctypes.c_bool(True),
+                               *(ctypes.byref(b) for b in self._flags), ctypes.byref(self._last_time))
         else:
-            self._set = f["fmi2SetReal"]
-            self._get = f["fmi2GetReal"]
-            self._step = f["fmi2DoStep"]
+            self._step_args = (comp, self._step_time, self._step_size, ctypes.c_int(1))
 
     # -- logging ----------------------------------------------------------------------------
     def _on_log3(self, env, status, category, message) -> None:
@@ -184,20 +197,14 @@ class PlantFMU:
         buf[2] = f_wu
         buf[3] = f_wv
         buf[4] = m_wr
-        if self.fmi_version == 3:
-            status = self._set(self._instance, self._in_vr, 5, buf, 5)
-        else:
-            status = self._set(self._instance, self._in_vr, 5, buf)
-        if status > 1:
+        if self._set(*self._set_args) > 1:
             raise FmuError(self.last_message())
 
     def do_step(self, dt: float) -> None:
         """Advance the plant by dt from its current time."""
-        if self.fmi_version == 3:
-            status = self._step(self._instance, self.time, dt, True, *self._step_out)
-        else:
-            status = self._step(self._instance, self.time, dt, 1)
-        if status > 1:
+        self._step_time.value = self.time
+        self._step_size.value = dt
+        if self._step(*self._step_args) > 1:
             raise FmuError(self.last_message())
 
     def advance_to(self, t_end: float) -> None:
@@ -207,11 +214,7 @@ class PlantFMU:
 
     def read_outputs(self) -> ctypes.Array:
         """Fill and return the preallocated output buffer, ordered as :data:`OUTPUTS`."""
-        if self.fmi_version == 3:
-            status = self._get(self._instance, self._out_vr, len(OUTPUTS), self.outputs, len(OUTPUTS))
-        else:
-            status = self._get(self._instance, self._out_vr, len(OUTPUTS), self.outputs)
-        if status > 1:
+        if self._get(*self._get_args) > 1:
             raise FmuError(self.last_message())
         return self.outputs
 
