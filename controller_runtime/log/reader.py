@@ -18,15 +18,17 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from zstandard import ZstdError
 
 from controller_runtime.errors import UserError
 from controller_runtime.log.messages import CDR_LE, TICK_DTYPE, TICK_TOPIC
 
 RECORD_SIZE_LIMIT = 256 << 20  # no record of ours comes near this; a corrupt length must not allocate GBs
 _TICK_BYTES = 4 + TICK_DTYPE.itemsize
-# what a damaged file makes the mcap library raise (lz4 raises RuntimeError, struct raises struct.error)
+# what a damaged file makes the mcap library raise (lz4 raises RuntimeError, zstandard ZstdError,
+# struct struct.error)
 _READ_ERRORS = (McapError, EOFError, ValueError, OSError, RuntimeError, struct.error, MemoryError, IndexError,
-                KeyError)
+                KeyError, ZstdError)
 
 
 @dataclass

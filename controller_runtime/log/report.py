@@ -8,9 +8,15 @@ from typing import Any
 
 
 def _fmt(value: Any, unit: str = "") -> str:
+    """A value with its unit; a settling time that never came (inf in the run, null in the log's
+    JSON) reads "not settled", a metric without ticks (NaN, null) "n/a"."""
+    if value is None:
+        return "not settled" if unit == "s" else "n/a"
     if isinstance(value, float):
         if math.isinf(value):
             return "not settled"
+        if math.isnan(value):
+            return "n/a"
         text = f"{value:.4g}"
     else:
         text = str(value)

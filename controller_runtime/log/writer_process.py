@@ -33,12 +33,25 @@ from controller_runtime.log.tick_ring import TICK_EPOCH, WRITER_FAILED, TickRing
 TF_MAX_HZ = 50.0
 FLUSH_EVERY_S = 0.5
 CHUNK_SIZE = 256 * 1024
+COMPRESSION = "zstd"  # bench/log_format.py: 14 % smaller than lz4 for 10 % more writer CPU
 
 
 def json_metadata(values: dict[str, Any]) -> dict[str, str]:
+    """Each value as a JSON text; NaN and infinities (a metric of a run without ticks) as null,
+    since JSON has no such numbers and Foxglove's parser refuses them."""
     import json
 
-    return {k: json.dumps(v, allow_nan=True) for k, v in values.items()}
+    return {k: json.dumps(_finite(v), allow_nan=False) for k, v in values.items()}
+
+
+def _finite(v: Any) -> Any:
+    if isinstance(v, float):
+        return v if v - v == 0.0 else None
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_finite(x) for x in v]
+    return v
 
 
 class _Channels:
@@ -76,11 +89,11 @@ def git_revision() -> str:
 class _Writer:
     """The writer process's state: the MCAP writer, the counters and the metrics."""
 
-    def __init__(self, spec, stream) -> None:
+    def __init__(self, spec, stream, compression: str = COMPRESSION, chunk_size: int = CHUNK_SIZE) -> None:
         from mcap.writer import CompressionType, Writer
 
         self.spec, self.stream = spec, stream
-        self.mcap = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.LZ4)
+        self.mcap = Writer(stream, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
         self.mcap.start(profile="", library="acv-cosim")
         self.ch = _Channels(self.mcap, spec)
         self.mcap.add_metadata("acv.run", json_metadata({**spec.metadata, "git_revision": git_revision()}))
