@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 
 from controller_runtime.errors import DivergenceError
-from controller_runtime.log.messages import STALE
+from controller_runtime.log.messages import COMPUTE, DELTA, LATENESS, STALE, THRUST
 from controller_runtime.runtime import Executive, Task, WallClock
 from hil.actuator_messages import ActuatorSender
 
@@ -67,8 +67,8 @@ class BridgeLoop:
             sender.send(thrust, delta)
             b.loop.fill_row(row, t, d, thrust, delta)
         row[0] = t
-        row[17], row[18] = thrust, delta
+        row[THRUST], row[DELTA] = thrust, delta
         # lateness_us = -1 marks a tick without fresh telemetry: the controller did not run
-        row[19] = STALE if state is None else self.executive.stats.last_lateness_ns * 1e-3
-        row[20] = self.task.last_compute_ns * 1e-3
+        row[LATENESS] = STALE if state is None else self.executive.stats.last_lateness_ns * 1e-3
+        row[COMPUTE] = self.task.last_compute_ns * 1e-3
         b.log.push()

@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from controller_runtime.log.messages import TICK_FIELDS
+from controller_runtime.log.messages import DELTA, THRUST, TICK_FIELDS
 from controller_runtime.runtime import PlantFMU
 from controller_runtime.scenario import Scenario
 from hil.calibration import ActuatorCalibration
@@ -226,7 +226,7 @@ def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host:
         row[:] = ZERO_ROW
         row[0] = t
         row[1:7] = outputs[0:6]
-        row[17], row[18] = thrust, delta
+        row[THRUST], row[DELTA] = thrust, delta
         log.push()
         log.frame("/sitl/servo", spec.start_ns + round(t * 1e9), encode_servo_cdr(frame))
         if physics.counters.frames % 256 == 0:

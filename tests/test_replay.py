@@ -124,7 +124,7 @@ def test_figures_from_replay_are_the_figures_of_the_run(sim_log, tmp_path):
     result = _acv("replay", str(sim_log), "--plot", str(tmp_path / "figs"))
     assert result.returncode == 0, result.stderr
     run_figs = sorted((sim_log.parent / "sim-figures").glob("*.png"))
-    assert len(run_figs) == 7
+    assert len(run_figs) == 8
     for png in run_figs:
         assert (tmp_path / "figs" / png.name).read_bytes() == png.read_bytes(), png.name
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from controller_runtime.control.sliding_mode import FxTSMCParams
+from controller_runtime.control.underactuated import UnderactuatedParams
 
 
 def lemma1_bound(p: FxTSMCParams) -> float:
@@ -33,3 +34,11 @@ def finite_time_bound(beta: float, p: int, q: int, s0: float) -> float:
     unbounded in z0: the contrast the fixed-time design removes."""
     g = p / q
     return abs(s0) ** (1 - g) / (beta * (1 - g))
+
+
+def underactuated_bounds(p: UnderactuatedParams) -> tuple[float, float, float]:
+    """(T_S, T_psi, 2 T_S + T_psi) of docs/vehicle_controller.md: Lemma 1 for the surfaces (the
+    translation's |S| and the yaw rate's S2), then for the velocity errors, then for the heading."""
+    t_s = p.n / (p.alpha * (p.m - p.n)) + p.q / (p.beta * (p.q - p.p))
+    t_psi = p.n / (p.alpha_psi * (p.m - p.n)) + p.q / (p.beta_psi * (p.q - p.p))
+    return t_s, t_psi, 2.0 * t_s + t_psi

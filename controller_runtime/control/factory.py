@@ -12,11 +12,12 @@ from controller_runtime.control.sliding_mode import (
     FxTSMC,
     FxTSMCParams,
 )
+from controller_runtime.control.underactuated import UnderactuatedFxTSMC, UnderactuatedParams
 from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
 
-ControllerParams = FxTSMCParams | FiniteTimeParams | BoundaryLayerParams | PIDParams
+ControllerParams = FxTSMCParams | FiniteTimeParams | BoundaryLayerParams | PIDParams | UnderactuatedParams
 CONTROLLERS = {FxTSMCParams: FxTSMC, FiniteTimeParams: FiniteTimeTSMC, BoundaryLayerParams: BoundaryLayerSMC,
-               PIDParams: PIDController}
+               PIDParams: PIDController, UnderactuatedParams: UnderactuatedFxTSMC}
 
 
 def make_controller(params: ControllerParams, dt: float, model: VehicleModel, limits: ActuatorLimits) -> Controller:

@@ -5,6 +5,7 @@ any of them the same way."""
 
 from __future__ import annotations
 
+import math
 from typing import Any, Protocol
 
 from controller_runtime.control.guidance import Guidance
@@ -14,12 +15,13 @@ from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleMode
 class Diagnostics:
     """Per-step internals a controller exposes (one instance, overwritten by each step)."""
 
-    __slots__ = ("T_raw", "delta_clipped", "delta_raw", "e_u", "e_v", "s1", "s2", "thrust_clipped", "u_d",
-                 "v_d", "x_d", "x_e", "y_d", "y_e")
+    __slots__ = ("T_raw", "delta_clipped", "delta_raw", "e_heading", "e_u", "e_v", "heading_d", "s1", "s2",
+                 "thrust_clipped", "u_d", "v_d", "x_d", "x_e", "y_d", "y_e")
 
     def __init__(self) -> None:
         self.x_d = self.y_d = self.u_d = self.v_d = self.x_e = self.y_e = 0.0
         self.e_u = self.e_v = self.s1 = self.s2 = 0.0
+        self.heading_d = self.e_heading = 0.0  # the heading asked for, and theta's error to it
         self.T_raw = self.delta_raw = 0.0
         self.thrust_clipped = self.delta_clipped = False
 
@@ -45,13 +47,22 @@ class GuidedController:
         self.dt = float(dt)
         self.model = model or VehicleModel()
         self.limits = limits or ActuatorLimits()
-        self.guidance = Guidance(params.guidance)
+        self.guidance = self.make_guidance(params)
         self.diag = Diagnostics()
 
+    def make_guidance(self, params: Any) -> Any:
+        """The guidance law: eqs. (4)-(9) unless a controller brings its own."""
+        return Guidance(params.guidance)
+
     def record(self, ref: list[float], e_u: float, e_v: float, s1: float, s2: float, t_raw: float, d_raw: float,
-               t_clip: int, d_clip: int) -> Diagnostics:
-        """Fill the diagnostics of this step (guidance values are read from self.guidance)."""
+               t_clip: int, d_clip: int, theta: float | None = None) -> Diagnostics:
+        """Fill the diagnostics of this step (guidance values are read from self.guidance). With
+        theta, the heading asked for is the direction of the desired velocity (u_d, v_d): what
+        the paper's guidance implies, though its controller does not steer the heading."""
         g, d = self.guidance, self.diag
+        if theta is not None:
+            bearing = math.atan2(g.v_d, g.u_d)
+            d.heading_d, d.e_heading = theta + bearing, -bearing
         d.x_d, d.y_d, d.u_d, d.v_d = ref[0], ref[1], g.u_d, g.v_d
         d.x_e, d.y_e, d.e_u, d.e_v, d.s1, d.s2 = g.x_e, g.y_e, e_u, e_v, s1, s2
         d.T_raw, d.delta_raw = t_raw, d_raw

@@ -54,4 +54,4 @@ class PIDController(GuidedController):
         if not d_clip:
             self.i2 += dt * e_v
         s1, s2 = e_u + p.ki / p.kp * self.i1, e_v + p.ki / p.kp * self.i2  # the PI "surface"
-        return thrust, delta, self.record(ref, e_u, e_v, s1, s2, t_cmd, d_cmd, t_clip, d_clip)
+        return thrust, delta, self.record(ref, e_u, e_v, s1, s2, t_cmd, d_cmd, t_clip, d_clip, theta)

@@ -7,6 +7,7 @@ Its parameters are a table of the scenario (`[reference]`, `type` picks the shap
 
 from __future__ import annotations
 
+import bisect
 import math
 from typing import Annotated, Protocol
 
@@ -65,7 +66,38 @@ class WaypointParams(_Params, tag="waypoints"):
                 raise ValueError(f"points[{i}] and points[{i + 1}] are the same point")
 
 
-ReferenceParams = PaperParams | CircleParams | FigureEightParams | LineParams | WaypointParams
+class PolygonParams(_Params, tag="polygon"):
+    """A closed polygon flown round and round at constant speed, each corner a circular arc of
+    corner_radius [m] (a craft that cannot brake with its fan keeps moving through a corner)."""
+
+    points: Annotated[list[Point], msgspec.Meta(min_length=3)] = msgspec.field(
+        default_factory=lambda: [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)])
+    speed: Positive = 0.2
+    corner_radius: Positive = 0.5
+
+    def __post_init__(self) -> None:
+        corners = _polygon_corners(self.points)
+        n = len(self.points)
+        for i in range(n):
+            a, b = self.points[i], self.points[(i + 1) % n]
+            room = math.hypot(b[0] - a[0], b[1] - a[1])
+            need = self.corner_radius * (math.tan(abs(corners[i][1]) / 2) + math.tan(abs(corners[(i + 1) % n][1]) / 2))
+            if room == 0.0:
+                raise ValueError(f"points[{i}] and points[{(i + 1) % n}] are the same point")
+            if need > room:
+                raise ValueError(f"corner_radius {self.corner_radius:g} m does not fit edge {i} ({room:.3g} m long, "
+                                 f"its two corners need {need:.3g} m)")
+
+
+def _polygon_corners(points: list[Point]) -> list[tuple[float, float]]:
+    """(direction of the edge leaving vertex i, signed turn angle at vertex i) for each vertex."""
+    n = len(points)
+    dirs = [math.atan2(points[(i + 1) % n][1] - points[i][1], points[(i + 1) % n][0] - points[i][0])
+            for i in range(n)]
+    return [(dirs[i], math.remainder(dirs[i] - dirs[i - 1], 2 * math.pi)) for i in range(n)]
+
+
+ReferenceParams = PaperParams | CircleParams | FigureEightParams | LineParams | WaypointParams | PolygonParams
 
 
 class PaperReference:
@@ -191,8 +223,59 @@ class WaypointReference:
         out[5] = dy * dds
 
 
+class PolygonReference:
+    """PolygonParams: straight legs joined by arcs, travelled at `speed` from the middle of the
+    first arc's exit (exact velocity; the acceleration is speed^2/R toward the arc's centre on an
+    arc, zero on a leg)."""
+
+    name = "polygon"
+
+    def __init__(self, params: PolygonParams | None = None) -> None:
+        p = params or PolygonParams()
+        self.speed, radius = float(p.speed), float(p.corner_radius)
+        pts = [(float(a), float(b)) for a, b in p.points]
+        corners = _polygon_corners(pts)
+        n = len(pts)
+        self._segments: list[tuple[float, float, tuple]] = []  # (start s, length, geometry)
+        s = 0.0
+        for i in range(n):
+            heading, _ = corners[i]
+            turn = corners[(i + 1) % n][1]
+            d = (math.cos(heading), math.sin(heading))
+            t_in = radius * math.tan(abs(corners[i][1]) / 2)
+            t_out = radius * math.tan(abs(turn) / 2)
+            a, b = pts[i], pts[(i + 1) % n]
+            start = (a[0] + d[0] * t_in, a[1] + d[1] * t_in)
+            length = math.hypot(b[0] - a[0], b[1] - a[1]) - t_in - t_out
+            self._segments.append((s, length, ("line", start, d)))
+            s += length
+            side = 1.0 if turn > 0 else -1.0  # +1: a left (counter-clockwise) turn
+            entry = (b[0] - d[0] * t_out, b[1] - d[1] * t_out)
+            centre = (entry[0] - side * d[1] * radius, entry[1] + side * d[0] * radius)
+            angle0 = math.atan2(entry[1] - centre[1], entry[0] - centre[0])
+            self._segments.append((s, radius * abs(turn), ("arc", centre, radius, angle0, side)))
+            s += radius * abs(turn)
+        self.length = s
+        self._starts = [seg[0] for seg in self._segments]
+
+    def sample(self, t: float, out: list[float]) -> None:
+        s = (self.speed * t) % self.length
+        seg = self._segments[bisect.bisect_right(self._starts, s) - 1]
+        along, geo, v = s - seg[0], seg[2], self.speed
+        if geo[0] == "line":
+            _, (x0, y0), (dx, dy) = geo
+            out[0], out[1], out[2], out[3], out[4], out[5] = x0 + dx * along, y0 + dy * along, v * dx, v * dy, 0.0, 0.0
+            return
+        _, (cx, cy), radius, angle0, side = geo
+        a = angle0 + side * along / radius
+        c, sn = math.cos(a), math.sin(a)
+        out[0], out[1] = cx + radius * c, cy + radius * sn
+        out[2], out[3] = -side * v * sn, side * v * c
+        out[4], out[5] = -v * v / radius * c, -v * v / radius * sn
+
+
 REFERENCES = {PaperParams: PaperReference, CircleParams: CircleReference, FigureEightParams: FigureEightReference,
-              LineParams: LineReference, WaypointParams: WaypointReference}
+              LineParams: LineReference, WaypointParams: WaypointReference, PolygonParams: PolygonReference}
 
 
 def make_reference(params: ReferenceParams) -> Reference:

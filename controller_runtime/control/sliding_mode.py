@@ -26,7 +26,13 @@ Allocation = Literal["paper", "vectored", "heading"]
 
 
 class _Params(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field="type"):
+    """reaching: 'actuator' (the paper's (19)-(20) literally: T_r and delta_r added to the
+    allocated T and delta) or 'force' (the same terms as body forces, added to (17)-(18) before
+    allocation: F_x -= b_f k_T sgm(S1), F_y -= k_delta |F| sgm(S2), the force delta_r would add at
+    the equivalent thrust, its sign always toward S = 0 even when T is negative)."""
+
     allocation: Allocation = "paper"
+    reaching: Literal["actuator", "force"] = "actuator"
     guidance: GuidanceGains = msgspec.field(default_factory=GuidanceGains)
 
 
@@ -98,6 +104,7 @@ class SlidingModeController(GuidedController):
         super().__init__(params, dt, model, limits)
         self.law = law
         self._sway_channel = params.allocation != "heading"  # the heading allocation has no sway channel
+        self._force_reaching = params.reaching == "force"
         self.reset()
 
     def reset(self) -> None:
@@ -107,6 +114,10 @@ class SlidingModeController(GuidedController):
     def switching(self, s1: float, s2: float) -> tuple[float, float]:
         """Reaching terms (T_r, delta_r) of (19)-(20); none for the boundary-layer baseline."""
         return 0.0, 0.0
+
+    def reaching_forces(self, s1: float, s2: float, fx: float, fy: float) -> tuple[float, float]:
+        """reaching = 'force': (F_x, F_y) with the reaching terms in them; none here."""
+        return fx, fy
 
     def allocate(self, fx: float, fy: float, r: float) -> tuple[float, float]:
         p, g = self.params, self.guidance
@@ -128,8 +139,12 @@ class SlidingModeController(GuidedController):
         ge_u = law.integrand(e_u)
         ge_v = law.integrand(e_v)
         fx, fy = body_forces(self.model, u, v, r, g.ud_dot, g.vd_dot, ge_u, ge_v, law.reaching(s1), law.reaching(s2))
+        if self._force_reaching:
+            fx, fy = self.reaching_forces(s1, s2, fx, fy)
+            t_r = d_r = 0.0
         t_eq, d_eq = self.allocate(fx, fy, r)
-        t_r, d_r = self.switching(s1, s2)  # eqs. (19)-(20)
+        if not self._force_reaching:
+            t_r, d_r = self.switching(s1, s2)  # eqs. (19)-(20)
         thrust, delta, t_clip, d_clip = self.limits.apply(t_eq + t_r, d_eq + d_r)
         # integrators of (12), forward Euler over the control period. Against wind-up, each is
         # held while its actuator is clipped and integrating would push it further: a larger S
@@ -138,7 +153,7 @@ class SlidingModeController(GuidedController):
             self.i1 += self.dt * ge_u
         if self._sway_channel and not (d_clip > 0 > ge_v or d_clip < 0 < ge_v):
             self.i2 += self.dt * ge_v
-        return thrust, delta, self.record(ref, e_u, e_v, s1, s2, t_eq + t_r, d_eq + d_r, t_clip, d_clip)
+        return thrust, delta, self.record(ref, e_u, e_v, s1, s2, t_eq + t_r, d_eq + d_r, t_clip, d_clip, theta)
 
 
 class _SigmoidSwitching(SlidingModeController):
@@ -146,6 +161,12 @@ class _SigmoidSwitching(SlidingModeController):
         """T_r = -k_T sgm(S1), delta_r = -k_delta sgm(S2), eqs. (19)-(21)."""
         p = self.params
         return -p.k_T * sgm(s1, p.gamma, p.sigma), -p.k_delta * sgm(s2, p.gamma, p.sigma)
+
+    def reaching_forces(self, s1: float, s2: float, fx: float, fy: float) -> tuple[float, float]:
+        """(19)-(20) as body forces (reaching = 'force'): see _Params."""
+        p = self.params
+        return (fx - self.model.b_f * p.k_T * sgm(s1, p.gamma, p.sigma),
+                fy - p.k_delta * math.hypot(fx, fy) * sgm(s2, p.gamma, p.sigma))
 
 
 class FxTSMC(_SigmoidSwitching):

@@ -15,12 +15,14 @@ from collections.abc import Sequence
 import numpy as np
 
 TICK_FIELDS = ("t", "x", "y", "theta", "u", "v", "r", "x_d", "y_d", "u_d", "v_d", "x_e", "y_e", "e_u", "e_v",
-               "s1", "s2", "thrust", "delta", "lateness_us", "compute_us")
+               "s1", "s2", "heading_d", "e_heading", "thrust", "delta", "lateness_us", "compute_us")
 TICK_TOPIC = "/acv/tick"
 TICK_SCHEMA = "acv_msgs/msg/Tick"
 TICK_MSGDEF = "\n".join(f"float64 {name}" for name in TICK_FIELDS) + "\n"
 TICK_DTYPE = np.dtype([(name, "<f8") for name in TICK_FIELDS])
 TICK_INDEX = {name: i for i, name in enumerate(TICK_FIELDS)}
+# where the runtime's writers put what they fill themselves (the controller's fields: ClosedLoop.fill_row)
+THRUST, DELTA, LATENESS, COMPUTE = (TICK_INDEX[k] for k in ("thrust", "delta", "lateness_us", "compute_us"))
 CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation header, little endian
 STALE = -1.0  # lateness_us of a HIL tick without fresh telemetry (the controller did not run)
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}

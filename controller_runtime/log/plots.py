@@ -22,6 +22,7 @@ FIGURES = {
     "fig7_velocity_errors.png": "Fig. 7: velocity errors",
     "xy_path.png": "Path in the plane",
     "commands.png": "Commands sent",
+    "heading.png": "Heading against the heading asked for",
 }
 
 
@@ -63,9 +64,9 @@ class MinMaxDecimator:
         return np.take_along_axis(t, order, 1).ravel(), np.take_along_axis(v, order, 1).ravel()
 
 
-def decimate_log(path: str | Path) -> tuple[MinMaxDecimator, np.ndarray, str]:
+def decimate_log(path: str | Path) -> tuple[MinMaxDecimator, np.ndarray, dict]:
     """One pass over the log: the decimated ticks, the vehicle's and the reference's xy paths
-    (x, y, x_d, y_d at the first tick of each bucket, and at the last tick), the scenario name."""
+    (x, y, x_d, y_d at the first tick of each bucket, and at the last tick), the scenario."""
     stream = LogStream(path)
     dec: MinMaxDecimator | None = None
     xy: list[np.ndarray] = []
@@ -86,7 +87,7 @@ def decimate_log(path: str | Path) -> tuple[MinMaxDecimator, np.ndarray, str]:
     if dec is None or rows is None:
         raise UserError(f"{path} holds no ticks to plot")
     xy.append(np.array([[rows[f][-1] for f in ("x", "y", "x_d", "y_d")]]))
-    return dec, np.concatenate(xy), str(stream.scenario().get("name", ""))
+    return dec, np.concatenate(xy), stream.scenario()
 
 
 def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
@@ -96,7 +97,9 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    dec, xy, title = decimate_log(path)
+    dec, xy, scenario = decimate_log(path)
+    title = str(scenario.get("name", ""))
+    limits = scenario.get("limits", {}) if scenario.get("actuator_mode") == "vehicle" else {}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -107,11 +110,14 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
 
-    def figure(name: str, panels: list[tuple[str, list[tuple[str, str, str]]]]) -> None:
+    def figure(name: str, panels: list[tuple[str, list[tuple[str, str, str]]]],
+               bounds: tuple[tuple[float, ...], ...] = ()) -> None:
         fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.6 * len(panels)), sharex=True, squeeze=False)
-        for ax, (ylabel, series) in zip(axes[:, 0], panels, strict=True):
+        for i, (ax, (ylabel, series)) in enumerate(zip(axes[:, 0], panels, strict=True)):
             for field, label, style in series:
                 ax.plot(*dec.series(field), style, label=label, linewidth=1.2)
+            for j, level in enumerate(bounds[i] if i < len(bounds) else ()):
+                ax.axhline(level, color="tab:red", linestyle=":", linewidth=1.0, label="limit" if j == 0 else None)
             ax.set_ylabel(ylabel)
             ax.grid(True, alpha=0.3)
             ax.legend(loc="best", fontsize=8)
@@ -127,7 +133,11 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
                                   ("y [m]", [("y", "y", "-"), ("y_d", "y_d", "--")])])
     figure("fig6_position_errors.png", [("x_e [m]", [("x_e", "x_e", "-")]), ("y_e [m]", [("y_e", "y_e", "-")])])
     figure("fig7_velocity_errors.png", [("e_u [m/s]", [("e_u", "e_u", "-")]), ("e_v [m/s]", [("e_v", "e_v", "-")])])
-    figure("commands.png", [("T [N]", [("thrust", "T", "-")]), ("delta [rad]", [("delta", "delta", "-")])])
+    t_max, d_max = limits.get("T_max"), limits.get("delta_max")
+    figure("commands.png", [("T [N]", [("thrust", "T", "-")]), ("delta [rad]", [("delta", "delta", "-")])],
+           ((0.0, t_max), (-d_max, d_max)) if t_max and d_max else ())
+    figure("heading.png", [("theta [rad]", [("theta", "theta", "-"), ("heading_d", "heading asked", "--")]),
+                           ("e_heading [rad]", [("e_heading", "e_heading", "-")])])
 
     fig, ax = plt.subplots(figsize=(6, 6))
     px, py, rx, ry = xy.T

@@ -72,4 +72,5 @@ class ClosedLoop:
         row[1:7] = self.state
         row[7], row[8], row[9], row[10] = d.x_d, d.y_d, d.u_d, d.v_d
         row[11], row[12], row[13], row[14] = d.x_e, d.y_e, d.e_u, d.e_v
-        row[15], row[16], row[17], row[18] = d.s1, d.s2, thrust, delta
+        row[15], row[16], row[17], row[18] = d.s1, d.s2, d.heading_d, d.e_heading
+        row[19], row[20] = thrust, delta

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from controller_runtime.errors import DivergenceError
+from controller_runtime.log.messages import COMPUTE, LATENESS
 from controller_runtime.log.metrics import MetricsSink
 from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
 from controller_runtime.runtime.closed_loop import ClosedLoop, check_state
@@ -129,8 +130,8 @@ def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> Exe
     control_task = Task("controller", control, divider=divider, budget_us=1e6 / scenario.rate)
 
     def logger(k: int) -> None:
-        row[19] = executive.stats.last_lateness_ns * 1e-3
-        row[20] = control_task.last_compute_ns * 1e-3
+        row[LATENESS] = executive.stats.last_lateness_ns * 1e-3
+        row[COMPUTE] = control_task.last_compute_ns * 1e-3
         sink.push()
         if k & 0x3FF == 0:
             sink.check()
