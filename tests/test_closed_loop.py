@@ -1,12 +1,10 @@
-"""The FxTSMC in closed loop with the hovercraft FMU: the paper scenario, the fixed-time property
-over a Monte Carlo of initial conditions, robustness, the vehicle mode, and divergence."""
+"""The FxTSMC in closed loop with the hovercraft FMU: the paper scenario, robustness, the vehicle
+mode, and divergence (the Monte Carlo of the fixed-time property is tests/test_sweep.py)."""
 
 from __future__ import annotations
 
 import copy
-import itertools
 import math
-import random
 import tomllib
 
 import numpy as np
@@ -22,48 +20,6 @@ from controller_runtime.scenario import BUILTIN_DIR, load_scenario, parse_scenar
 
 def _scenario_data(name: str) -> dict:
     return tomllib.loads((BUILTIN_DIR / f"{name}.toml").read_text())
-
-
-def random_initial_states(n: int, seed: int = 1, min_speed: float = 1e-3, max_speed: float = 5.0) -> list[dict]:
-    """On the paper reference's start, moving with it plus a velocity error of log-uniform size in
-    [min, max] m/s in a random direction, with a random heading: initial velocity errors over more
-    than three decades. Above about 6 m/s some directions are no longer held by a 1 kHz
-    zero-order-hold loop (they diverge, as SPEC section 8 says of y(0) = -1 m), so 5 m/s is the top."""
-    rng = random.Random(seed)
-    states = []
-    for _ in range(n):
-        speed = 10 ** rng.uniform(math.log10(min_speed), math.log10(max_speed))
-        angle, heading = rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi)
-        u_ref, v_ref = 0.1 * math.sin(heading), 0.1 * math.cos(heading)  # the reference's velocity at t = 0
-        states.append({"x": 0.0, "y": 0.0, "theta": heading, "u": u_ref + speed * math.cos(angle),
-                       "v": v_ref + speed * math.sin(angle), "r": 0.0})
-    return states
-
-
-def settling(initial: dict, controller: str, fmu3) -> tuple[float, float]:
-    """(initial velocity error, settling time of max(|e_u|, |e_v|, |S1|, |S2|) < 1e-3) of one run."""
-    data = _scenario_data("paper")
-    data.update(initial=initial, duration=4.5)
-    if controller != "fxtsmc":
-        data["controller"] = {"type": controller}
-    r = run_cosim(parse_scenario(data), fmu_path=fmu3, log=False).result
-    settle = max(r["settling_velocity_s"], r["settling_surfaces_s"])
-    return r["initial_velocity_error_mps"], settle
-
-
-def table(rows: list[tuple[str, np.ndarray, np.ndarray]], bins: list[float]) -> list[str]:
-    """Median and max settling time per decade of initial error, one column per controller."""
-    head = "".join(f"{name + ' median / max [s]':>34}" for name, _, _ in rows)
-    lines = [f"  {'initial error [m/s]':<22}{'runs':>6}{head}"]
-    for lo, hi in itertools.pairwise(bins):
-        cells, count = [], 0
-        for _, errors, times in rows:
-            sel = np.sort(times[(errors >= lo) & (errors < hi)])
-            count = sel.size
-            cells.append(f"{sel[sel.size // 2]:>10.3f} / {sel[-1]:<10.3f}" if sel.size else "-")
-        if count:
-            lines.append(f"  [{lo:7.0e}, {hi:7.0e})    {count:>6}" + "".join(f"{c:>34}" for c in cells))
-    return lines
 
 
 def test_paper_scenario_settles_before_the_theorem_3_bound(tmp_path, fmu3):
@@ -82,27 +38,6 @@ def test_paper_scenario_settles_before_the_theorem_3_bound(tmp_path, fmu3):
         assert np.abs(ticks[field][late]).max() < 1e-3, field
     # the paper's claims: velocity errors start at tens of m/s and converge before 1 s... within 2 s here
     assert np.hypot(ticks["e_u"][0], ticks["e_v"][0]) > 10
-
-
-def test_fixed_time_settling_over_200_initial_conditions(fmu3, capsys):
-    initial = random_initial_states(200, seed=7)
-    fx = np.array([settling(s, "fxtsmc", fmu3) for s in initial])
-    ft = np.array([settling(s, "finite_time_tsmc", fmu3) for s in initial])
-    errors, fx_settle, ft_settle = fx[:, 0], fx[:, 1], ft[:, 1]
-    with capsys.disabled():
-        print("\nsettling time of max(|e_u|, |e_v|, |S1|, |S2|) < 1e-3, 200 initial conditions:")
-        print("\n".join(table([("FxTSMC", errors, fx_settle), ("finite-time TSMC", errors, ft_settle)],
-                              [1e-4, 1e-3, 1e-2, 1e-1, 1, 10])))
-    assert errors.max() / errors.min() > 1e3  # the initial errors span more than three decades
-    bound = theorem3_bound(load_scenario("paper").config.controller)
-    assert np.all(fx_settle < bound), f"worst FxTSMC settling {fx_settle.max():.3f} s"
-    # the finite-time baseline's settling time grows with the initial error (rank correlation)
-    rank = lambda a: np.argsort(np.argsort(a))  # noqa: E731
-    rho = np.corrcoef(rank(errors), rank(ft_settle))[0, 1]
-    assert rho > 0.8, rho
-    top = errors > 1.0  # the top decade: the fixed-time design settles faster, and always
-    assert np.median(fx_settle[top]) < np.median(ft_settle[top])
-    assert fx_settle[top].max() < ft_settle[top].max()
 
 
 @pytest.mark.parametrize(("mass", "friction"), [(0.8, 0.8), (0.8, 1.2), (1.2, 0.8), (1.2, 1.2)])

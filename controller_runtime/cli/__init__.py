@@ -1,6 +1,7 @@
 """The `acv` command, the one place that joins the co-simulation (controller_runtime) and the
-MAVLink side (hil): `acv fmu build`, `acv sim`, `acv replay`, `acv hil`, `acv vehicle`,
-`acv sitl-physics`. Each command module parses nothing; it is called with the parsed options."""
+MAVLink side (hil): `acv fmu build`, `acv sim`, `acv sweep`, `acv replay`, `acv hil`,
+`acv vehicle`, `acv sitl-physics`, `acv sitl`. Each command module parses nothing; it is called
+with the parsed options."""
 
 from __future__ import annotations
 
@@ -17,12 +18,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from controller_runtime.cli import commands_hil, commands_sim
+    from controller_runtime.cli import commands_hil, commands_sim, commands_sweep
 
     parser = _Parser(prog="acv", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     commands_sim.add(sub)
     commands_hil.add(sub)
+    commands_sweep.add(sub)
     return parser
 
 

@@ -1,0 +1,71 @@
+"""`acv sweep`: Monte Carlo and parameter sweeps on Dask (controller_runtime.sweep)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from controller_runtime.sweep import load_sweep, run_sweep
+
+    spec = load_sweep(args.sweep)
+    tty = sys.stderr.isatty()
+    marks = {"next": 0.1}
+
+    def on_start(dashboard: str, todo: int) -> None:
+        where = args.scheduler or f"{args.workers or 'all'} local workers"
+        print(f"acv sweep: {len(spec.rows)} runs ({len(spec.rows) - todo} already in {args.out}), {todo} to run on "
+              f"{where}" + (f"; Dask dashboard {dashboard}" if dashboard else ""), flush=True)
+
+    def progress(p) -> None:
+        line = (f"{p.done}/{p.total} done, {p.failed} failed, {p.rate:.2f} runs/s, ETA {p.eta_s:.0f} s")
+        if tty:
+            bar = "#" * int(30 * p.done / p.total)
+            sys.stderr.write(f"\r[{bar:<30}] {line}   ")
+            sys.stderr.flush()
+        elif p.done / p.total >= marks["next"]:
+            print(f"  {line}", flush=True)
+            marks["next"] += 0.1
+
+    try:
+        report = run_sweep(spec, Path(args.out), args.workers, args.scheduler, args.keep_logs, progress, on_start)
+    except KeyboardInterrupt:
+        print(f"\nacv sweep: interrupted; every finished run is in {Path(args.out) / 'results.parquet'} "
+              "(run it again to finish)", file=sys.stderr)
+        return 130
+    if tty:
+        sys.stderr.write("\n")
+    if report.ran == 0:
+        print(f"acv sweep: all {report.total} runs were already in {args.out}")
+    print(f"acv sweep: {report.ran} runs in {report.wall_s:.1f} s, {report.failed} not completed (their status and "
+          f"message are rows of the table)")
+    _print_table(spec, Path(args.out))
+    print(f"results: {(Path(args.out) / 'results.parquet').resolve()}")
+    print(f"summary: {(Path(args.out) / 'summary.png').resolve()}")
+    return 0
+
+
+def _print_table(spec, out: Path) -> None:
+    """The settling table of every run in the folder (this session's and earlier ones)."""
+    from controller_runtime.sweep.engine import read_rows
+    from controller_runtime.sweep.summary import settling_table
+
+    rows = read_rows(out, spec)
+    if rows:
+        print("settling of the velocity errors (< 1e-3) by the initial velocity error:")
+        print("\n".join(settling_table(spec, rows)))
+
+
+def add(sub) -> None:
+    from controller_runtime.cli import options as opt
+
+    sweep = sub.add_parser("sweep", help="Monte Carlo and parameter sweeps of the closed loop on Dask")
+    sweep.add_argument("sweep", help="sweep file (TOML): scenario, [overrides], [sweep] mode, runs, seed, vary")
+    sweep.add_argument("--out", required=True, help="results folder (rerun into it to finish a sweep)")
+    sweep.add_argument("--workers", type=opt.integer(1, 4096),
+                       help="local worker processes, one thread each (default: the CPUs)")
+    sweep.add_argument("--scheduler", help="a Dask scheduler to use instead, tcp://HOST:8786")
+    sweep.add_argument("--keep-logs", action="store_true", help="keep every run's MCAP log in DIR/runs/")
+    sweep.set_defaults(func=_sweep)

@@ -1,0 +1,43 @@
+"""One run of a sweep: exactly `acv sim`'s closed loop (runtime.run_cosim) on a scenario table,
+turned into a row of the results table. Whatever happens in it becomes the row's status and
+message; nothing a run does stops the sweep."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+METRICS = {  # results column -> acv.result key
+    "settling_surfaces_s": "settling_surfaces_s",
+    "settling_velocity_s": "settling_velocity_s",
+    "settling_position_s": "settling_position_s",
+    "rms_position_m": "rms_position_error_m",
+    "max_position_m": "max_position_error_m",
+    "rms_velocity_mps": "rms_velocity_error_mps",
+    "peak_thrust": "peak_thrust_N",
+    "peak_delta": "peak_rudder_rad",
+    "initial_velocity_error_mps": "initial_velocity_error_mps",
+}
+COLUMNS = ["run", "status", "message", *METRICS, "wall_s"]
+
+
+def run_row(run: int, table: dict[str, Any], log_path: str | None = None) -> dict[str, Any]:
+    """The row of run `run`: its status, message and metrics (NaN where a failed run has none)."""
+    from controller_runtime.runtime import run_cosim
+    from controller_runtime.scenario import parse_scenario
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"run": run, "status": "failed", "message": ""}
+    try:
+        result = run_cosim(parse_scenario(table), Path(log_path) if log_path else None, log=log_path is not None)
+        row["status"], row["message"] = result.status, result.message
+        metrics = result.result
+    except Exception as exc:  # a bug or a bad value a worker met: a row, not a crashed sweep
+        row["message"] = f"{type(exc).__name__}: {exc}"
+        metrics = {}
+    for column, key in METRICS.items():
+        value = metrics.get(key)
+        row[column] = float(value) if isinstance(value, int | float) else float("nan")
+    row["wall_s"] = time.perf_counter() - t0
+    return row
