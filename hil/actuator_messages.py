@@ -7,6 +7,13 @@ PX4, Manual mode: MANUAL_CONTROL (z 0..1000 is throttle -1..1), MAV_CMD_DO_SET_A
 configured as "Peripheral via Actuator Set", -1..1, NaN leaves), or SET_ACTUATOR_CONTROL_TARGET
 for releases up to v1.13. PX4 arms in Manual only while MANUAL_CONTROL arrives and fails safe
 when it stops, so with the other two methods neutral sticks go out as well, at 10 Hz.
+
+Rover reads the throttle stick as a whole percent (RC_Channel's control_in, -100..100, by integer
+division), so in MANUAL it applies thrust in steps of 1 % of T_max: 0.02 N on a 2 N fan, half of
+what the craft needs to cruise. The throttle to ArduPilot is therefore rounded to the percent by
+error feedback (first-order sigma-delta): each command carries the previous ones' rounding error,
+so what the fan gives averages to what the controller asked over a few ticks, and each value is
+sent in the middle of its percent so ArduPilot's truncation cannot drop it a step.
 """
 
 from __future__ import annotations
@@ -19,6 +26,29 @@ from hil.mavlink import mavlink
 
 METHODS = {"ardupilot": ("rc_override", "manual_control"),
            "px4": ("manual_control", "set_actuator", "actuator_control_target")}
+THROTTLE_STEP = {"ardupilot": 0.01, "px4": 0.0}  # the throttle's resolution in the autopilot, normalized
+
+
+class ErrorFeedback:
+    """Rounds the throttle to `step` and carries the rounding error, in thrust, to the next command;
+    neutral (0) is sent exactly and forgets the carry."""
+
+    def __init__(self, step: float, calibration: ActuatorCalibration) -> None:
+        self.step, self.cal = step, calibration
+        self.carry = 0.0
+        self.bound = calibration.norm_to_thrust(1.0) * step * 2.0  # a saturated fan does not wind it up
+
+    def __call__(self, thrust: float) -> float:
+        """The normalized throttle to send for `thrust`: a whole number of steps, plus half a step."""
+        if not self.step or thrust != thrust or thrust == 0.0:
+            self.carry = 0.0
+            return self.cal.thrust_to_norm(thrust)
+        want = thrust + self.carry
+        steps = round(self.cal.thrust_to_norm(want) / self.step)
+        self.carry = max(-self.bound, min(self.bound, want - self.cal.norm_to_thrust(steps * self.step)))
+        if steps == 0:
+            return 0.0
+        return max(-1.0, min(1.0, (steps + math.copysign(0.5, steps)) * self.step))
 
 
 class ActuatorSender:
@@ -32,10 +62,11 @@ class ActuatorSender:
         self.target = (target_system, target_component)
         self._sticks_needed = autopilot == "px4" and method != "manual_control"
         self._last_sticks = -math.inf
+        self.throttle = ErrorFeedback(THROTTLE_STEP[autopilot], calibration)
 
     def norms(self, thrust: float, delta: float) -> tuple[float, float]:
-        """(steering, throttle) in [-1, 1]."""
-        return self.cal.steering_norm(delta), self.cal.thrust_to_norm(thrust)
+        """(steering, throttle) in [-1, 1], the throttle in the autopilot's steps (ErrorFeedback)."""
+        return self.cal.steering_norm(delta), self.throttle(thrust)
 
     def send(self, thrust: float, delta: float) -> None:
         steer, throttle = self.norms(thrust, delta)
@@ -43,6 +74,7 @@ class ActuatorSender:
 
     def neutral(self) -> None:
         """No thrust, steering centred."""
+        self.throttle.carry = 0.0
         self._send(0.0, 0.0)
 
     def release(self) -> None:
