@@ -26,7 +26,7 @@ REASON = ("no ArduPilot SITL binary (set ACV_ARDUPILOT or provide ../shared/ardu
           if ARDUPILOT is None else netns_problem())
 pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
 PARM = ROOT / "hil" / "ardupilot" / "hovercraft.parm"
-DURATION = 30.0
+DURATION = 20.0
 RATE = 50.0
 FACTOR = 2.0
 

@@ -13,9 +13,9 @@ import random
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from conftest import acv_run
+from conftest import ROOT, acv_run
 
-from controller_runtime.control.bounds import theorem3_bound
+from controller_runtime.control.bounds import theorem3_bound, underactuated_bounds
 from controller_runtime.scenario import load_scenario
 
 SMALL = """scenario = "paper"
@@ -139,3 +139,24 @@ def test_fixed_time_settling_over_200_initial_conditions_with_the_finite_time_ba
     top = errors[fx] > 1.0
     assert np.median(settle[fx][top]) < np.median(settle[ft][top]) and settle[fx][top].max() < settle[ft][top].max()
     assert json.loads((tmp_path / "mc" / "rows.jsonl").read_text().splitlines()[0])["status"] == "completed"
+
+
+def test_vehicle_mode_from_scattered_starts_settles_the_yaw_rate_surface_within_its_bound(tmp_path, capsys):
+    """The vehicle Monte Carlo (docs/sweeps/vehicle_starts.toml, fewer and shorter runs): from
+    position errors up to ~2 m and any heading, every command within the limits, S2 settled
+    within T_S."""
+    text = (ROOT / "docs" / "sweeps" / "vehicle_starts.toml").read_text()
+    text = text.replace("runs = 100", "runs = 8").replace("duration = 40.0", "duration = 30.0")
+    run = _sweep(tmp_path, text, "vehicle", "--workers", "2", timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "S2 by position error [m]" in run.stdout and "36.7 s" in run.stdout
+    t = _table(tmp_path, "vehicle")
+    t_s = underactuated_bounds(load_scenario("vehicle").config.controller)[0]
+    with capsys.disabled():
+        print(f"\nvehicle mode, 8 starts (position error {min(t['initial_position_error_m']):.2f} .. "
+              f"{max(t['initial_position_error_m']):.2f} m): S2 settled at worst {max(t['settling_s2_s']):.2f} s, "
+              f"bound T_S {t_s:.1f} s")
+    assert set(t["status"]) == {"completed"}
+    assert max(t["peak_thrust"]) <= 2.0 and max(t["peak_delta"]) <= 0.5
+    assert max(t["initial_position_error_m"]) > 1.0
+    assert max(t["settling_s2_s"]) < t_s

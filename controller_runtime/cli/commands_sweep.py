@@ -54,7 +54,7 @@ def _print_table(spec, out: Path) -> None:
 
     rows = read_rows(out, spec)
     if rows:
-        print("settling of the velocity errors (< 1e-3) by the initial velocity error:")
+        print("settling (< 1e-3) by the initial error:")
         print("\n".join(settling_table(spec, rows)))
 
 

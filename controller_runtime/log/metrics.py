@@ -56,7 +56,7 @@ class TickMetrics:
         self._max = {"pos": 0.0, "vel": 0.0, "thrust": 0.0, "delta": 0.0, "lateness": 0.0, "compute": 0.0}
         self._final_pos = math.nan
         self._initial = (math.nan, math.nan)
-        self._settling = {"position": _Settling(), "velocity": _Settling(), "surfaces": _Settling()}
+        self._settling = {"position": _Settling(), "velocity": _Settling(), "surfaces": _Settling(), "s2": _Settling()}
 
     def update(self, rows: np.ndarray) -> None:
         """rows: float64 array of shape (n, 21) or a TICK_DTYPE array."""
@@ -91,7 +91,7 @@ class TickMetrics:
                             ("compute", rows["compute_us"])):
             m[key] = max(m[key], float(values.max()))
         self._final_pos = float(pos[-1])
-        for name, signal in (("position", pos), ("velocity", vel), ("surfaces", surf)):
+        for name, signal in (("position", pos), ("velocity", vel), ("surfaces", surf), ("s2", rows["s2"])):
             self._settling[name].update(t, signal)
 
     def result(self) -> dict[str, Any]:
@@ -112,6 +112,7 @@ class TickMetrics:
             "settling_position_s": self._settling["position"].value,
             "settling_velocity_s": self._settling["velocity"].value,
             "settling_surfaces_s": self._settling["surfaces"].value,
+            "settling_s2_s": self._settling["s2"].value,  # S2 alone: in vehicle mode the yaw-rate surface
             "peak_thrust_N": m["thrust"],
             "peak_rudder_rad": m["delta"],
             "lateness_max_us": m["lateness"],

@@ -20,6 +20,9 @@ from controller_runtime.sweep.runs import COLUMNS, run_row
 from controller_runtime.sweep.spec import SweepSpec
 
 PARQUET_EVERY_S = 2.0
+# A worker's statistical profiler samples every thread's stack each 10 ms and the event loop wakes
+# each 20 ms to check itself, both taking the GIL from the run: 20 % of a run's time (bench/sweep.py).
+QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms"}
 
 
 @dataclass
@@ -92,8 +95,10 @@ def _finish(out_dir: Path, spec: SweepSpec, rows: dict[int, dict[str, Any]]) -> 
 
 
 def _client(workers: int | None, scheduler: str | None):
+    import dask
     from dask.distributed import Client, LocalCluster
 
+    dask.config.set(QUIET_WORKERS)  # before the cluster starts: its workers are given this config
     if scheduler:
         try:
             return Client(scheduler, timeout="10s"), None
@@ -154,6 +159,7 @@ def _collect(client, todo, tables, logs, rows, out_dir, spec, report, progress, 
         with open(out_dir / "rows.jsonl", "a") as journal:
             for future in as_completed(futures):
                 row = future.result()
+                future.release()  # the worker forgets the result: 2000 held rows slowed a sweep by a third
                 journal.write(json.dumps(row) + "\n")
                 journal.flush()
                 rows[row["run"]] = row

@@ -10,6 +10,7 @@ from typing import Any
 
 METRICS = {  # results column -> acv.result key
     "settling_surfaces_s": "settling_surfaces_s",
+    "settling_s2_s": "settling_s2_s",
     "settling_velocity_s": "settling_velocity_s",
     "settling_position_s": "settling_position_s",
     "rms_position_m": "rms_position_error_m",
@@ -18,6 +19,7 @@ METRICS = {  # results column -> acv.result key
     "peak_thrust": "peak_thrust_N",
     "peak_delta": "peak_rudder_rad",
     "initial_velocity_error_mps": "initial_velocity_error_mps",
+    "initial_position_error_m": "initial_position_error_m",
 }
 COLUMNS = ["run", "status", "message", *METRICS, "wall_s"]
 

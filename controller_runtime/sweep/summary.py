@@ -1,7 +1,9 @@
-"""DIR/summary.png: the settling time of the velocity errors against the initial velocity error,
-one series per controller, with the fixed-time bound each controller guarantees drawn (Theorem
-3, eq. 32: 2 T_max whatever the start; the finite-time baseline's bound grows with it); for a
-grid over two numeric keys, a heat map of that settling time instead."""
+"""DIR/summary.png: the settling time against the initial error, one series per controller,
+with the fixed-time bound each controller guarantees drawn. The paper's controllers: the
+velocity errors against the initial velocity error (Theorem 3, eq. 32: 2 T_max whatever the
+start; the finite-time baseline's bound grows with it). The underactuated FxTSMC: its yaw-rate
+surface S2 against the initial position error (T_S, docs/vehicle_controller.md). For a grid
+over two numeric keys, a heat map of that settling time instead."""
 
 from __future__ import annotations
 
@@ -15,6 +17,16 @@ import numpy as np
 from controller_runtime.control.bounds import finite_time_bound, theorem3_bound, underactuated_bounds
 from controller_runtime.sweep.spec import SweepSpec
 
+VELOCITY = ("initial_velocity_error_mps", "settling_velocity_s", "initial velocity error |e(0)| [m/s]",
+            "velocity errors settled (< 1e-3) [s]")
+YAW_RATE_SURFACE = ("initial_position_error_m", "settling_s2_s", "initial position error [m]",
+                    "yaw-rate surface S2 settled (< 1e-3) [s]")
+
+
+def axes(controller: Any) -> tuple[str, str, str, str]:
+    """(initial error column, settling column, their labels) of a controller's figure and table."""
+    return YAW_RATE_SURFACE if type(controller).__struct_config__.tag == "underactuated_fxtsmc" else VELOCITY
+
 
 def controller_bound(controller: Any) -> tuple[str, float | None, Any]:
     """(name, fixed bound or None, bound as a function of the initial error or None)."""
@@ -22,7 +34,7 @@ def controller_bound(controller: Any) -> tuple[str, float | None, Any]:
     if tag == "fxtsmc":
         return tag, theorem3_bound(controller), None
     if tag == "underactuated_fxtsmc":
-        return tag, 2.0 * underactuated_bounds(controller)[0], None
+        return tag, underactuated_bounds(controller)[0], None
     if tag == "finite_time_tsmc":
         p = controller
         return tag, None, lambda e0: 2.0 * finite_time_bound(p.beta, p.p, p.q, e0)
@@ -57,10 +69,12 @@ def _heat_map(fig, ax, spec: SweepSpec, rows: dict[int, dict[str, Any]], keys: l
     grid = np.full((len(b), len(a)), np.nan)
     for run, row in rows.items():
         values = spec.rows[run]
-        grid[b.index(values[keys[1]]), a.index(values[keys[0]])] = row["settling_velocity_s"]
+        column = axes(spec.scenario_for(values).config.controller)[1]
+        grid[b.index(values[keys[1]]), a.index(values[keys[0]])] = row[column]
     image = ax.imshow(np.where(np.isfinite(grid), grid, np.nan), origin="lower", aspect="auto", cmap="viridis",
                       extent=(min(a), max(a), min(b), max(b)))
-    fig.colorbar(image, ax=ax, label="velocity errors settled [s] (blank: not settled)")
+    label = axes(spec.scenario_for(spec.rows[0]).config.controller)[3]
+    fig.colorbar(image, ax=ax, label=f"{label} (blank: not settled)")
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1])
     ax.set_title(f"{len(rows)} runs")
@@ -69,11 +83,14 @@ def _heat_map(fig, ax, spec: SweepSpec, rows: dict[int, dict[str, Any]], keys: l
 def _scatter(ax, spec: SweepSpec, rows: dict[int, dict[str, Any]]) -> None:
     groups: dict[str, list[tuple[float, float]]] = {}
     bounds: dict[str, tuple[float | None, Any]] = {}
+    labels = VELOCITY[2:]
     for run, row in sorted(rows.items()):
         if row["status"] != "completed":
             continue  # a diverged or failed run has no settling time: it is counted in the title
-        name, fixed, curve = controller_bound(spec.scenario_for(spec.rows[run]).config.controller)
-        groups.setdefault(name, []).append((row["initial_velocity_error_mps"], row["settling_velocity_s"]))
+        controller = spec.scenario_for(spec.rows[run]).config.controller
+        name, fixed, curve = controller_bound(controller)
+        x_key, y_key, *labels = axes(controller)
+        groups.setdefault(name, []).append((row[x_key], row[y_key]))
         bounds[name] = (fixed, curve)
     top = max((y for pts in groups.values() for _, y in pts if math.isfinite(y)), default=1.0)
     for i, (name, pts) in enumerate(sorted(groups.items())):
@@ -92,8 +109,8 @@ def _scatter(ax, spec: SweepSpec, rows: dict[int, dict[str, Any]]) -> None:
             xs = np.geomspace(max(x[ok].min(), 1e-3), x[ok].max(), 100)
             ax.plot(xs, [curve(v) for v in xs], color=color, linestyle=":", label=f"{name} bound (grows with e0)")
     ax.set_xscale("log")
-    ax.set_xlabel("initial velocity error |e(0)| [m/s]")
-    ax.set_ylabel("velocity errors settled (< 1e-3) [s]")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
     failed = sum(r["status"] != "completed" for r in rows.values())
     note = f" ({failed} not completed)" if failed else ""
     ax.set_title(f"{len(rows)} runs{note}: settling against the initial error")
@@ -103,20 +120,25 @@ def _scatter(ax, spec: SweepSpec, rows: dict[int, dict[str, Any]]) -> None:
 
 def settling_table(spec: SweepSpec, rows: dict[int, dict[str, Any]],
                    edges: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)) -> list[str]:
-    """Median / max settling time of the velocity errors per decade of the initial velocity
-    error, one column per controller, and each controller's bound: the table `acv sweep` prints."""
+    """Median / max settling time (axes()) per decade of the initial error, one column per
+    controller, and each controller's bound: the table `acv sweep` prints."""
     by: dict[str, list[tuple[float, float]]] = {}
     bound: dict[str, str] = {}
+    what: dict[str, str] = {}
     for run, row in sorted(rows.items()):
         if row["status"] != "completed":
             continue
-        name, fixed, curve = controller_bound(spec.scenario_for(spec.rows[run]).config.controller)
-        by.setdefault(name, []).append((row["initial_velocity_error_mps"], row["settling_velocity_s"]))
+        controller = spec.scenario_for(spec.rows[run]).config.controller
+        name, fixed, curve = controller_bound(controller)
+        x_key, y_key, _, _ = axes(controller)
+        by.setdefault(name, []).append((row[x_key], row[y_key]))
+        what[name] = "S2 by position error [m]" if y_key == "settling_s2_s" else "velocity by |e(0)| [m/s]"
         bound[name] = f"{fixed:.3g} s" if fixed is not None else ("grows with |e(0)|" if curve else "none")
     names = sorted(by)
     if not names:
         return ["  no run completed"]
-    lines = [f"  {'|e(0)| [m/s]':<20}" + "".join(f"{n + ': runs, median / max [s]':>40}" for n in names)]
+    lines = [f"  {'initial error':<20}" + "".join(f"{n + ': runs, median / max [s]':>40}" for n in names),
+             f"  {'':<20}" + "".join(f"{what[n]:>40}" for n in names)]
     for lo, hi in itertools.pairwise(edges):
         cells = []
         for name in names:
