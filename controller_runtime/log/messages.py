@@ -1,6 +1,6 @@
 """What the log's channels carry, and how each message is encoded.
 
-- ``/acv/tick``: ros2msg ``acv_msgs/msg/Tick`` in CDR, one message per control tick (21 float64);
+- ``/acv/tick``: ros2msg ``acv_msgs/msg/Tick`` in CDR, one message per control tick (23 float64, TICK_FIELDS);
 - ``/tf`` (``foxglove.FrameTransform``), ``/acv/reference_path`` (``foxglove.SceneUpdate``) and
   ``/acv/log`` (``foxglove.Log``): protobuf, with the schemas and encoders foxglove-sdk ships
   (the ones Foxglove's own panels are written against), imported where they are encoded: in
@@ -30,7 +30,7 @@ FOXGLOVE_TOPICS = {"/tf": "FrameTransform", "/acv/reference_path": "SceneUpdate"
 
 
 def encode_tick(row: np.ndarray | Sequence[float]) -> bytes:
-    """CDR of acv_msgs/msg/Tick: the header, then the 21 float64 (8-aligned from offset 0)."""
+    """CDR of acv_msgs/msg/Tick: the header, then the 23 float64 (8-aligned from offset 0)."""
     return CDR_LE + np.asarray(row, dtype="<f8").tobytes()
 
 

@@ -59,7 +59,7 @@ class TickMetrics:
         self._settling = {"position": _Settling(), "velocity": _Settling(), "surfaces": _Settling(), "s2": _Settling()}
 
     def update(self, rows: np.ndarray) -> None:
-        """rows: float64 array of shape (n, 21) or a TICK_DTYPE array."""
+        """rows: float64 array of shape (n, len(TICK_FIELDS)) or a TICK_DTYPE array."""
         if rows.dtype != TICK_DTYPE:
             rows = np.ascontiguousarray(rows, dtype="<f8").view(TICK_DTYPE).reshape(-1)
         if rows.size == 0:
