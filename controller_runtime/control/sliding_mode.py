@@ -14,7 +14,7 @@ from typing import Any, Literal
 import msgspec
 
 from controller_runtime.control.allocation import allocate_heading, allocate_paper, allocate_vectored
-from controller_runtime.control.constraints import NonNegative, Positive, PositiveInt
+from controller_runtime.control.constraints import NonNegative, Positive, PositiveInt, check_exponents
 from controller_runtime.control.equivalent_control import body_forces
 from controller_runtime.control.guidance import GuidanceGains
 from controller_runtime.control.interface import Diagnostics, GuidedController
@@ -61,12 +61,7 @@ class FxTSMCParams(_Params, tag="fxtsmc"):
     turn_thrust: NonNegative = 0.5
 
     def __post_init__(self) -> None:
-        if self.m <= self.n:
-            raise ValueError(f"m must be greater than n (m/n > 1), got m={self.m}, n={self.n}")
-        if self.p >= self.q:
-            raise ValueError(f"p must be less than q (p/q < 1), got p={self.p}, q={self.q}")
-        if 2 * self.p <= self.q:
-            raise ValueError(f"p/q must exceed 1/2 (SPEC section 4), got {self.p}/{self.q}")
+        check_exponents(self.p, self.q, self.m, self.n)
 
 
 class FiniteTimeParams(_Params, tag="finite_time_tsmc"):
@@ -81,8 +76,7 @@ class FiniteTimeParams(_Params, tag="finite_time_tsmc"):
     sigma: Positive = 1.0
 
     def __post_init__(self) -> None:
-        if self.p >= self.q:
-            raise ValueError(f"p must be less than q (0 < p/q < 1), got p={self.p}, q={self.q}")
+        check_exponents(self.p, self.q, half=False)
 
 
 class BoundaryLayerParams(_Params, tag="boundary_layer_smc"):

@@ -38,7 +38,7 @@ from typing import Annotated
 import msgspec
 
 from controller_runtime.control.constant_bearing import BearingGains, ConstantBearingGuidance
-from controller_runtime.control.constraints import NonNegative, Positive, PositiveInt
+from controller_runtime.control.constraints import NonNegative, Positive, PositiveInt, check_exponents
 from controller_runtime.control.interface import Diagnostics, GuidedController
 from controller_runtime.control.notation import sgm, sign
 from controller_runtime.control.surfaces import FixedTimeLaw
@@ -79,10 +79,7 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     guidance: BearingGains = msgspec.field(default_factory=BearingGains)
 
     def __post_init__(self) -> None:
-        if self.m <= self.n:
-            raise ValueError(f"m must be greater than n (m/n > 1), got m={self.m}, n={self.n}")
-        if self.p >= self.q or 2 * self.p <= self.q:
-            raise ValueError(f"p/q must lie in (1/2, 1), got {self.p}/{self.q}")
+        check_exponents(self.p, self.q, self.m, self.n)
 
 
 def wrap(angle: float) -> float:
