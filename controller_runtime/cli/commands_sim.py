@@ -28,19 +28,14 @@ def _fmu_build(args: argparse.Namespace) -> int:
 
 
 def fxtsmc_bound(scenario_table: dict) -> float | None:
-    """Theorem 3's bound (2 T_max, eq. 32) for the FxTSMC; 2 T_S (docs/vehicle_controller.md)
-    for the underactuated FxTSMC; None for the baselines, which have none."""
-    from controller_runtime.control import FxTSMCParams, theorem3_bound
-    from controller_runtime.control.bounds import underactuated_bounds
-    from controller_runtime.control.underactuated import UnderactuatedParams
+    """The bound on the velocity errors' settling of the scenario's controller
+    (control.bounds.velocity_bound); None for the baselines, which have none."""
+    from controller_runtime.control.bounds import velocity_bound
+    from controller_runtime.control.factory import ControllerParams
     from controller_runtime.scenario import decode
 
     controller = scenario_table.get("controller", {})
-    if controller.get("type") == "fxtsmc":
-        return theorem3_bound(decode(FxTSMCParams, controller, "controller"))
-    if controller.get("type") == "underactuated_fxtsmc":
-        return 2.0 * underactuated_bounds(decode(UnderactuatedParams, controller, "controller"))[0]
-    return None
+    return velocity_bound(decode(ControllerParams, controller, "controller")) if "type" in controller else None
 
 
 def _sim(args: argparse.Namespace) -> int:

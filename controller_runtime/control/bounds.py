@@ -6,10 +6,15 @@ from controller_runtime.control.sliding_mode import FxTSMCParams
 from controller_runtime.control.underactuated import UnderactuatedParams
 
 
-def lemma1_bound(p: FxTSMCParams) -> float:
+def fixed_time(alpha: float, beta: float, m: int, n: int, p: int, q: int) -> float:
     """Lemma 1: dz/dt = -alpha sig^{m/n}(z) - beta sig^{p/q}(z) settles, from any z(0), within
-    T_max = (1/alpha) n/(m-n) + (1/beta) q/(q-p). Table 2 gives 0.5 + 1.5 = 2.0 s."""
-    return p.n / (p.alpha * (p.m - p.n)) + p.q / (p.beta * (p.q - p.p))
+    T_max = (1/alpha) n/(m-n) + (1/beta) q/(q-p)."""
+    return n / (alpha * (m - n)) + q / (beta * (q - p))
+
+
+def lemma1_bound(p: FxTSMCParams) -> float:
+    """Lemma 1 with the FxTSMC's gains: Table 2 gives 0.5 + 1.5 = 2.0 s."""
+    return fixed_time(p.alpha, p.beta, p.m, p.n, p.p, p.q)
 
 
 def theorem3_bound(p: FxTSMCParams) -> float:
@@ -39,6 +44,16 @@ def finite_time_bound(beta: float, p: int, q: int, s0: float) -> float:
 def underactuated_bounds(p: UnderactuatedParams) -> tuple[float, float, float]:
     """(T_S, T_psi, 2 T_S + T_psi) of docs/vehicle_controller.md: Lemma 1 for the surfaces (the
     translation's |S| and the yaw rate's S2), then for the velocity errors, then for the heading."""
-    t_s = p.n / (p.alpha * (p.m - p.n)) + p.q / (p.beta * (p.q - p.p))
-    t_psi = p.n / (p.alpha_psi * (p.m - p.n)) + p.q / (p.beta_psi * (p.q - p.p))
+    t_s = fixed_time(p.alpha, p.beta, p.m, p.n, p.p, p.q)
+    t_psi = fixed_time(p.alpha_psi, p.beta_psi, p.m, p.n, p.p, p.q)
     return t_s, t_psi, 2.0 * t_s + t_psi
+
+
+def velocity_bound(controller: object) -> float | None:
+    """Within this every velocity error settles, whatever the start: Theorem 3 (eq. 32) for the
+    FxTSMC, 2 T_S for the underactuated FxTSMC; None for the baselines, which have none."""
+    if isinstance(controller, FxTSMCParams):
+        return theorem3_bound(controller)
+    if isinstance(controller, UnderactuatedParams):
+        return 2.0 * underactuated_bounds(controller)[0]
+    return None

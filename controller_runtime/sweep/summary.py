@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from controller_runtime.control.bounds import finite_time_bound, theorem3_bound, underactuated_bounds
+from controller_runtime.control.bounds import finite_time_bound, underactuated_bounds, velocity_bound
 from controller_runtime.sweep.spec import SweepSpec
 
 VELOCITY = ("initial_velocity_error_mps", "settling_velocity_s", "initial velocity error |e(0)| [m/s]",
@@ -32,7 +32,7 @@ def controller_bound(controller: Any) -> tuple[str, float | None, Any]:
     """(name, fixed bound or None, bound as a function of the initial error or None)."""
     tag = type(controller).__struct_config__.tag
     if tag == "fxtsmc":
-        return tag, theorem3_bound(controller), None
+        return tag, velocity_bound(controller), None
     if tag == "underactuated_fxtsmc":
         return tag, underactuated_bounds(controller)[0], None
     if tag == "finite_time_tsmc":
@@ -69,11 +69,11 @@ def _heat_map(fig, ax, spec: SweepSpec, rows: dict[int, dict[str, Any]], keys: l
     grid = np.full((len(b), len(a)), np.nan)
     for run, row in rows.items():
         values = spec.rows[run]
-        column = axes(spec.scenario_for(values).config.controller)[1]
+        column = axes(spec.controller_for(run))[1]
         grid[b.index(values[keys[1]]), a.index(values[keys[0]])] = row[column]
     image = ax.imshow(np.where(np.isfinite(grid), grid, np.nan), origin="lower", aspect="auto", cmap="viridis",
                       extent=(min(a), max(a), min(b), max(b)))
-    label = axes(spec.scenario_for(spec.rows[0]).config.controller)[3]
+    label = axes(spec.controller_for(0))[3]
     fig.colorbar(image, ax=ax, label=f"{label} (blank: not settled)")
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1])
@@ -87,7 +87,7 @@ def _scatter(ax, spec: SweepSpec, rows: dict[int, dict[str, Any]]) -> None:
     for run, row in sorted(rows.items()):
         if row["status"] != "completed":
             continue  # a diverged or failed run has no settling time: it is counted in the title
-        controller = spec.scenario_for(spec.rows[run]).config.controller
+        controller = spec.controller_for(run)
         name, fixed, curve = controller_bound(controller)
         x_key, y_key, *labels = axes(controller)
         groups.setdefault(name, []).append((row[x_key], row[y_key]))
@@ -128,7 +128,7 @@ def settling_table(spec: SweepSpec, rows: dict[int, dict[str, Any]],
     for run, row in sorted(rows.items()):
         if row["status"] != "completed":
             continue
-        controller = spec.scenario_for(spec.rows[run]).config.controller
+        controller = spec.controller_for(run)
         name, fixed, curve = controller_bound(controller)
         x_key, y_key, _, _ = axes(controller)
         by.setdefault(name, []).append((row[x_key], row[y_key]))
