@@ -51,6 +51,7 @@ class SweepSpec:
     vary: dict[str, Any]
     rows: list[dict[str, Any]] = field(default_factory=list)
     text: str = ""
+    _controllers: dict[tuple, Any] = field(default_factory=dict, repr=False)
 
     @property
     def keys(self) -> list[str]:
@@ -58,6 +59,14 @@ class SweepSpec:
 
     def scenario_for(self, values: dict[str, Any]):
         return load_scenario(self.scenario, self.config, {**self.overrides, **values})
+
+    def controller_for(self, run: int) -> Any:
+        """Run `run`'s controller parameters, decoded once for each set of controller.* values."""
+        values = self.rows[run]
+        key = tuple((k, repr(v)) for k, v in values.items() if k.split(".")[0] == "controller")
+        if key not in self._controllers:
+            self._controllers[key] = self.scenario_for(values).config.controller
+        return self._controllers[key]
 
 
 def _distribution(key: str, spec: Any, mode: str) -> Any:
