@@ -197,18 +197,19 @@ class VehicleLink:
         """A parameter's value (None if the vehicle has no such parameter or does not answer)."""
         for _ in range(tries):
             self.mav.param_request_read_send(self.target_system, self.target_component, name.encode(), -1)
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                for msg in self.receive():
-                    if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
-                        return float(msg.param_value)
-                self._wait_step()
+            value = self._param_value(name, timeout)
+            if value is not None:
+                return value
         return None
 
     def set_param(self, name: str, value: float, timeout: float = 2.0) -> float | None:
         """PARAM_SET; the value the vehicle reports back (None: no answer)."""
         self.mav.param_set_send(self.target_system, self.target_component, name.encode(), float(value),
                                 mavlink.MAV_PARAM_TYPE_REAL32)
+        return self._param_value(name, timeout)
+
+    def _param_value(self, name: str, timeout: float) -> float | None:
+        """The value of the next PARAM_VALUE for `name` within `timeout` (None: none came)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             for msg in self.receive():
