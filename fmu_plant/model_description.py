@@ -146,9 +146,9 @@ def fmi3_model_description() -> str:
     vr = {v.name: v.vr for v in variables}
     for v in variables:
         if v.causality == "output":
-            ET.SubElement(ms, "Output", valueReference=str(v.vr), **_fmi3_dependencies(v, vr))
+            ET.SubElement(ms, "Output", valueReference=str(v.vr), **_dependencies(v, vr))
     for v in derivatives(variables):
-        ET.SubElement(ms, "ContinuousStateDerivative", valueReference=str(v.vr), **_fmi3_dependencies(v, vr))
+        ET.SubElement(ms, "ContinuousStateDerivative", valueReference=str(v.vr), **_dependencies(v, vr))
     for v in _initial_unknowns(variables):
         ET.SubElement(ms, "InitialUnknown", valueReference=str(v.vr))
     for v in event_indicators(variables):
@@ -156,21 +156,13 @@ def fmi3_model_description() -> str:
     return _serialize(root)
 
 
-def _fmi3_dependencies(v: Variable, vr: dict[str, int]) -> dict[str, str]:
-    """FMI 3: the value references v depends on (states and inputs), all of kind `dependent`."""
+def _dependencies(v: Variable, number: dict[str, int]) -> dict[str, str]:
+    """The variables v depends on (states and inputs), all of kind `dependent`, each by its
+    number: the value reference in FMI 3, the 1-based index in FMI 2."""
     names = dependencies().get(v.name)
     if names is None:
         return {}
-    return {"dependencies": " ".join(str(vr[n]) for n in names),
-            "dependenciesKind": " ".join(["dependent"] * len(names))}
-
-
-def _fmi2_dependencies(v: Variable, index: dict[str, int]) -> dict[str, str]:
-    """FMI 2: the same, by 1-based index."""
-    names = dependencies().get(v.name)
-    if names is None:
-        return {}
-    return {"dependencies": " ".join(str(index[n]) for n in names),
+    return {"dependencies": " ".join(str(number[n]) for n in names),
             "dependenciesKind": " ".join(["dependent"] * len(names))}
 
 
@@ -217,7 +209,7 @@ def fmi2_model_description() -> str:
     ):
         el = ET.SubElement(ms, tag)
         for v in group:
-            deps = _fmi2_dependencies(v, by_name) if tag != "InitialUnknowns" else {}
+            deps = _dependencies(v, by_name) if tag != "InitialUnknowns" else {}
             ET.SubElement(el, "Unknown", index=str(index[v.vr]), **deps)
     return _serialize(root)
 
