@@ -24,8 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hil.sitl_launcher import default_parm_files, run_in_private_netns, sitl_command
+
 ROOT = Path(__file__).resolve().parent.parent
-PARM = ROOT / "hil" / "ardupilot" / "hovercraft.parm"
 FRAME_RATE = 400  # SIM_RATE_HZ of hovercraft.parm
 
 
@@ -37,8 +38,7 @@ def frames_per_second(binary: Path, speedup: float, seconds: float, work: Path) 
     physics = subprocess.Popen(_acv("sitl-physics", "--duration", str(seconds + 8), "--out", str(work / "p.mcap")),
                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     time.sleep(2.0)
-    sitl = subprocess.Popen([str(binary), "--model", "JSON:127.0.0.1", "--speedup", f"{speedup:g}", "-I0",
-                             "--defaults", f"{binary.parent / 'rover.parm'},{PARM}"], cwd=work,
+    sitl = subprocess.Popen(sitl_command(binary, speedup, default_parm_files(binary, [])), cwd=work,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         for _ in range(100):  # SITL starts its firmware (and its frames) once a client connects
@@ -125,9 +125,8 @@ def main() -> None:
     if args.inner:
         inner(args)
         return
-    cmd = ["unshare", "--net", "--", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", sys.executable, __file__,
-           "--inner", "--ardupilot", args.ardupilot, "--seconds", str(args.seconds)]
-    sys.exit(subprocess.call(cmd))
+    sys.exit(run_in_private_netns([sys.executable, __file__, "--inner", "--ardupilot", args.ardupilot,
+                                   "--seconds", str(args.seconds)]))
 
 
 if __name__ == "__main__":

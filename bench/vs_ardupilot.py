@@ -36,9 +36,9 @@ from controller_runtime.scenario import load_scenario
 from hil.link import VehicleLink
 from hil.mavlink import ARDUPILOT_MODES, mavlink
 from hil.preflight import Preflight
+from hil.sitl_launcher import default_parm_files, read_parm_file, run_in_private_netns, sitl_command
 
 ROOT = Path(__file__).resolve().parent.parent
-HOVERCRAFT = ROOT / "hil" / "ardupilot" / "hovercraft.parm"
 GUIDED = Path(__file__).resolve().parent / "ardupilot_guided.parm"
 TARGET_HZ = 10.0
 POSITION_ONLY = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
@@ -70,11 +70,6 @@ def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float,
     return _second_half(ticks["t"], ticks["x_e"], ticks["y_e"], duration), float(ticks["thrust"].max())
 
 
-def _parm_values(path: Path) -> dict[str, float]:
-    rows = [line.split() for line in path.read_text().splitlines() if line.strip() and not line.startswith("#")]
-    return {name: float(value) for name, value in rows}
-
-
 def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
                      tuning: Path = GUIDED) -> tuple[float, float]:
     """(RMS second half, mean speed) of Rover GUIDED following the streamed reference point."""
@@ -85,8 +80,7 @@ def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(2.0)
     console = open(work / "guided-sitl.txt", "wb")  # noqa: SIM115 - closed below
-    sitl = subprocess.Popen([str(binary), "--model", "JSON:127.0.0.1", "--speedup", "10", "-I0", "--defaults",
-                             f"{binary.parent / 'rover.parm'},{HOVERCRAFT},{tuning}"], cwd=work, stdout=console,
+    sitl = subprocess.Popen(sitl_command(binary, 10, default_parm_files(binary, [tuning])), cwd=work, stdout=console,
                             stderr=subprocess.STDOUT)
     link = None
     try:
@@ -100,7 +94,7 @@ def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
         link.wait_for_vehicle(60)
         pre = Preflight(link, "ardupilot", say=lambda text: None)
         pre.request_telemetry(rate)
-        wanted = _parm_values(tuning)
+        wanted = read_parm_file(tuning)
         got = {name: link.read_param(name) for name in wanted}
         unknown = sorted(n for n, v in got.items() if v is None)
         if unknown:
@@ -179,11 +173,11 @@ def main() -> None:
     if args.inner:
         inner(args)
         return
-    cmd = ["unshare", "--net", "--", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", sys.executable, __file__,
-           "--inner", "--ardupilot", args.ardupilot, "--duration", f"{args.duration:g}", "--rate", f"{args.rate:g}",
+    cmd = [sys.executable, __file__, "--inner", "--ardupilot", args.ardupilot, "--duration", f"{args.duration:g}",
+           "--rate", f"{args.rate:g}",
            *(["--only", args.only] if args.only else []), *(["--keep", args.keep] if args.keep else []),
            "--tuning", args.tuning]
-    sys.exit(subprocess.call(cmd))
+    sys.exit(run_in_private_netns(cmd))
 
 
 if __name__ == "__main__":

@@ -52,6 +52,12 @@ def in_private_netns() -> bool:
 def rerun_in_private_netns(argv: list[str]) -> int:
     """This command again, inside a new network namespace with loopback up; Refused where
     none can be made (no unshare or ip, or not allowed)."""
+    return run_in_private_netns([sys.executable, "-m", "controller_runtime.cli", *argv])
+
+
+def run_in_private_netns(command: list[str]) -> int:
+    """`command` inside a new network namespace with loopback up, waited for (a Ctrl-C reaches
+    it too: its orderly stop is awaited); its exit status. Refused where none can be made."""
     unshare, ip = shutil.which("unshare"), shutil.which("ip")
     if not unshare or not ip:
         raise Refused("acv sitl runs SITL in a private network namespace (it listens on 0.0.0.0) and needs "
@@ -61,8 +67,7 @@ def rerun_in_private_netns(argv: list[str]) -> int:
         why = probe.stderr.strip() or f"exit status {probe.returncode}"
         raise Refused(f"acv sitl will not start SITL outside a private network namespace (it listens on 0.0.0.0), "
                       f"and none can be made here: {why} (run as root)")
-    cmd = [unshare, "--net", "--", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", sys.executable, "-m",
-           "controller_runtime.cli", *argv]
+    cmd = [unshare, "--net", "--", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", *command]
     child = subprocess.Popen(cmd, env={**os.environ, NETNS_ENV: "1"})
     while True:
         try:
@@ -122,6 +127,12 @@ def _stop_sitl(proc: subprocess.Popen | None) -> None:
 def sitl_command(binary: Path, speedup: float, parm_files: list[Path]) -> list[str]:
     return [str(binary), "--model", "JSON:127.0.0.1", "--speedup", f"{speedup:g}", "-I0",
             "--defaults", ",".join(str(p) for p in parm_files)]
+
+
+def read_parm_file(path: Path) -> dict[str, float]:
+    """An ArduPilot parameter file's NAME VALUE rows (blank lines and # comments skipped)."""
+    rows = [line.split() for line in Path(path).read_text().splitlines() if line.strip() and not line.startswith("#")]
+    return {name: float(value) for name, value in rows}
 
 
 def default_parm_files(binary: Path, extra: list[Path]) -> list[Path]:

@@ -20,20 +20,16 @@ from sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
 from controller_runtime.log.reader import read_run
 from controller_runtime.runtime import run_cosim
 from controller_runtime.scenario import load_scenario, with_overrides
+from hil.sitl_launcher import HOVERCRAFT_PARM, read_parm_file
 
 ARDUPILOT = ardupilot_binary()
 REASON = ("no ArduPilot SITL binary (set ACV_ARDUPILOT or provide ../shared/ardupilot-sitl/ardurover)"
           if ARDUPILOT is None else netns_problem())
 pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
-PARM = ROOT / "hil" / "ardupilot" / "hovercraft.parm"
+PARM = HOVERCRAFT_PARM
 DURATION = 20.0
 RATE = 50.0
 FACTOR = 2.0
-
-
-def _parm_values() -> dict[str, float]:
-    rows = [line.split() for line in PARM.read_text().splitlines() if line.strip() and not line.startswith("#")]
-    return {name: float(value) for name, value in rows}
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +60,7 @@ def sitl(tmp_path_factory):
 
 def test_hovercraft_parm_names_are_all_known_to_this_ardupilot(sitl):
     ns, _, _ = sitl
-    wanted = _parm_values()
+    wanted = read_parm_file(PARM)
     got = json.loads(ns.python("sitl_gcs.py", "params", *wanted).stdout)
     unknown = sorted(name for name, value in got.items() if value is None)
     assert not unknown, f"ArduPilot does not know {unknown}"
