@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -18,6 +19,11 @@ from hil.mavlink import connect, mavlink, next_message
 from hil.signing import install_signing
 
 ACK_SETTLE_S = 0.4  # PX4 answers a refused mode ACCEPTED first and the real result right after
+# PX4 sends and takes integer parameters bytewise: the int32's bytes in PARAM_VALUE's float field
+# (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE); ArduPilot casts them to float
+INT_PARAM_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8: "<B3x", mavlink.MAV_PARAM_TYPE_INT8: "<b3x",
+                   mavlink.MAV_PARAM_TYPE_UINT16: "<H2x", mavlink.MAV_PARAM_TYPE_INT16: "<h2x",
+                   mavlink.MAV_PARAM_TYPE_UINT32: "<I", mavlink.MAV_PARAM_TYPE_INT32: "<i"}
 
 
 @dataclass
@@ -34,6 +40,7 @@ class Telemetry:
     heartbeat_time: float = -math.inf
     sensors: tuple[int, int, int] | None = None  # SYS_STATUS present, enabled, health
     ekf_flags: int | None = None
+    last_text: str = ""  # the vehicle's last STATUSTEXT (its own reason for refusing, usually)
     counts: dict[str, int] = field(default_factory=dict)
 
     @property
@@ -73,6 +80,8 @@ class VehicleLink:
         self.mav = self.conn.mav
         self.target_system = 0
         self.target_component = 1
+        self.autopilot = mavlink.MAV_AUTOPILOT_INVALID  # from the vehicle's first HEARTBEAT
+        self.param_types: dict[str, int] = {}  # MAV_PARAM_TYPE of each parameter read
         self.tel = Telemetry()
         self.lost = False  # the transport failed (e.g. TCP closed by SITL)
         self.keep_alive: Callable[[], None] = lambda: None  # run while waiting (our heartbeat, PX4's stream)
@@ -135,6 +144,7 @@ class VehicleLink:
         elif kind == "EKF_STATUS_REPORT":
             t.ekf_flags = msg.flags
         elif kind == "STATUSTEXT":
+            t.last_text = msg.text.strip()
             self.on_text(msg.severity, msg.text)
         return True
 
@@ -159,6 +169,7 @@ class VehicleLink:
                 if msg.get_type() == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS and msg.autopilot != \
                         mavlink.MAV_AUTOPILOT_INVALID:
                     self.target_system, self.target_component = msg.get_srcSystem(), msg.get_srcComponent()
+                    self.autopilot = msg.autopilot
                     t = self.tel
                     t.custom_mode, t.base_mode, t.system_status = msg.custom_mode, msg.base_mode, msg.system_status
                     t.heartbeat_time = time.monotonic()
@@ -203,10 +214,19 @@ class VehicleLink:
         return None
 
     def set_param(self, name: str, value: float, timeout: float = 2.0) -> float | None:
-        """PARAM_SET; the value the vehicle reports back (None: no answer)."""
-        self.mav.param_set_send(self.target_system, self.target_component, name.encode(), float(value),
-                                mavlink.MAV_PARAM_TYPE_REAL32)
+        """PARAM_SET, in the parameter's own type (PX4: read first, integers sent bytewise); the
+        value the vehicle reports back (None: no answer)."""
+        if self._bytewise() and name not in self.param_types:
+            self.read_param(name)
+        kind = self.param_types.get(name, mavlink.MAV_PARAM_TYPE_REAL32)
+        wire = float(value)
+        if self._bytewise() and kind in INT_PARAM_TYPES:
+            wire = struct.unpack("<f", struct.pack(INT_PARAM_TYPES[kind], int(value)))[0]
+        self.mav.param_set_send(self.target_system, self.target_component, name.encode(), wire, kind)
         return self._param_value(name, timeout)
+
+    def _bytewise(self) -> bool:
+        return self.autopilot == mavlink.MAV_AUTOPILOT_PX4
 
     def _param_value(self, name: str, timeout: float) -> float | None:
         """The value of the next PARAM_VALUE for `name` within `timeout` (None: none came)."""
@@ -214,6 +234,10 @@ class VehicleLink:
         while time.monotonic() < deadline:
             for msg in self.receive():
                 if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
+                    self.param_types[name] = msg.param_type
+                    if self._bytewise() and msg.param_type in INT_PARAM_TYPES:
+                        return float(struct.unpack(INT_PARAM_TYPES[msg.param_type],
+                                                   struct.pack("<f", msg.param_value))[0])
                     return float(msg.param_value)
             self._wait_step()
         return None

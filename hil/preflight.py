@@ -91,7 +91,7 @@ class Preflight:
         """ArduPilot's parameters against the bridge's configuration: Refused where our commands
         would be ignored; the list of warnings otherwise (printed and logged by the caller)."""
         if self.autopilot != "ardupilot":
-            return []
+            return self._px4_warnings()
         warnings = []
         gcs = self.param("MAV_GCS_SYSID")
         gcs = gcs if gcs is not None else self.param("SYSID_MYGCS")
@@ -124,12 +124,24 @@ class Preflight:
                             "thrust steps (0 turns the limit off)")
         return warnings
 
+    def _px4_warnings(self) -> list[str]:
+        """PX4's parameters that stop a ground craft from flying (seen with its SIH rover)."""
+        threshold = self.param("FD_IMB_PROP_THR")
+        if threshold:
+            return [f"FD_IMB_PROP_THR is {threshold:g}: PX4's imbalanced-propeller detector reads a ground craft's "
+                    "vibration as a bad propeller and then refuses to arm again until it reboots (0 turns it off)"]
+        return []
+
     # -- readiness, mode, arming -------------------------------------------------------------
     def not_ready(self, telemetry_timeout: float) -> str:
         """Why the vehicle cannot fly yet, in words ('' once it can)."""
         t, now = self.link.tel, time.monotonic()
-        if t.system_status in (mavlink.MAV_STATE_UNINIT, mavlink.MAV_STATE_BOOT, mavlink.MAV_STATE_CALIBRATING):
+        if t.system_status == mavlink.MAV_STATE_BOOT:
             return "booting"
+        if t.system_status == mavlink.MAV_STATE_CALIBRATING:
+            return "calibrating"
+        if t.system_status == mavlink.MAV_STATE_UNINIT:  # PX4: while booting and whenever arming checks fail
+            return "not initialised (system status UNINIT: still booting, or its arming checks fail)"
         if t.ekf_flags is not None and ((t.ekf_flags & EKF_NEEDED) != EKF_NEEDED or t.ekf_flags & EKF_BAD):
             return f"waiting for the EKF to have a position (EKF_STATUS_REPORT flags {t.ekf_flags:#x})"
         if now - t.position_time > telemetry_timeout or now - t.attitude_time > telemetry_timeout:
@@ -152,7 +164,8 @@ class Preflight:
                 self.say(f"vehicle: {why}")
                 shown = why
             self.link.pump(0.25)
-        raise Refused(f"the vehicle was not ready within --ready-timeout {timeout:g} s: {shown}")
+        said = f"; it last said: {self.link.tel.last_text}" if self.link.tel.last_text else ""
+        raise Refused(f"the vehicle was not ready within --ready-timeout {timeout:g} s: {shown}{said}")
 
     def enter_manual(self) -> None:
         if self.autopilot == "ardupilot":

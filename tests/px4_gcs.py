@@ -4,6 +4,7 @@
                                  checked); prints "refused: ..." or "mode: ..."
   px4_gcs.py URL disarm          force a disarm (MAV_CMD_COMPONENT_ARM_DISARM, 21196), as a pilot
                                  with a second ground station would
+  px4_gcs.py URL param NAME V    set a parameter with our link; prints {"before": .., "after": ..}
 
 PX4 sends its ground-station stream to UDP 14550 and its onboard stream to 14540 (and listens on
 18570 and 14580): a second station takes the onboard link while `acv hil` holds 14550.
@@ -11,6 +12,7 @@ PX4 sends its ground-station stream to UDP 14550 and its onboard stream to 14540
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -32,6 +34,9 @@ def main() -> int:
             print(f"refused: {exc}")
     elif action == "disarm":
         print("ack", link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196))
+    elif action == "param":
+        before = link.read_param(args[0])
+        print(json.dumps({"before": before, "after": link.set_param(args[0], float(args[1]))}))
     link.close()
     return 0
 

@@ -7,6 +7,7 @@ missing; CI has both."""
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import signal
 import time
@@ -30,11 +31,21 @@ def px4(tmp_path_factory):
     with Netns() as ns:
         console = open(work / "px4.txt", "wb")  # noqa: SIM115 - closed at teardown
         proc = ns.popen("px4", "-d", cwd=work, env=env, stdout=console)
+        # PX4's imbalanced-propeller detector reads the SIH rover's motion as a bad propeller and
+        # then refuses every arming until a reboot (what `acv hil` warns of): off, as on a real craft
+        ns.acv_params = ns.python("px4_gcs.py", "udpin:127.0.0.1:14540", "param", "FD_IMB_PROP_THR", "0")
         yield ns, work
         proc.send_signal(signal.SIGINT)  # PX4 stops on SIGINT, then SIGTERM
         with contextlib.suppress(Exception):  # the namespace's teardown kills what is left
             proc.wait(timeout=10)
         console.close()
+
+
+def test_integer_parameters_are_read_and_set_as_px4_encodes_them(px4):
+    ns, _ = px4
+    assert ns.acv_params.returncode == 0, ns.acv_params.stderr
+    # PX4's default threshold (an int32 sent bytewise: 30, not the float 4.2e-44 its bits make)
+    assert json.loads(ns.acv_params.stdout.splitlines()[-1]) == {"before": 30.0, "after": 0.0}
 
 
 def test_acv_hil_drives_px4_in_manual(px4):
