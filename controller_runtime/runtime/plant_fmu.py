@@ -11,15 +11,13 @@ import collections
 import contextlib
 import ctypes
 import itertools
-import shutil
 import weakref
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from fmpy import extract, read_model_description
-
 from controller_runtime.control.vehicle_model import STATE_NAMES
+from controller_runtime.runtime import fmu_library
 
 INPUTS = ("T", "delta", "F_wu", "F_wv", "M_wr")
 OUTPUTS = (*STATE_NAMES, "x_dot", "y_dot", "u_dot", "v_dot", "r_dot")
@@ -65,8 +63,8 @@ class PlantFMU:
         self.path = Path(fmu_path)
         instance_name = f"{instance_name}#{next(_names)}"
         self.messages: collections.deque[str] = collections.deque(maxlen=64)  # the FMU's newest log lines
-        self._unzipdir = extract(str(self.path))
         self._fmu = None
+        self._loaded: fmu_library.LoadedFMU | None = fmu_library.acquire(self.path, instance_name)
         try:
             self._open(instance_name, dict(parameters or {}), start_time)
         except BaseException:
@@ -75,24 +73,21 @@ class PlantFMU:
 
     # -- set-up ---------------------------------------------------------------------------
     def _open(self, instance_name: str, parameters: dict[str, float | bool], start_time: float) -> None:
-        md = read_model_description(self._unzipdir)
-        self.fmi_version = int(md.fmiVersion[0])
+        loaded = self._loaded
+        md = loaded.model_description
+        self.fmi_version = loaded.fmi_version
         self.model_description = md
         self.variables = {v.name: v for v in md.modelVariables}
         unknown = sorted(set(parameters) - set(self.variables))
         if unknown:
             raise FmuError(f"the FMU has no parameter named {', '.join(unknown)}")
-        common = {"guid": md.guid, "unzipDirectory": self._unzipdir,
-                  "modelIdentifier": md.coSimulation.modelIdentifier, "instanceName": instance_name}
+        slave = loaded.slave
         if self.fmi_version == 3:
-            from fmpy.fmi3 import FMU3Slave
-
-            self._fmu = FMU3Slave(**common)
-            self._fmu.instantiate(logMessage=self._on_log3)
+            slave.instantiate(logMessage=self._on_log3)
+            self._fmu = slave
         else:
             from fmpy import calloc, free
             from fmpy.fmi2 import (
-                FMU2Slave,
                 fmi2CallbackAllocateMemoryTYPE,
                 fmi2CallbackFreeMemoryTYPE,
                 fmi2CallbackFunctions,
@@ -100,7 +95,6 @@ class PlantFMU:
             )
             from fmpy.logging import addLoggerProxy
 
-            self._fmu = FMU2Slave(**common)
             cb = fmi2CallbackFunctions()
             _FMI2_INSTANCES[instance_name] = self
             cb.logger = fmi2CallbackLoggerTYPE(_fmi2_log)
@@ -108,7 +102,8 @@ class PlantFMU:
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             addLoggerProxy(ctypes.byref(cb))
             self._callbacks = cb
-            self._fmu.instantiate(callbacks=cb)
+            slave.instantiate(callbacks=cb)
+            self._fmu = slave
         self._call(self._enter_initialization, start_time)
         for name, value in parameters.items():
             self.set(name, value)
@@ -245,12 +240,14 @@ class PlantFMU:
         self.time = time
 
     def close(self) -> None:
+        """Terminate and free the instance; the loaded binary is kept for the next one."""
         if self._fmu is not None:
             with contextlib.suppress(Exception):  # already in error or terminated: freeing is still right
                 self._fmu.terminate()
-            self._fmu.freeInstance()
-            self._fmu = None
-        shutil.rmtree(self._unzipdir, ignore_errors=True)
+        if self._loaded is not None:
+            fmu_library.release(self._loaded, instantiated=self._fmu is not None)
+            self._loaded = None
+        self._fmu = None
 
     def __enter__(self) -> PlantFMU:
         return self
