@@ -16,13 +16,17 @@ from pathlib import Path
 from typing import Any
 
 from controller_runtime.errors import UserError
-from controller_runtime.sweep.runs import COLUMNS, run_row
+from controller_runtime.sweep.runs import COLUMNS, run_rows, warm_worker
 from controller_runtime.sweep.spec import SweepSpec
 
 PARQUET_EVERY_S = 2.0
-# A worker's statistical profiler samples every thread's stack each 10 ms and the event loop wakes
-# each 20 ms to check itself, both taking the GIL from the run: 20 % of a run's time (bench/sweep.py).
-QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms"}
+MAX_RUNS_PER_TASK = 10  # what a kill can lose of a task in flight; at least 4 tasks a worker
+# A worker's statistical profiler samples every thread's stack each 10 ms, its event loop wakes each
+# 20 ms to check itself, and its memory and system monitors poll psutil every 100 and 500 ms, all
+# taking the GIL from the run: 20 % of a run's time, then 8 % with the first two quiet
+# (bench/sweep.py). Runs are small: a memory check each 2 s still pauses a worker in time.
+QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
+                 "distributed.worker.memory.monitor-interval": "2s", "distributed.admin.system-monitor.interval": "2s"}
 
 
 @dataclass
@@ -153,18 +157,24 @@ def run_sweep(spec: SweepSpec, out_dir: Path, workers: int | None = None, schedu
 def _collect(client, todo, tables, logs, rows, out_dir, spec, report, progress, t0) -> None:
     from dask.distributed import as_completed
 
-    futures = client.map(run_row, todo, tables, logs, pure=False)
+    client.run(warm_worker)
+    workers = max(1, len(client.scheduler_info().get("workers", {})))
+    size = max(1, min(MAX_RUNS_PER_TASK, len(todo) // (4 * workers)))
+    chunks = [slice(i, i + size) for i in range(0, len(todo), size)]
+    futures = client.map(run_rows, [todo[c] for c in chunks], [tables[c] for c in chunks], [logs[c] for c in chunks],
+                         pure=False)
     last_write = time.monotonic()
     try:
         with open(out_dir / "rows.jsonl", "a") as journal:
             for future in as_completed(futures):
-                row = future.result()
+                done = future.result()
                 future.release()  # the worker forgets the result: 2000 held rows slowed a sweep by a third
-                journal.write(json.dumps(row) + "\n")
+                for row in done:
+                    journal.write(json.dumps(row) + "\n")
+                    rows[row["run"]] = row
+                    report.ran += 1
+                    report.failed += row["status"] != "completed"
                 journal.flush()
-                rows[row["run"]] = row
-                report.ran += 1
-                report.failed += row["status"] != "completed"
                 if time.monotonic() - last_write >= PARQUET_EVERY_S:
                     write_results(out_dir, spec, rows)
                     last_write = time.monotonic()

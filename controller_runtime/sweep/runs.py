@@ -43,3 +43,19 @@ def run_row(run: int, table: dict[str, Any], log_path: str | None = None) -> dic
         row[column] = float(value) if isinstance(value, int | float) else float("nan")
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def run_rows(runs: list[int], tables: list[dict[str, Any]], log_paths: list[str | None]) -> list[dict[str, Any]]:
+    """Several runs in one Dask task, one after another: a task per run keeps the worker's event
+    loop busy beside the run (15 % slower runs, bench/sweep.py)."""
+    return [run_row(run, table, log) for run, table, log in zip(runs, tables, log_paths, strict=True)]
+
+
+def warm_worker() -> None:
+    """Import what a run needs once per worker, before the first run (a per-sweep cost, like the
+    cluster's start, not one of the first run's)."""
+    import fmpy.fmi2
+    import fmpy.fmi3  # noqa: F401
+
+    from controller_runtime.runtime import run_cosim  # noqa: F401
+    from controller_runtime.scenario import parse_scenario  # noqa: F401
