@@ -29,8 +29,11 @@ jsdeps:
 	@if command -v npm > /dev/null; then npm ci --prefix tests/js --no-audit --no-fund --loglevel=error \
 		> $(VENV)/npm-install.log 2>&1 || (tail -20 $(VENV)/npm-install.log; exit 1); fi
 
+# Two pytest workers, each module on one (a module's autopilot boots once): most of the suite
+# waits on wall-clock flights, so two halve its time even on two CPUs.
+TEST_WORKERS ?= 2
 test: fmu lint jsdeps
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope
 
 bench: fmu
 	$(BIN)/python bench/fmu_step.py
