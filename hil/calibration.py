@@ -56,6 +56,18 @@ class ChannelCalibration:
             norm = (pwm - c.pwm_trim) / (c.pwm_trim - c.pwm_min)
         return -norm if c.reversed else norm
 
+    def to_percent(self, pwm: float) -> int:
+        """PWM -> a whole percent in [-100, 100], as ArduPilot Rover reads a throttle stick
+        (RC_Channel::pwm_to_angle_dz_trim: C's integer division, toward zero); 0 out of range."""
+        c = self.table
+        if not self.valid(pwm):
+            return 0
+        offset = int(pwm) - c.pwm_trim
+        span = (c.pwm_max - c.pwm_trim) if offset > 0 else (c.pwm_trim - c.pwm_min)
+        percent = abs(100 * offset) // span if span else 0
+        percent = percent if offset >= 0 else -percent
+        return -percent if c.reversed else percent
+
 
 @dataclass(frozen=True)
 class ActuatorCalibration:

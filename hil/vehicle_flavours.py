@@ -6,11 +6,13 @@ p2 (or SET_MODE's custom_mode) names the mode; a mode it does not fly is DENIED.
 PX4: HEARTBEAT.custom_mode = main << 16 | sub << 24 (px4_custom_mode.h); boots in AUTO.LOITER;
 DO_SET_MODE p2 = main mode, p3 = sub mode; a mode it does not fly is acknowledged ACCEPTED and
 then TEMPORARILY_REJECTED with "Unsupported main mode", as PX4's commander answers; arming in
-Manual needs MANUAL_CONTROL arriving. Both fly MANUAL (commands pass) and a hold (no thrust,
+Manual needs MANUAL_CONTROL arriving. Rover reads the throttle as a whole percent; PX4 takes
+it as it comes. Both fly MANUAL (commands pass) and a hold (no thrust,
 steering centred): HOLD on ArduPilot, AUTO.LOITER on PX4."""
 
 from __future__ import annotations
 
+from hil.calibration import ChannelCalibration
 from hil.mavlink import ARDUPILOT_MODES, PX4_MODES, mavlink, px4_custom_mode
 
 MANUAL_CONTROL_FRESH_S = 0.5
@@ -42,6 +44,10 @@ class ArduPilotFlavour:
     def arming_refusal(self, custom_mode: int, manual_control_age: float) -> str:
         return ""
 
+    def throttle_norm(self, channel: ChannelCalibration, pwm: float) -> float:
+        """Rover's MANUAL throttle: the stick read as a whole percent (RC_Channel's control_in)."""
+        return channel.to_percent(pwm) / 100.0
+
 
 class PX4Flavour:
     autopilot = mavlink.MAV_AUTOPILOT_PX4
@@ -72,6 +78,10 @@ class PX4Flavour:
         if self.manual(custom_mode) and manual_control_age > MANUAL_CONTROL_FRESH_S:
             return "Arming denied: Resolve system health failures first"
         return ""
+
+    def throttle_norm(self, channel: ChannelCalibration, pwm: float) -> float:
+        """PX4 passes MANUAL_CONTROL's throttle on as a float."""
+        return channel.to_norm(pwm)
 
 
 def flavour(autopilot: str) -> ArduPilotFlavour | PX4Flavour:

@@ -235,7 +235,8 @@ class SimulatedVehicle:
             self.counters.override_timeouts += 1
             self.last_override = -math.inf
             self.steer_pwm, self.throttle_pwm = self.cal.steering.pwm_trim, self.cal.throttle.pwm_trim
-        thrust, delta = self.cal.pwm_to_command(self.steer_pwm, self.throttle_pwm)
+        delta = self.cal.delta_max * self.cal.steering.to_norm(self.steer_pwm)
+        thrust = self.cal.norm_to_thrust(self.flavour.throttle_norm(self.cal.throttle, self.throttle_pwm))
         if not self.flavour.manual(self.custom_mode):  # the hold: no thrust, steering centred
             thrust, delta = 0.0, 0.0
         self.thrust = thrust if self.armed else 0.0  # no thrust while disarmed

@@ -10,6 +10,7 @@ import pytest
 
 from hil.actuator_messages import ActuatorSender, ErrorFeedback
 from hil.calibration import ActuatorCalibration
+from hil.vehicle_flavours import flavour
 
 
 def ardupilot_percent(pwm: int, trim: int = 1500, pwm_min: int = 1000, pwm_max: int = 2000) -> int:
@@ -57,3 +58,13 @@ def test_px4_takes_the_throttle_unrounded():
     cal = ActuatorCalibration(T_max=2.0, delta_max=0.5)
     sender = ActuatorSender(_Mav(), "px4", "manual_control", cal, target_system=1)
     assert sender.norms(0.0437, 0.1)[1] == pytest.approx(0.0437 / 2.0)
+
+
+def test_acv_vehicle_reads_rovers_throttle_as_rover_does_and_px4s_unrounded():
+    cal = ActuatorCalibration(T_max=2.0, delta_max=0.5)
+    rover, px4 = flavour("ardupilot"), flavour("px4")
+    for pwm in range(1000, 2001):
+        assert cal.throttle.to_percent(pwm) == ardupilot_percent(pwm)
+        assert rover.throttle_norm(cal.throttle, pwm) == ardupilot_percent(pwm) / 100
+        assert px4.throttle_norm(cal.throttle, pwm) == cal.throttle.to_norm(pwm)
+    assert rover.throttle_norm(cal.throttle, 0) == 0.0 == rover.throttle_norm(cal.throttle, 2200)  # off: neutral
