@@ -39,6 +39,7 @@ import msgspec
 
 from controller_runtime.control.constant_bearing import BearingGains, ConstantBearingGuidance
 from controller_runtime.control.constraints import NonNegative, Positive, PositiveInt, check_exponents
+from controller_runtime.control.delay_compensation import StatePredictor
 from controller_runtime.control.interface import Diagnostics, GuidedController
 from controller_runtime.control.notation import sgm, sign
 from controller_runtime.control.surfaces import FixedTimeLaw
@@ -55,7 +56,9 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     (21); max_yaw_rate [rad/s]; steerage_thrust [N]; heading_eps [rad]: below it the heading
     law's slope (infinite at 0 for the p/q power) stops growing; forward_force [N];
     heading_bandwidth [rad/s] of the command filter; heading_feedback, the share w of the
-    translation's feedback the nose turns for; observer_time [s] (0: no disturbance observer)."""
+    translation's feedback the nose turns for; observer_time [s] (0: no disturbance observer);
+    loop_delay [s], the state's age plus the command's way to the actuator over a link, which
+    the state is predicted over (delay_compensation; 0: acted on as measured)."""
 
     p: PositiveInt = 2
     q: PositiveInt = 3
@@ -76,6 +79,7 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     heading_bandwidth: Positive = 2.0
     observer_time: NonNegative = 0.3
     heading_feedback: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.3
+    loop_delay: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
     guidance: BearingGains = msgspec.field(default_factory=BearingGains)
 
     def __post_init__(self) -> None:
@@ -100,6 +104,7 @@ class UnderactuatedFxTSMC(GuidedController):
         self.law = FixedTimeLaw(p.alpha, p.beta, p.m, p.n, p.p, p.q)
         self.heading_law = FixedTimeLaw(p.alpha_psi, p.beta_psi, p.m, p.n, p.p, p.q)
         self._g1, self._g2 = p.m / p.n, p.p / p.q
+        self.predictor = StatePredictor(self.model, p.loop_delay, dt)
         self.reset()
 
     def make_guidance(self, params: UnderactuatedParams) -> ConstantBearingGuidance:
@@ -112,6 +117,7 @@ class UnderactuatedFxTSMC(GuidedController):
         self.last: tuple[float, float, float, float, float] | None = None  # u, v, r and the force made
         self.dist = (0.0, 0.0, 0.0)  # the disturbance observer's estimate
         self._e = self._s = self._gu = self._gv = 0.0  # |e|, |S|, g(e) of this step (V-2)
+        self.predictor.reset()
 
     def yaw_rate_reference(self, e_psi: float, r: float, psi_dot: float) -> tuple[float, float]:
         """(r_d, r_d_dot) of (V-3): r_d_dot from the slope of g_psi, taken at |e_psi| >= heading_eps
@@ -125,7 +131,7 @@ class UnderactuatedFxTSMC(GuidedController):
         return r_d, -slope * (r - psi_dot)
 
     def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
-        x, y, theta, u, v, r = state
+        x, y, theta, u, v, r = self.predictor.predict(state)  # as measured when loop_delay is 0
         p, md, law = self.params, self.model, self.law
         self.guidance.update(x, y, theta, u, v, r, ref)  # (V-1)
         c, s = math.cos(theta), math.sin(theta)
@@ -146,6 +152,7 @@ class UnderactuatedFxTSMC(GuidedController):
         d = self.record(ref, self._e, e_r, self._s, s2, want_x, math.atan2(want_y, max(want_x, 1e-12)),
                         int(thrust * math.cos(delta) < want_x - 1e-9), int(abs(delta) >= self.limits.delta_max))
         d.heading_d, d.e_heading = psi_d, e_psi
+        self.predictor.push(thrust, delta)
         return thrust, delta, d
 
     def translation(self, c: float, s: float, u: float, v: float, du: float,
