@@ -2,8 +2,8 @@
 (../shared/ardupilot-sitl or --ardupilot / ACV_ARDUPILOT) driving the plant FMU through
 `acv sitl-physics`:
 
-(a) ours: `acv sitl --scenario vehicle`, the underactuated FxTSMC flying through `acv hil` in
-    MANUAL (RC_CHANNELS_OVERRIDE at --rate);
+(a) ours: `acv sitl` (scenario vehicle_sitl: `vehicle` with the link's delays predicted over), the
+    underactuated FxTSMC flying through `acv hil` in MANUAL (RC_CHANNELS_OVERRIDE at --rate);
 (b) ArduPilot's: Rover in GUIDED following the reference point, streamed at 10 Hz as
     SET_POSITION_TARGET_LOCAL_NED (position only: Rover takes the position and navigates to it
     with its own waypoint, speed and steering-rate controllers), with Rover tuned for this craft
@@ -57,9 +57,9 @@ def _second_half(t: np.ndarray, ex: np.ndarray, ey: np.ndarray, duration: float)
 
 
 def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float, float]:
-    """(RMS second half, peak thrust) of `acv sitl --scenario vehicle`."""
+    """(RMS second half, peak thrust) of `acv sitl --scenario vehicle_sitl`."""
     log = work / "ours.mcap"
-    cmd = _acv("sitl", "--ardupilot", str(binary), "--scenario", "vehicle", "--duration", f"{duration:g}",
+    cmd = _acv("sitl", "--ardupilot", str(binary), "--scenario", "vehicle_sitl", "--duration", f"{duration:g}",
                "--rate", f"{rate:g}", "--out", str(log))
     run = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=duration + 200)
     if run.returncode != 0:
@@ -67,7 +67,9 @@ def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float,
     ticks = read_run(log).ticks
     fresh = ticks["lateness_us"] >= 0  # a stale tick (no new telemetry) repeats the previous sample
     ticks = ticks[fresh]
-    return _second_half(ticks["t"], ticks["x_e"], ticks["y_e"], duration), float(ticks["thrust"].max())
+    # the measured position against the reference (x_e, y_e are of the state the controller predicted)
+    return (_second_half(ticks["t"], ticks["x"] - ticks["x_d"], ticks["y"] - ticks["y_d"], duration),
+            float(ticks["thrust"].max()))
 
 
 def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,

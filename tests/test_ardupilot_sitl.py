@@ -130,6 +130,9 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
         assert stage in result.stdout
     _check_flight(log, sim_rms)
     record = read_run(log)
+    late = record.ticks[record.ticks["t"] >= DURATION / 2]  # vehicle_sitl: the state predicted over the delays
+    at_stop = np.mean(np.abs(late["delta"]) >= 0.5 - 1e-9)
+    assert at_stop < 0.1, f"the rudder sits at a stop {at_stop:.0%} of the time: the yaw-rate loop limit-cycles"
     assert {"/acv/tick", "/sitl/servo", "/sitl/plant", "/mavlink/rx", "/mavlink/tx", "/acv/log"} <= set(record.counts)
     assert (tmp_path / "sitl.sitl.txt").read_text().count("Starting sketch 'Rover'") == 1
     left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()

@@ -1,8 +1,8 @@
 """The state predictor of control/delay_compensation.py: its prediction against eq. (3) solved
 by scipy's odeint (the reference of tests/plant_reference.py) with the same commands, and the
 vehicle controller flown over a delayed link. The link is emulated here (the plant FMU at 400 Hz,
-the state seen 55 ms late and each command applied 40 ms late: what a flight against ArduPilot
-SITL measured), because the delay is the one thing to vary and SITL's own delay cannot be set."""
+each state component and each command as late as a flight against ArduPilot SITL measured them),
+because the delays are the thing to vary and SITL's own cannot be set."""
 
 from __future__ import annotations
 
@@ -23,62 +23,95 @@ from controller_runtime.scenario import load_scenario, parse_scenario, with_over
 from fmu_plant.build import ensure_fmu
 
 PHYSICS_HZ, RATE = 400, 50
-STATE_LATE_S, COMMAND_LATE_S = 0.055, 0.040
+# what a 40 s flight against ArduPilot SITL measured (README): the age of each state component as
+# acv hil gets it, and when SITL's outputs follow the commands
+AGES_MS = {"position": 135, "heading": 0, "velocity": 0, "yaw_rate": 50}
+THRUST_LATE_MS, RUDDER_LATE_MS = 20, 45
 
 
-@pytest.mark.parametrize("delay", [0.02, 0.095, 0.3])
-def test_the_prediction_is_eq3_carried_forward_with_the_commands_sent(delay):
+def _odeint(s, commands, spans):
+    """(state at each span's end) of eq. (3) by odeint, the commands held over their spans."""
+    out, s = [np.array(s)], np.array(s)
+    for (thrust, delta), span in zip(commands, spans, strict=True):
+        s = odeint(lambda z, _t, u=(thrust, delta): rhs(PAPER, z, (*u, 0.0, 0.0, 0.0)), s, [0.0, span],
+                   rtol=1e-12, atol=1e-13)[-1]
+        out.append(s)
+    return out
+
+
+@pytest.mark.parametrize("horizons", [(0.095,) * 6, (0.18, 0.18, 0.045, 0.045, 0.045, 0.095),
+                                      (0.3, 0.3, 0, 0, 0, 0.02)])
+def test_each_component_is_eq3_carried_over_its_horizon_with_the_commands_sent(horizons):
     dt = 0.02
-    pred = StatePredictor(VehicleModel(), delay, dt)
+    pred = StatePredictor(VehicleModel(), horizons, dt)
     commands = [(0.3 + 0.05 * k, 0.1 * (-1) ** k) for k in range(pred.n + 3)]  # the oldest fall out
     for c in commands:
         pred.push(*c)
     state = [0.4, -0.2, 0.7, 0.25, -0.05, 0.12]
     got = pred.predict(state)
-    s = np.array(state)
-    first = delay - (pred.n - 1) * dt
-    for k, (thrust, delta) in enumerate(commands[-pred.n:]):
-        span = first if k == 0 else dt
-        s = odeint(lambda z, _t, u=(thrust, delta): rhs(PAPER, z, (*u, 0.0, 0.0, 0.0)), s, [0.0, span],
-                   rtol=1e-12, atol=1e-13)[-1]
-    assert np.abs(np.array(got) - s).max() < 2e-6
-    assert StatePredictor(VehicleModel(), 0.0, dt).predict(state) is state  # off: the state as measured
+    big = max(horizons)
+    for i, h in enumerate(horizons):  # the reference: the change over the last h of the whole window
+        kept = commands[-pred.n:]
+        first = big - (pred.n - 1) * dt
+        spans = [first] + [dt] * (pred.n - 1)
+        start = big - h  # split the window where component i's part begins
+        cut_spans, cut_commands, t = [], [], 0.0
+        for c, span in zip(kept, spans, strict=True):
+            if t < start < t + span:
+                cut_spans += [start - t, t + span - start]
+                cut_commands += [c, c]
+            else:
+                cut_spans.append(span)
+                cut_commands.append(c)
+            t += span
+        states = _odeint(state, cut_commands, cut_spans)
+        ends = np.cumsum([0.0, *cut_spans])
+        at_start = states[int(np.argmin(np.abs(ends - start)))]
+        assert got[i] == pytest.approx(state[i] + states[-1][i] - at_start[i], abs=2e-6)
+    assert StatePredictor(VehicleModel(), (0.0,) * 6, dt).predict(state) is state  # off: as measured
 
 
-def _fly_delayed(loop_delay: float, duration: float = 40.0) -> tuple[float, float]:
+def _fly_delayed(compensate: bool, duration: float = 40.0) -> tuple[float, float]:
     """(RMS position error over the second half, share of ticks with the rudder at its limit)."""
     scenario = with_overrides(load_scenario("vehicle"), rate=float(RATE))
-    table = copy.deepcopy(scenario.table)
-    table.setdefault("controller", {})["loop_delay"] = loop_delay
-    scenario = parse_scenario(table)
+    if compensate:
+        table = copy.deepcopy(scenario.table)
+        table["controller"].update(command_delay=RUDDER_LATE_MS / 1000,
+                                   state_age={k: ms / 1000 for k, ms in AGES_MS.items()})
+        scenario = parse_scenario(table)
     loop = ClosedLoop(scenario)
     loop.reset()
     h, sub = 1.0 / PHYSICS_HZ, PHYSICS_HZ // RATE
-    late = round(STATE_LATE_S * PHYSICS_HZ)
-    seen: collections.deque = collections.deque(maxlen=late + 1)  # the state as the link delivers it
-    queued: collections.deque = collections.deque()
-    applied, errors, at_limit = (0.0, 0.0), [], 0
+    ages = [round(AGES_MS[k] * PHYSICS_HZ / 1000) for k in
+            ("position", "position", "heading", "velocity", "velocity", "yaw_rate")]
+    seen: collections.deque = collections.deque(maxlen=max(ages) + 1)  # the plant's past, newest last
+    thrusts: collections.deque = collections.deque()
+    rudders: collections.deque = collections.deque()
+    applied, errors, at_limit = [0.0, 0.0], [], 0
     with PlantFMU(ensure_fmu(scenario.fmu.fmi), scenario.plant_parameters()) as plant:
         for k in range(round(duration * PHYSICS_HZ)):
             t = k * h
             out = list(plant.read_outputs())[:6]
             seen.append(out)
             if k % sub == 0:
-                thrust, delta, _ = loop.command(k // sub, t, seen[0])
-                queued.append((t + COMMAND_LATE_S, thrust, delta))
+                state = [seen[max(0, len(seen) - 1 - age)][i] for i, age in enumerate(ages)]
+                thrust, delta, _ = loop.command(k // sub, t, state)
+                thrusts.append((t + THRUST_LATE_MS / 1000, thrust))
+                rudders.append((t + RUDDER_LATE_MS / 1000, delta))
                 if t >= duration / 2:
                     errors.append(math.hypot(out[0] - loop.ref[0], out[1] - loop.ref[1]))
                     at_limit += abs(delta) >= scenario.limits.delta_max - 1e-9
-            while queued and queued[0][0] <= t + 1e-9:
-                applied = queued.popleft()[1:]
+            for i, queue in enumerate((thrusts, rudders)):
+                while queue and queue[0][0] <= t + 1e-9:
+                    applied[i] = queue.popleft()[1]
             plant.set_inputs(*applied)
             plant.advance_to((k + 1) * h)
     return math.sqrt(np.mean(np.square(errors))), at_limit / len(errors)
 
 
-def test_over_a_delayed_link_the_predictor_ends_the_rudders_limit_cycle():
-    plain_rms, plain_limit = _fly_delayed(0.0)
-    predicted_rms, predicted_limit = _fly_delayed(STATE_LATE_S + COMMAND_LATE_S)
-    assert plain_limit > 0.3  # without it the yaw-rate loop bangs the rudder from stop to stop
+def test_over_a_link_with_sitls_delays_the_predictor_ends_the_rudders_limit_cycle():
+    plain_rms, plain_limit = _fly_delayed(False)
+    predicted_rms, predicted_limit = _fly_delayed(True)
+    assert plain_limit > 0.5  # without it the yaw-rate loop bangs the rudder from stop to stop
     assert predicted_limit < 0.05
     assert predicted_rms < 0.5 * plain_rms and predicted_rms < 0.03

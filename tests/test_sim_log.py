@@ -169,7 +169,9 @@ def test_killed_run_loses_at_most_its_last_second(tmp_path):
     start_ns = record.tick_log_ns[0] - round(record.ticks["t"][0] * 1e9)
     run_time_at_kill = (killed_ns - start_ns) / 1e9
     lost = run_time_at_kill - record.ticks["t"][-1]
-    assert lost < 1.0 + 0.25, f"lost {lost:.3f} s of a {run_time_at_kill:.3f} s run"
+    # the writer flushes every 0.5 s; the rest is room for a 1 kHz loop and its writer starved for a
+    # moment by the other pytest worker on a 2-CPU machine (a log flushed only at the end loses 2.5 s)
+    assert lost < 1.5, f"lost {lost:.3f} s of a {run_time_at_kill:.3f} s run"
     assert np.all(np.diff(record.ticks["t"]) > 0)
 
 

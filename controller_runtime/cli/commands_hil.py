@@ -159,7 +159,9 @@ def add(sub) -> None:
     sitl_cmd = sub.add_parser("sitl", help="ArduPilot SITL flying the plant FMU under the controller, in one command")
     sitl_cmd.add_argument("--ardupilot", help="ArduPilot Rover SITL binary (default: $ACV_ARDUPILOT, "
                                               "../shared/ardupilot-sitl/ardurover)")
-    sitl_cmd.add_argument("--scenario", default="vehicle", help="scenario (plant, controller, reference, calibration)")
+    sitl_cmd.add_argument("--scenario", default="vehicle_sitl",
+                          help="scenario (plant, controller, reference, calibration; default vehicle_sitl: the vehicle "
+                               "scenario with SITL's link delays predicted over)")
     sitl_cmd.add_argument("--config", help="scenario TOML file (instead of --scenario)")
     sitl_cmd.add_argument("--duration", type=opt.DURATION, help="seconds to fly (default: the scenario's duration)")
     sitl_cmd.add_argument("--rate", type=opt.RATE, default=50.0, help="control rate [Hz] (default 50)")

@@ -1,17 +1,23 @@
 """Delay compensation for a loop closed over a link (a Smith predictor on the state).
 
-Over MAVLink the state a controller gets is old (the autopilot's estimate, then the telemetry's
-trip) and the command it sends acts later (the trip back, the autopilot's own loop): together the
-loop delay D, ~0.1 s against ArduPilot SITL at 50 Hz. A sliding-mode law with sgm reaching terms
-that acts on the old state limit-cycles. The predictor carries the measured state forward over D
-with the nominal model of eq. (3), driven by the commands sent in the last D seconds (those not yet
-seen in the measurement), so the law acts on the state its command will meet. D = 0: the
-measured state as it is, as in `acv sim`, where nothing is delayed.
+Over MAVLink the state a controller gets is old, and not all of it equally (against ArduPilot
+SITL: LOCAL_POSITION_NED's position 135 ms, ATTITUDE's yaw rate 50 ms, the EKF's heading and
+velocity barely), and the command acts late (the rudder 45 ms after it is sent). A sliding-mode
+law with sgm reaching terms that acts on that state limit-cycles. The predictor carries each
+state component forward over its own horizon h_i = its age + the command's delay, with the
+nominal model of eq. (3) driven by the commands sent in the last h_i seconds (those not yet seen
+in it), in Smith's difference form:
+
+    s_i(t + D_a) = s_i,measured + [m_i(H) - m_i(H - h_i)],   H = max h_i,
+
+where m is eq. (3) integrated from the measured state over the commands of the last H seconds.
+All horizons 0: the measured state as it is, as in `acv sim`, where nothing is delayed.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from controller_runtime.control.vehicle_model import VehicleModel
 
@@ -34,14 +40,19 @@ def eq3(md: VehicleModel, s: list[float], thrust: float, delta: float) -> list[f
 
 
 class StatePredictor:
-    """The measured state carried forward over `delay` seconds with the commands of the last
-    `delay` seconds (one per control period `dt`, the oldest for what of it is left)."""
+    """Each state component (x, y, theta, u, v, r) carried forward over its horizon [s], with
+    the commands of the last H = max(horizons) seconds (one per control period `dt`, the oldest
+    for what of H is left)."""
 
-    def __init__(self, model: VehicleModel, delay: float, dt: float) -> None:
-        self.model, self.delay, self.dt = model, float(delay), float(dt)
+    def __init__(self, model: VehicleModel, horizons: Sequence[float], dt: float) -> None:
+        self.model, self.dt = model, float(dt)
+        self.horizons = [float(h) for h in horizons]
+        self.delay = max(self.horizons)
         self.n = math.ceil(self.delay / self.dt - 1e-9) if self.delay > 0.0 else 0
-        self.history = [(0.0, 0.0)] * self.n  # commands, oldest first: preallocated, rotated in place
-        self.head = 0  # index of the oldest
+        self.history = [(0.0, 0.0)] * self.n  # commands, oldest first from `head`: rotated in place
+        self.head = 0
+        # the times along [0, H] where a component's window starts, each read once
+        self.starts = sorted({self.delay - h for h in self.horizons})
 
     def reset(self) -> None:
         self.history[:] = [(0.0, 0.0)] * self.n
@@ -54,22 +65,32 @@ class StatePredictor:
             self.head = (self.head + 1) % self.n
 
     def predict(self, state: list[float]) -> list[float]:
-        """The state `delay` seconds after the measured one."""
+        """The state the command computed now will meet."""
         if not self.n:
             return state
-        s = list(state)
-        first = self.delay - (self.n - 1) * self.dt  # the oldest command acts for the rest of D
+        s, t, at = list(state), 0.0, {}
+        first = self.delay - (self.n - 1) * self.dt  # the oldest command acts for the rest of H
         for k in range(self.n):
             thrust, delta = self.history[(self.head + k) % self.n]
-            span = first if k == 0 else self.dt
-            steps = max(1, math.ceil(span / SUBSTEP_S - 1e-9))
-            h = span / steps
-            for _ in range(steps):
-                s = self._rk2(s, thrust, delta, h)
-        return s
+            end = t + (first if k == 0 else self.dt)
+            for mark in self.starts:  # stop where a component's window starts, and keep the state there
+                if t <= mark < end and mark not in at:
+                    s = self._advance(s, thrust, delta, mark - t)
+                    t = mark
+                    at[mark] = s
+            s = self._advance(s, thrust, delta, end - t)
+            t = end
+        return [m + (s[i] - at.get(self.delay - h, s)[i]) for i, (m, h) in enumerate(zip(state, self.horizons,
+                                                                                          strict=True))]
 
-    def _rk2(self, s: list[float], thrust: float, delta: float, h: float) -> list[float]:
-        k1 = eq3(self.model, s, thrust, delta)
-        mid = [a + 0.5 * h * b for a, b in zip(s, k1, strict=True)]
-        k2 = eq3(self.model, mid, thrust, delta)
-        return [a + h * b for a, b in zip(s, k2, strict=True)]
+    def _advance(self, s: list[float], thrust: float, delta: float, span: float) -> list[float]:
+        if span <= 0.0:
+            return s
+        steps = max(1, math.ceil(span / SUBSTEP_S - 1e-9))
+        h = span / steps
+        for _ in range(steps):
+            k1 = eq3(self.model, s, thrust, delta)
+            mid = [a + 0.5 * h * b for a, b in zip(s, k1, strict=True)]
+            k2 = eq3(self.model, mid, thrust, delta)
+            s = [a + h * b for a, b in zip(s, k2, strict=True)]
+        return s

@@ -48,6 +48,24 @@ from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleMode
 TWO_PI = 2.0 * math.pi
 
 
+Delay = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+
+
+class StateAge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """How old each part of the state is when it reaches the controller [s] (position x, y;
+    heading theta; velocity u, v; yaw rate r)."""
+
+    position: Delay = 0.0
+    heading: Delay = 0.0
+    velocity: Delay = 0.0
+    yaw_rate: Delay = 0.0
+
+    def horizons(self, command_delay: float) -> tuple[float, ...]:
+        """The prediction horizon of each of (x, y, theta, u, v, r)."""
+        p, h, v, r = self.position, self.heading, self.velocity, self.yaw_rate
+        return tuple(age + command_delay for age in (p, p, h, v, v, r))
+
+
 class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field="type",
                           tag="underactuated_fxtsmc"):
     """Exponents m/n > 1, 1/2 < p/q < 1 as in Table 2, shared by every fixed-time law; alpha,
@@ -79,7 +97,8 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     heading_bandwidth: Positive = 2.0
     observer_time: NonNegative = 0.3
     heading_feedback: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.3
-    loop_delay: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
+    command_delay: Delay = 0.0
+    state_age: StateAge = msgspec.field(default_factory=lambda: StateAge())
     guidance: BearingGains = msgspec.field(default_factory=BearingGains)
 
     def __post_init__(self) -> None:
@@ -104,7 +123,7 @@ class UnderactuatedFxTSMC(GuidedController):
         self.law = FixedTimeLaw(p.alpha, p.beta, p.m, p.n, p.p, p.q)
         self.heading_law = FixedTimeLaw(p.alpha_psi, p.beta_psi, p.m, p.n, p.p, p.q)
         self._g1, self._g2 = p.m / p.n, p.p / p.q
-        self.predictor = StatePredictor(self.model, p.loop_delay, dt)
+        self.predictor = StatePredictor(self.model, p.state_age.horizons(p.command_delay), dt)
         self.reset()
 
     def make_guidance(self, params: UnderactuatedParams) -> ConstantBearingGuidance:
@@ -131,7 +150,7 @@ class UnderactuatedFxTSMC(GuidedController):
         return r_d, -slope * (r - psi_dot)
 
     def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
-        x, y, theta, u, v, r = self.predictor.predict(state)  # as measured when loop_delay is 0
+        x, y, theta, u, v, r = self.predictor.predict(state)  # as measured when nothing is delayed
         p, md, law = self.params, self.model, self.law
         self.guidance.update(x, y, theta, u, v, r, ref)  # (V-1)
         c, s = math.cos(theta), math.sin(theta)

@@ -72,14 +72,15 @@ class TickMetrics:
         t = rows["t"]
         if self.ticks == 0:
             self.t_first = float(t[0])
-            self._initial = (float(np.hypot(rows["x_e"][0], rows["y_e"][0])),
+            self._initial = (float(np.hypot(rows["x"][0] - rows["x_d"][0], rows["y"][0] - rows["y_d"][0])),
                              float(np.hypot(rows["e_u"][0], rows["e_v"][0])))
             self.dt = float(t[1] - t[0]) if t.size > 1 else 0.0
         elif self.ticks == 1:
             self.dt = float(t[0]) - self.t_first
         self.t_last = float(t[-1])
         self.ticks += int(rows.size)
-        pos = np.hypot(rows["x_e"], rows["y_e"])
+        # the measured state's error (x_e, y_e are the controller's, of a predicted state over a link)
+        pos = np.hypot(rows["x"] - rows["x_d"], rows["y"] - rows["y_d"])
         vel = np.hypot(rows["e_u"], rows["e_v"])
         surf = np.maximum(np.abs(rows["s1"]), np.abs(rows["s2"]))
         s, m = self._sums, self._max
