@@ -126,7 +126,7 @@ def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
                 next_sample += 1.0 / rate
             if not link.tel.armed:
                 raise SystemExit(f"Rover disarmed at t = {t:.1f} s")
-            link._wait_step()
+            link.wait_step()
         link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
     finally:
         if link is not None:

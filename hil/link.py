@@ -152,8 +152,9 @@ class VehicleLink:
         self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
         self._last_beat = time.monotonic()
 
-    def _wait_step(self) -> None:
-        """One turn of any wait loop: our heartbeat at 1 Hz, the keep-alive, a short sleep."""
+    def wait_step(self) -> None:
+        """One turn of any wait loop, ours or a ground station's: our heartbeat at 1 Hz, the keep-alive,
+        a short sleep."""
         if time.monotonic() - self._last_beat >= 1.0:
             self.heartbeat()
         self.keep_alive()
@@ -186,7 +187,7 @@ class VehicleLink:
                 return True
             if time.monotonic() >= deadline:
                 return False
-            self._wait_step()
+            self.wait_step()
 
     # -- commands and parameters -------------------------------------------------------------
     def command(self, command: int, *params: float, timeout: float = 3.0) -> int | None:
@@ -201,7 +202,7 @@ class VehicleLink:
                     result = msg.result
                     if result != mavlink.MAV_RESULT_IN_PROGRESS:
                         deadline = min(deadline, time.monotonic() + self.ack_settle)
-            self._wait_step()
+            self.wait_step()
         return result
 
     def read_param(self, name: str, timeout: float = 1.0, tries: int = 3) -> float | None:
@@ -239,7 +240,7 @@ class VehicleLink:
                         return float(struct.unpack(INT_PARAM_TYPES[msg.param_type],
                                                    struct.pack("<f", msg.param_value))[0])
                     return float(msg.param_value)
-            self._wait_step()
+            self.wait_step()
         return None
 
     def request_interval(self, msg_id: int, hz: float) -> int | None:
