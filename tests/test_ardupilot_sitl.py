@@ -133,6 +133,11 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     late = record.ticks[record.ticks["t"] >= DURATION / 2]  # vehicle_sitl: the state predicted over the delays
     at_stop = np.mean(np.abs(late["delta"]) >= 0.5 - 1e-9)
     assert at_stop < 0.1, f"the rudder sits at a stop {at_stop:.0%} of the time: the yaw-rate loop limit-cycles"
+    replay = acv_run("replay", str(log))
+    assert replay.returncode == 0, replay.stderr
+    found = {k: int(v) for k, v in re.findall(r"(position|yaw rate|rudder) (\d+) ms", replay.stdout)}
+    # what vehicle_sitl assumes (135, 50, 45 ms), measured again by acv replay on this flight
+    assert 60 <= found["position"] <= 250 and 20 <= found["yaw rate"] <= 100 and 20 <= found["rudder"] <= 90, found
     assert {"/acv/tick", "/sitl/servo", "/sitl/plant", "/mavlink/rx", "/mavlink/tx", "/acv/log"} <= set(record.counts)
     assert (tmp_path / "sitl.sitl.txt").read_text().count("Starting sketch 'Rover'") == 1
     left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()

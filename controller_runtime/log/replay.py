@@ -12,6 +12,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from controller_runtime.errors import UserError
+from controller_runtime.log.link_delays import LinkDelays
 from controller_runtime.log.messages import TICK_FIELDS, TICK_TOPIC, encode_tick
 from controller_runtime.log.metrics import TickMetrics
 from controller_runtime.log.reader import LogStream, Other, Ticks
@@ -25,19 +26,23 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
     """The summary of a log in one pass; `consumers` see every non-tick message (e.g. the
     MAVLink traffic counter of hil); `bound_s` gives the paper's bound for the scenario."""
     metrics = TickMetrics()
+    delays = LinkDelays(stream.topics)
     t_first = t_last = math.nan
     n = 0
     for item in stream:
         if isinstance(item, Ticks):
             metrics.update(item.rows)
+            delays.ticks(item.rows, item.log_ns)
             if not n and item.rows.size:
                 t_first = float(item.rows["t"][0])
             if item.rows.size:
                 t_last = float(item.rows["t"][-1])
             n += int(item.rows.size)
         else:
+            delays.other(item)
             for consume in consumers:
                 consume(item)
+    delays.finish()
     meta, s = stream.metadata.get("acv.run", {}), stream.scenario()
     lines = [f"log: {stream.path}"]
     if s:
@@ -67,7 +72,7 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
     lines += summary_lines(result, bound_s(s) if s else None, timing=bool(recorded))
     if recorded.get("status") not in (None, "completed"):
         lines.append(f"  run ended: {recorded.get('status')}: {recorded.get('message', '')}")
-    return lines
+    return lines + delays.lines()
 
 
 def export_csv(stream: LogStream, out_dir: Path) -> list[Path]:
