@@ -65,10 +65,10 @@ def test_the_delays_put_in_are_found():
     assert "[controller.state_age] position = 0.12, heading = 0.01, velocity = 0.03, yaw_rate = 0.055" in text
 
 
-def test_a_log_without_the_plants_state_says_nothing():
+def test_a_log_without_the_plants_state_says_nothing_and_keeps_nothing():
     delays = LinkDelays({})
     rows = np.zeros(500, dtype=TICK_DTYPE)
     rows["t"] = np.arange(500) / 50
     delays.ticks(rows, np.arange(500, dtype=np.int64) * 20_000_000)
     delays.finish()
-    assert delays.lines() == []
+    assert delays.lines() == [] and not delays.pending

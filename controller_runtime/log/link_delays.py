@@ -59,12 +59,14 @@ class LinkDelays:
         self._match()
 
     def ticks(self, rows: np.ndarray, log_ns: np.ndarray) -> None:
+        if PLANT_TOPIC not in self.topics:  # channels come first in a log: not a SITL log, nothing to do
+            return
         for row, ns in zip(rows, log_ns, strict=True):
             if self.t0 is None:
                 self.t0 = float(row["t"])
             if row["lateness_us"] >= 0 and row["t"] - self.t0 >= SKIP_S:  # fresh telemetry only
                 self.pending.append((int(ns), row))
-        while len(self.pending) > 20_000:  # a log without /sitl/plant: nothing to match against
+        while len(self.pending) > 20_000:  # the plant's record stopped: nothing to match against
             self.pending.popleft()
 
     # -- matching -----------------------------------------------------------------------------
