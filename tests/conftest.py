@@ -40,6 +40,14 @@ def acv(*args: str, **kwargs) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
 
 
+def wait_until_armed(proc: subprocess.Popen) -> None:
+    """Read `acv hil`'s stdout until it says it armed (the run is flying from there), however long
+    preflight takes on a loaded machine; returns at the end of its output too."""
+    for line in proc.stdout:
+        if line.strip() == "armed":
+            return
+
+
 def acv_run(*args: str, timeout: float = 120, **kwargs) -> subprocess.CompletedProcess:
     """`acv ARGS` run to completion."""
     return subprocess.run([sys.executable, "-m", "controller_runtime.cli", *args], cwd=kwargs.pop("cwd", ROOT),

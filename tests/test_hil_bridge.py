@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 from conftest import acv as _acv
-from conftest import counters, free_port, log_messages, mavlink_frames
+from conftest import counters, free_port, log_messages, mavlink_frames, wait_until_armed
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -116,10 +116,11 @@ def test_bridge_goes_neutral_when_the_vehicle_goes_away(tmp_path):
 
 def test_vehicle_override_times_out_when_the_bridge_goes_away(tmp_path):
     port = _port()
-    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "9", "--override-timeout", "1")
+    vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "12", "--override-timeout", "1")
     hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "30",
                "--out", str(tmp_path / "killed.mcap"))
-    time.sleep(5)
+    wait_until_armed(hil)
+    time.sleep(2)  # ~100 overrides at 50 Hz
     hil.kill()  # no neutral, no release, no disarm: the vehicle must fend for itself
     hil.communicate(timeout=30)
     out, err = vehicle.communicate(timeout=30)
@@ -167,7 +168,8 @@ def test_ctrl_c_goes_neutral_releases_and_disarms(tmp_path):
     vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "30")
     hil = _acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "30",
                "--out", str(tmp_path / "ctrl-c.mcap"))
-    time.sleep(5)
+    wait_until_armed(hil)
+    time.sleep(1)
     hil.send_signal(signal.SIGINT)
     _, err = hil.communicate(timeout=30)
     vehicle.send_signal(signal.SIGINT)

@@ -14,7 +14,7 @@ import struct
 import threading
 import time
 
-from conftest import acv, counters, free_port, log_messages
+from conftest import acv, counters, free_port, log_messages, wait_until_armed
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
@@ -183,9 +183,7 @@ def test_acv_hil_survives_a_fuzz_in_flight_and_completes(tmp_path):
     proxy = _Proxy(vehicle_port)
     hil = acv("hil", "--connect", f"udpout:127.0.0.1:{proxy.port}", "--autopilot", "ardupilot", "--duration", "10",
               "--out", str(tmp_path / "fuzz.mcap"))
-    while proxy.bridge is None:
-        time.sleep(0.1)
-    time.sleep(4.0)  # preflight done: the run is flying
+    wait_until_armed(hil)  # preflight done: the run is flying
     v = _packer(1)  # the vehicle's own id, values no craft of this size reaches
     absurd = [M.MAVLink_local_position_ned_message(0, x, y, 0, vx, vx, 0).pack(v)
               for x, y, vx in ((3e38, 0, 0), (math.nan, 0, 0), (1e6, -1e6, 0), (0, 0, math.inf), (0, 0, 5e3))]
