@@ -75,8 +75,9 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     law's slope (infinite at 0 for the p/q power) stops growing; forward_force [N];
     heading_bandwidth [rad/s] of the command filter; heading_feedback, the share w of the
     translation's feedback the nose turns for; observer_time [s] (0: no disturbance observer);
-    loop_delay [s], the state's age plus the command's way to the actuator over a link, which
-    the state is predicted over (delay_compensation; 0: acted on as measured)."""
+    command_delay [s], from a command sent to the actuator, and state_age [s] of each part of the
+    state, over a link: each is predicted over its age plus the command's delay
+    (delay_compensation, V-5; all 0: acted on as measured)."""
 
     p: PositiveInt = 2
     q: PositiveInt = 3
