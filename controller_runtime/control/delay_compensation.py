@@ -19,13 +19,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from controller_runtime.control.notation import sign
 from controller_runtime.control.vehicle_model import VehicleModel
 
 SUBSTEP_S = 0.005  # RK2 steps of the prediction: the craft's fastest mode (J / d_r) is 2 s
-
-
-def _sign(z: float) -> float:
-    return 1.0 if z > 0.0 else (-1.0 if z < 0.0 else 0.0)
 
 
 def eq3(md: VehicleModel, s: list[float], thrust: float, delta: float) -> list[float]:
@@ -34,9 +31,9 @@ def eq3(md: VehicleModel, s: list[float], thrust: float, delta: float) -> list[f
     fx, fy = md.b_f * thrust * math.cos(delta), md.b_f * thrust * math.sin(delta)
     c, sn = math.cos(th), math.sin(th)
     return [c * u - sn * v, sn * u + c * v, r,
-            (-md.d_us * _sign(u) - md.d_u * u + fx) / md.m + v * r,
-            (-md.d_vs * _sign(v) - md.d_v * v + fy) / md.m - u * r,
-            (-md.d_rs * _sign(r) - md.d_r * r - md.a * fy) / md.J]
+            (-md.d_us * sign(u) - md.d_u * u + fx) / md.m + v * r,
+            (-md.d_vs * sign(v) - md.d_v * v + fy) / md.m - u * r,
+            (-md.d_rs * sign(r) - md.d_r * r - md.a * fy) / md.J]
 
 
 class StatePredictor:

@@ -99,7 +99,7 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     observer_time: NonNegative = 0.3
     heading_feedback: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.3
     command_delay: Delay = 0.0
-    state_age: StateAge = msgspec.field(default_factory=lambda: StateAge())
+    state_age: StateAge = msgspec.field(default_factory=StateAge)
     guidance: BearingGains = msgspec.field(default_factory=BearingGains)
 
     def __post_init__(self) -> None:

@@ -23,9 +23,9 @@ WINDOW_NS = 4_000_000_000  # the plant's past kept: the largest lag plus the wri
 SETTLE_NS = 2_500_000_000  # a tick is matched once the plant is known this far past it
 BATCH_NS = 1_000_000_000  # and ticks are matched a second's worth at a time
 SKIP_S = 2.0  # the first seconds (the craft at rest, the arming) tell nothing
-# signal -> (tick fields, plant fields, angle?), then the commands
-STATE = {"position": (("x", "y"), ("x", "y"), False), "heading": (("theta",), ("theta",), True),
-         "velocity": (("u", "v"), ("u", "v"), False), "yaw_rate": (("r",), ("r",), False)}
+# signal -> (its fields, the same in the tick and on /sitl/plant; an angle?), then the commands
+STATE = {"position": (("x", "y"), False), "heading": (("theta",), True), "velocity": (("u", "v"), False),
+         "yaw_rate": (("r",), False)}
 COMMANDS = {"rudder": "delta", "thrust": "thrust"}
 
 
@@ -83,18 +83,16 @@ class LinkDelays:
         ready = []
         while self.pending and self.pending[0][0] + settle <= newest:
             ready.append(self.pending.popleft())
-        if not ready:
-            return
         ns = np.array([r[0] for r in ready], dtype=np.float64)
         rows = np.array([r[1] for r in ready])
         order = np.argsort([p[0] for p in self.plant], kind="stable")
         p_ns = np.array([self.plant[i][0] for i in order], dtype=np.float64)
         p = np.array([self.plant[i][1] for i in order])
         col = {name: p[:, i] for i, name in enumerate(self.fields)}
-        for name, (tick_fields, plant_fields, angle) in STATE.items():
-            truth = [np.unwrap(col[f]) if angle else col[f] for f in plant_fields]
+        for name, (fields, angle) in STATE.items():
+            truth = [np.unwrap(col[f]) if angle else col[f] for f in fields]
             for j, lag in enumerate(LAGS_NS):
-                err = [rows[tf] - np.interp(ns - lag, p_ns, tr) for tf, tr in zip(tick_fields, truth, strict=True)]
+                err = [rows[f] - np.interp(ns - lag, p_ns, tr) for f, tr in zip(fields, truth, strict=True)]
                 if angle:
                     err = [np.angle(np.exp(1j * e)) for e in err]
                 self._add(name, j, np.concatenate(err))
