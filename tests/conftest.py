@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.records import Schema
 
@@ -38,6 +39,17 @@ def acv(*args: str, **kwargs) -> subprocess.Popen:
     """`acv ARGS` as its own process, with stdout and stderr captured as text."""
     return subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", *args], cwd=kwargs.pop("cwd", ROOT),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def fly_plant(plant, inputs, n: int, dt: float) -> np.ndarray:
+    """The states (x..r) of an open PlantFMU at k*dt, k = 0..n, inputs(k*dt) held over each step."""
+    states = np.empty((n + 1, 6))
+    states[0] = list(plant.read_outputs())[:6]
+    for k in range(n):
+        plant.set_inputs(*inputs(k * dt))
+        plant.advance_to((k + 1) * dt)
+        states[k + 1] = list(plant.read_outputs())[:6]
+    return states
 
 
 def wait_until_armed(proc: subprocess.Popen) -> None:

@@ -8,6 +8,7 @@ import zipfile
 
 import numpy as np
 import pytest
+from conftest import fly_plant
 from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 from plant_reference import FRICTIONLESS_COULOMB, PAPER, solve_zoh
@@ -46,14 +47,8 @@ def _parameters(params: dict, s0) -> dict:
 
 def run_cs(fmu_path, params: dict, s0, inputs, n: int = N) -> np.ndarray:
     """States at k*DT through PlantFMU (fmpy low-level co-simulation), inputs held per step."""
-    out = np.empty((n + 1, 6))
     with PlantFMU(fmu_path, _parameters(params, s0)) as plant:
-        out[0] = list(plant.read_outputs())[:6]
-        for k in range(n):
-            plant.set_inputs(*inputs(k * DT))
-            plant.advance_to((k + 1) * DT)
-            out[k + 1] = list(plant.read_outputs())[:6]
-    return out
+        return fly_plant(plant, inputs, n, DT)
 
 
 @pytest.mark.parametrize("fmi", [2, 3])

@@ -10,6 +10,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+from conftest import fly_plant
 from plant_reference import PAPER, solve_zoh
 
 from controller_runtime.control import STATE_NAMES
@@ -24,14 +25,8 @@ def _inputs(t: float) -> tuple[float, float]:
     return 0.4 + 0.1 * np.sin(2.0 * t), 0.2 * np.cos(1.5 * t)
 
 
-def _fly(plant: PlantFMU, n: int = N) -> np.ndarray:
-    states = np.empty((n + 1, 6))
-    states[0] = list(plant.read_outputs())[:6]
-    for k in range(n):
-        plant.set_inputs(*_inputs(k * DT))
-        plant.advance_to((k + 1) * DT)
-        states[k + 1] = list(plant.read_outputs())[:6]
-    return states
+def _fly(plant: PlantFMU) -> np.ndarray:
+    return fly_plant(plant, _inputs, N, DT)
 
 
 def _reference(params: dict, s0) -> np.ndarray:
