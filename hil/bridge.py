@@ -13,7 +13,6 @@ released, disarmed unless --keep-armed. `--dry-run` computes and logs but sends 
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -25,6 +24,8 @@ from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
 from controller_runtime.runtime import ClosedLoop, Executive, default_log_path, reference_path, run_metadata
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
+from controller_runtime.runtime.stop_signals import EXIT_CODES as STOP_EXIT_CODES
+from controller_runtime.runtime.stop_signals import stop_of
 from controller_runtime.scenario import Scenario
 from hil.actuator_messages import METHODS, ActuatorSender
 from hil.calibration import ActuatorCalibration, calibration_of
@@ -32,9 +33,10 @@ from hil.frames import NedState, ned_to_spec
 from hil.link import VehicleLink
 from hil.mavlink import ARDUPILOT_MODES, FRAME_MSGDEF, FRAME_SCHEMA, encode_frame, mavlink, px4_custom_mode
 from hil.preflight import Preflight, Refused
+from hil.safe_stop import SafeStop, StopReport
 
 EXIT_CODES = {"completed": 0, "failed": 1, "telemetry_lost": 4, "refused": 5, "log_failed": 6, "mode_changed": 7,
-              "disarmed": 8, "failsafe": 9, "interrupted": 130}
+              "disarmed": 8, "failsafe": 9, "unsafe": 10, **STOP_EXIT_CODES}
 STALE_WARNING_FRACTION = 0.05
 
 
@@ -117,6 +119,7 @@ class HilBridge:
         self.executive: Executive | None = None
         self.warnings: list[str] = []
         self.armed_by_us = False
+        self.stop_report: StopReport | None = None
         self.stale = 0
         self.zero_row = [0.0] * len(TICK_FIELDS)
 
@@ -192,8 +195,9 @@ class HilBridge:
                 ticks = self._loop(sender)
         except RunEnded as exc:
             status, message = exc.status, str(exc)
-        except KeyboardInterrupt:
-            status, message = "interrupted", "interrupted by the user (Ctrl-C)"
+        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (runtime.stop_signals)
+            stop = stop_of(exc)
+            status, message = stop.status, stop.description
         except Refused as exc:
             status, message = "refused", str(exc)
         except LogWriteError as exc:
@@ -205,6 +209,8 @@ class HilBridge:
         finally:
             ticks = self.executive.stats.cycles if self.executive is not None else ticks
             self._shut_down(sender)
+            if self.stop_report is not None and self.stop_report.unsafe:  # outranks whatever ended the run
+                status, message = "unsafe", f"{self.stop_report.describe()}; the run ended: {message or status}"
             result = self._finish(status, message, ticks)
         return BridgeResult(status, message, ticks, self.stale, self.out, dict(self.link.tel.counts) if self.link
                             else {}, self.warnings, result)
@@ -269,22 +275,26 @@ class HilBridge:
         return loop.run()
 
     def _shut_down(self, sender: ActuatorSender | None) -> None:
-        """Neutral, overrides released, disarmed when asked: whatever ended the run. Each step is
-        tried on its own, so a failing one cannot skip the disarm."""
-        if sender is None or self.link is None:
+        """Neutral, overrides released, disarmed when asked, each confirmed by the vehicle where
+        it can be (hil.safe_stop): whatever ended the run."""
+        if sender is None or self.link is None or self.cfg.dry_run:
             return
-        for step in (sender.neutral, sender.neutral, sender.neutral, sender.release):
-            with contextlib.suppress(Exception):  # the link may be gone: the vehicle's own timeout takes over
-                step()
-        if self.armed_by_us and self.cfg.disarm_on_exit and not self.cfg.dry_run:
-            with contextlib.suppress(Exception):
-                self.link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, timeout=1.0)
+        neutral = (self.cal.throttle.to_pwm(self.cal.thrust_to_norm(0.0)) if self.cfg.autopilot == "ardupilot"
+                   else None)
+        disarm = self.armed_by_us and self.cfg.disarm_on_exit
+        self.stop_report = SafeStop(self.link, sender, neutral, self.cal.throttle.channel).run(disarm)
+        self.say(f"stop: {self.stop_report.describe()}")
+        if self.log is not None:
+            self.log.event(self._t(), "error" if self.stop_report.unsafe else "info",
+                           f"stop: {self.stop_report.describe()}")
 
     def _finish(self, status: str, message: str, ticks: int) -> dict:
         if ticks and self.stale / ticks > STALE_WARNING_FRACTION:
             self.warn(f"{self.stale} of {ticks} ticks ({100 * self.stale / ticks:.1f} %) had no fresh telemetry")
         timing = self.executive.stats.report() if self.executive is not None else {}
+        stop = self.stop_report.describe() if self.stop_report is not None else "nothing sent"
         self.control_result = {"status": status, "message": message, "ticks": ticks, "stale_ticks": self.stale,
+                               "stop": stop,
                                "warnings": self.warnings, **timing,
                                "counts": dict(self.link.tel.counts) if self.link is not None else {}}
         result = self.control_result

@@ -40,6 +40,8 @@ class Telemetry:
     heartbeat_time: float = -math.inf
     sensors: tuple[int, int, int] | None = None  # SYS_STATUS present, enabled, health
     ekf_flags: int | None = None
+    servo: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW's outputs 1..16 [us]
+    servo_time: float = -math.inf
     last_text: str = ""  # the vehicle's last STATUSTEXT (its own reason for refusing, usually)
     counts: dict[str, int] = field(default_factory=dict)
 
@@ -143,6 +145,9 @@ class VehicleLink:
                          msg.onboard_control_sensors_health)
         elif kind == "EKF_STATUS_REPORT":
             t.ekf_flags = msg.flags
+        elif kind == "SERVO_OUTPUT_RAW" and msg.port == 0:
+            t.servo = tuple(getattr(msg, f"servo{i}_raw") for i in range(1, 17))
+            t.servo_time = now
         elif kind == "STATUSTEXT":
             t.last_text = msg.text.strip()
             self.on_text(msg.severity, msg.text)
@@ -190,10 +195,14 @@ class VehicleLink:
             self.wait_step()
 
     # -- commands and parameters -------------------------------------------------------------
-    def command(self, command: int, *params: float, timeout: float = 3.0) -> int | None:
-        """COMMAND_LONG; the result of the last COMMAND_ACK for it (None: no answer)."""
+    def send_command(self, command: int, *params: float) -> None:
+        """COMMAND_LONG, not waiting for its answer."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         self.mav.command_long_send(self.target_system, self.target_component, command, 0, *p)
+
+    def command(self, command: int, *params: float, timeout: float = 3.0) -> int | None:
+        """COMMAND_LONG; the result of the last COMMAND_ACK for it (None: no answer)."""
+        self.send_command(command, *params)
         deadline = time.monotonic() + timeout
         result = None
         while time.monotonic() < deadline:

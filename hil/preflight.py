@@ -19,6 +19,10 @@ EKF_NEEDED = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_PO
 EKF_BAD = mavlink.EKF_CONST_POS_MODE | mavlink.EKF_UNINITIALIZED
 TELEMETRY = (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE)
 RATE_WINDOW_S = 1.0
+COMMAND_TRIES = 3  # a mode change or arming is resent when no COMMAND_ACK came (a datagram lost)
+COMMAND_TIMEOUT_S = 2.0
+CONFIRM_S = 3.0  # for the HEARTBEAT to show what was acknowledged
+SERVO_TELEMETRY_HZ = 10.0  # SERVO_OUTPUT_RAW, by which the shut-down confirms neutral (hil.safe_stop)
 STEERING_FUNCTIONS = {26: "GroundSteering"}
 THROTTLE_FUNCTIONS = {70: "Throttle", 73: "ThrottleLeft", 74: "ThrottleRight"}
 
@@ -44,6 +48,7 @@ class Preflight:
                               "is the link signed (--signing-key), or is --sysid not its ground station?")
             if result != mavlink.MAV_RESULT_ACCEPTED:
                 granted = min(granted, self._fallback(msg_id, rate, result))
+        self.link.request_interval(mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, SERVO_TELEMETRY_HZ)  # best effort
         self.granted = (rate, granted)
         return granted
 
@@ -176,31 +181,41 @@ class Preflight:
 
     def enter_mode(self, name: str, main: int, sub: int = 0) -> None:
         """DO_SET_MODE as each autopilot reads it (ArduPilot: p2 = custom mode; PX4: p2 = main mode,
-        p3 = sub mode), confirmed by the final COMMAND_ACK (PX4 acknowledges a mode it then refuses
-        ACCEPTED first) and by HEARTBEAT.custom_mode."""
+        p3 = sub mode), confirmed by HEARTBEAT.custom_mode; resent when no answer came (a lost
+        command or ACK), refused at once when the vehicle says no (PX4 acknowledges a mode it then
+        refuses ACCEPTED first: the final COMMAND_ACK counts)."""
         wanted = main if self.autopilot == "ardupilot" else main << 16 | sub << 24
-        result = self.link.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise Refused(f"the vehicle refused to enter {name} mode ({_ack(result)})")
-        if not self.link.pump(3.0, until=lambda: self.link.tel.custom_mode == wanted):
-            raise Refused(f"the vehicle acknowledged {name} but its HEARTBEAT still reports custom mode "
-                          f"{self.link.tel.custom_mode} after 3 s")
-        self.say(f"mode: {name}")
+        in_mode = lambda: self.link.tel.custom_mode == wanted  # noqa: E731
+        result = None
+        for _ in range(COMMAND_TRIES):
+            result = self.link.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main,
+                                       sub, timeout=COMMAND_TIMEOUT_S)
+            if result not in (None, mavlink.MAV_RESULT_ACCEPTED):
+                raise Refused(f"the vehicle refused to enter {name} mode ({_ack(result)})")
+            if self.link.pump(CONFIRM_S if result is not None else 1.0, until=in_mode):
+                self.say(f"mode: {name}")
+                return
+        if result is None:
+            raise Refused(f"the vehicle did not answer {COMMAND_TRIES} requests to enter {name} mode (no COMMAND_ACK, "
+                          f"HEARTBEAT still custom mode {self.link.tel.custom_mode})")
+        raise Refused(f"the vehicle acknowledged {name} but its HEARTBEAT still reports custom mode "
+                      f"{self.link.tel.custom_mode} after {CONFIRM_S:g} s")
 
     def arm(self) -> None:
-        """Arm, confirmed by ACK and HEARTBEAT (the link's keep-alive streams the neutral command
-        meanwhile: PX4 wants MANUAL_CONTROL arriving before it arms in Manual)."""
+        """Arm, confirmed by HEARTBEAT (the link's keep-alive streams the neutral command
+        meanwhile: PX4 wants MANUAL_CONTROL arriving before it arms in Manual); resent when no
+        answer came or the vehicle said not yet."""
+        armed = lambda: self.link.tel.armed  # noqa: E731
         result = None
-        for _ in range(3):
-            result = self.link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            if result == mavlink.MAV_RESULT_ACCEPTED:
-                break
-            self.link.pump(1.0)
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise Refused(f"the vehicle refused to arm ({_ack(result)})")
-        if not self.link.pump(3.0, until=lambda: self.link.tel.armed):
-            raise Refused("the vehicle acknowledged arming but its HEARTBEAT does not report armed after 3 s")
-        self.say("armed")
+        for _ in range(COMMAND_TRIES):
+            result = self.link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout=COMMAND_TIMEOUT_S)
+            if self.link.pump(CONFIRM_S if result == mavlink.MAV_RESULT_ACCEPTED else 1.0, until=armed):
+                self.say("armed")
+                return
+        if result == mavlink.MAV_RESULT_ACCEPTED:
+            raise Refused(f"the vehicle acknowledged arming but its HEARTBEAT does not report armed after "
+                          f"{CONFIRM_S:g} s")
+        raise Refused(f"the vehicle refused to arm ({_ack(result)})")
 
 
 def _ack(result: int | None) -> str:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from controller_runtime.errors import UserError
 from controller_runtime.log.writer import LogSpec, RunLog
-from controller_runtime.runtime import reference_path, run_metadata
+from controller_runtime.runtime import reference_path, run_metadata, stop_signals
 from controller_runtime.runtime.realtime import control_cpu_split
 from controller_runtime.scenario import Scenario
 from hil.bridge import BridgeConfig, BridgeResult, HilBridge
@@ -72,7 +72,8 @@ def run_in_private_netns(command: list[str]) -> int:
     while True:
         try:
             return child.wait()
-        except KeyboardInterrupt:  # the terminal sent it to the child too: wait for its orderly stop
+        except KeyboardInterrupt:  # a terminal's Ctrl-C reached the child too, a `kill` only us: pass it on,
+            stop_signals.forward_to(child.pid)  # then wait for the child's orderly stop
             continue
 
 
@@ -83,7 +84,7 @@ def _encode_plant(t: float, out, thrust: float, delta: float) -> bytes:
 def _physics_main(fmu: Path, scenario: Scenario, calibration: ActuatorCalibration, log: RunLog, stop,
                   ready) -> None:
     """The physics backend's process: SITL's frames answered, each logged with the wall clock."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher stops us, after SITL
+    stop_signals.ignore_in_helper()  # the launcher stops us, after SITL
     physics = SitlPhysics(fmu, scenario, calibration)
 
     def on_step(frame, t: float, thrust: float, delta: float, out) -> None:

@@ -6,10 +6,18 @@ advances the plant by its frame period and is answered, to the sender, with one 
 its own line: timestamp, IMU gyro and specific force (body FRD), NED position and velocity, and
 attitude, converted from SPEC's frames by hil.frames.
 
-Lockstep: a repeated frame count is a resend, answered again without advancing; a lower one is
-a SITL restart and resets the plant; a change of frame rate (SITL ramps it up while it boots) is
-followed from that frame on. A jump of more than a second of frames is no frame SITL sends: it
-is refused, so a forged count cannot make the plant integrate for hours.
+Lockstep: a repeated frame count is a resend, answered again without advancing; a change of
+frame rate (SITL ramps it up while it boots) is followed from that frame on. A jump of more than
+a second of frames is no frame SITL sends: it is refused, so a forged count cannot make the plant
+integrate for hours. A lower count is one of two things. SITL counts its frames from 0 when it
+starts (SIM_JSON.cpp; ArduPilot's example backends reset their vehicle on any lower count): a
+count back within its first second, either far behind the last one or after a silence, is a
+restart and resets the plant. Anything else lower (frame 398 after 399: a resend overtaken on
+the way, or a forged frame) is late: dropped and counted, the plant flies on.
+
+One peer drives the plant: the first address that sent a valid frame. Datagrams from any other
+address are dropped and counted, unless the peer has been silent for PEER_SILENCE_S and the
+newcomer starts a fresh count, as a restarted SITL does from its new port.
 
 SITL's parser (libraries/SITL/SIM_JSON.cpp) is hand-written, not a JSON parser: after
 `"gyro":` it expects `[` at once, so the reply is written without blanks
@@ -34,6 +42,9 @@ MAGIC_16, MAGIC_32 = 18458, 29569
 FORMATS = {MAGIC_16: struct.Struct("<HHI16H"), MAGIC_32: struct.Struct("<HHI32H")}
 SERVO_MSGDEF = "uint16 frame_rate\nuint32 frame_count\nuint16[] pwm\n"
 ZERO_ROW = [0.0] * len(TICK_FIELDS)
+LATE_WINDOW = 50  # frames: a lower count this close behind the last one is late, not a restart...
+RESTART_SILENCE_S = 0.5  # ...unless SITL was silent this long before it (a restart takes longer)
+PEER_SILENCE_S = 2.0  # SITL resends an unanswered frame every second: a peer silent this long is gone
 
 
 class PacketError(ValueError):
@@ -77,6 +88,9 @@ class Counters:
     restarts: int = 0
     rate_changes: int = 0
     lost_frames: int = 0
+    late_frames: int = 0  # a lower count that is no restart: dropped
+    other_peers: int = 0  # datagrams from an address other than the peer's: dropped
+    peer_changes: int = 0
     refused: dict[str, int] = field(default_factory=dict)
     log_error: str = ""  # the log writer failed (disk full, ...): serving stopped
 
@@ -108,6 +122,7 @@ class SitlPhysics:
         self.time = 0.0
         self.thrust = self.delta = 0.0
         self.last_reply: bytes | None = None
+        self.last_frame_time = -1e18  # monotonic time of the last frame taken
 
     def close(self) -> None:
         if self.plant is not None:
@@ -127,6 +142,9 @@ class SitlPhysics:
                 c.resends += 1
                 return self._reply_again()
             if frame.frame_count < self.last_count:
+                if not self._restart(frame):
+                    c.late_frames += 1
+                    return None
                 c.restarts += 1
                 self._reset()
             elif frame.frame_count - self.last_count > max(frame.frame_rate, 1):
@@ -147,12 +165,28 @@ class SitlPhysics:
             self.time = self.t_rate0 + self.k / self.rate
             self.plant.advance_to(self.time)
         self.last_count = frame.frame_count
+        self.last_frame_time = time.monotonic()
         out = self.plant.read_outputs()
         if self.on_step is not None:
             self.on_step(frame, self.time, self.thrust, self.delta, out)
         self.last_reply = self._reply(out)
         c.replies += 1
         return self.last_reply
+
+    def _restart(self, frame: ServoFrame) -> bool:
+        """A lower frame count: SITL started again (True), or a late frame (False)."""
+        fresh = frame.frame_count < max(frame.frame_rate, 1)  # within a new SITL's first second
+        far_behind = self.last_count - frame.frame_count > LATE_WINDOW
+        silent = time.monotonic() - self.last_frame_time > RESTART_SILENCE_S
+        return fresh and (far_behind or silent)
+
+    def fresh_start(self, data: bytes) -> bool:
+        """Whether a datagram is a valid frame of a SITL that has just started."""
+        try:
+            frame = parse_servo_packet(data)
+        except PacketError:
+            return False
+        return frame.frame_count < max(frame.frame_rate, 1)
 
     def _reply_again(self) -> bytes:
         self.counters.replies += 1
@@ -186,14 +220,22 @@ def serve(physics: SitlPhysics, host: str, port: int, duration: float | None = N
     if ready is not None:
         ready(sock.getsockname())
     t_end = None if duration is None else time.monotonic() + duration
+    peer, c = None, physics.counters
     try:
         while not stop() and (t_end is None or time.monotonic() < t_end):
             try:
                 data, addr = sock.recvfrom(65536)
             except TimeoutError:
                 continue
+            if peer is not None and addr != peer:
+                gone = time.monotonic() - physics.last_frame_time > PEER_SILENCE_S
+                if not (gone and physics.fresh_start(data)):
+                    c.other_peers += 1
+                    continue
+                c.peer_changes += 1
             reply = physics.handle(data)
             if reply is not None:
+                peer = addr
                 sock.sendto(reply, addr)
     finally:
         sock.close()
@@ -208,6 +250,7 @@ def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host:
     from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
     from controller_runtime.runtime import run_metadata
     from controller_runtime.runtime.realtime import control_cpu_split
+    from controller_runtime.runtime.stop_signals import stop_of
     from fmu_plant.build import ensure_fmu
 
     fmu = fmu_path or ensure_fmu(scenario.fmu.fmi)
@@ -236,15 +279,16 @@ def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host:
     status = "completed"
     try:
         serve(physics, host, port, duration=duration, stop=stop, ready=ready)
-    except KeyboardInterrupt:
-        status = "interrupted"
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: a server's normal end
+        status = stop_of(exc).status
     except LogWriteError:
         status = "log_failed"
     finally:
         physics.close()
         c = physics.counters
         result = log.close({"status": status, "frames": c.frames, "replies": c.replies, "resends": c.resends,
-                            "restarts": c.restarts, "refused": c.refused})
+                            "restarts": c.restarts, "late_frames": c.late_frames, "other_peers": c.other_peers,
+                            "peer_changes": c.peer_changes, "refused": c.refused})
         c.log_error = result.get("error", "")
     return c
 

@@ -41,6 +41,10 @@ class ArduPilotFlavour:
     def answer_refusal(self, ack) -> None:
         ack(mavlink.MAV_RESULT_DENIED)
 
+    def unpack_custom_mode(self, custom_mode: int) -> tuple[float, float]:
+        """SET_MODE's custom mode as DO_SET_MODE's (p2, p3): Rover's mode number as it is."""
+        return float(custom_mode), 0.0
+
     def arming_refusal(self, custom_mode: int, manual_control_age: float) -> str:
         return ""
 
@@ -69,6 +73,10 @@ class PX4Flavour:
                     return None, f"Mode {name} is not flown by acv vehicle (MANUAL, LOITER)"
                 return px4_custom_mode(name), name
         return None, "Unsupported main mode"
+
+    def unpack_custom_mode(self, custom_mode: int) -> tuple[float, float]:
+        """SET_MODE's packed custom mode (main << 16 | sub << 24) as DO_SET_MODE's (main, sub)."""
+        return float((custom_mode >> 16) & 0xFF), float((custom_mode >> 24) & 0xFF)
 
     def answer_refusal(self, ack) -> None:
         ack(mavlink.MAV_RESULT_ACCEPTED)  # PX4's receiver acknowledges first, commander answers after

@@ -2,10 +2,13 @@
 actually uses, under the autopilot's own names (PARAM_REQUEST_LIST / _READ / PARAM_SET).
 A settable parameter changes the vehicle; the others (the plant's SIM_* numbers, fixed when the
 FMU was instantiated, and the calibration) are reported and a write to them is refused with a
-STATUSTEXT, as ArduPilot refuses read-only parameters."""
+STATUSTEXT, as ArduPilot refuses read-only parameters. A value a settable parameter cannot take
+(NaN, infinities, outside its documented range, a fraction for an integer) is refused the same
+way: the PARAM_VALUE answer carries the value kept."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -14,16 +17,30 @@ from dataclasses import dataclass
 class Param:
     value: float
     on_set: Callable[[float], None] | None = None  # None: read-only
+    low: float = -math.inf  # the documented range of a settable parameter
+    high: float = math.inf
+    integer: bool = False
+
+    def refusal(self, value: float) -> str:
+        """Why `value` cannot be set ('' when it can)."""
+        if self.on_set is None:
+            return "read-only"
+        if not math.isfinite(value) or not self.low <= value <= self.high:
+            return f"{value:g} outside {self.low:g}..{self.high:g}"
+        if self.integer and not float(value).is_integer():
+            return f"{value:g} is not an integer"
+        return ""
 
 
 class ParameterTable:
     def __init__(self) -> None:
         self.params: dict[str, Param] = {}
 
-    def add(self, name: str, value: float, on_set: Callable[[float], None] | None = None) -> None:
+    def add(self, name: str, value: float, on_set: Callable[[float], None] | None = None,
+            limits: tuple[float, float] = (-math.inf, math.inf), integer: bool = False) -> None:
         if len(name) > 16:
             raise ValueError(f"parameter name {name!r} is longer than MAVLink's 16 characters")
-        self.params[name] = Param(float(value), on_set)
+        self.params[name] = Param(float(value), on_set, *limits, integer)
 
     @property
     def names(self) -> list[str]:
@@ -49,8 +66,9 @@ class ParameterTable:
         elif kind == "PARAM_SET" and msg.param_id in self.params:
             param = self.params[msg.param_id]
             value = float(msg.param_value)
-            if param.on_set is None or value != value:
-                text(4, f"Param write denied ({msg.param_id})")
+            why = param.refusal(value)
+            if why:
+                text(4, f"Param write denied ({msg.param_id}: {why})"[:50])
             else:
                 param.on_set(value)
                 param.value = value

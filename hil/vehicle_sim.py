@@ -88,8 +88,8 @@ class SimulatedVehicle:
 
         if self.autopilot == "ardupilot":
             table.add("SYSID_THISMAV", self.system_id)
-            table.add("MAV_GCS_SYSID", self.gcs_id, set_gcs)
-            table.add("RC_OVERRIDE_TIME", self.override_timeout, set_timeout)
+            table.add("MAV_GCS_SYSID", self.gcs_id, set_gcs, limits=(1, 255), integer=True)  # Rover's own ranges
+            table.add("RC_OVERRIDE_TIME", self.override_timeout, set_timeout, limits=(-1, 120))
             table.add("SCHED_LOOP_RATE", self.rate)
             table.add("FRAME_CLASS", 2)
             for prefix, ch in (("RC", steer), ("RC", thr), ("SERVO", steer), ("SERVO", thr)):
@@ -102,7 +102,7 @@ class SimulatedVehicle:
             table.add("MOT_SLEWRATE", 0)
         else:
             table.add("MAV_SYS_ID", self.system_id)
-            table.add("COM_RC_LOSS_T", self.override_timeout, set_timeout)
+            table.add("COM_RC_LOSS_T", self.override_timeout, set_timeout, limits=(0, 35))  # PX4's range
         for name, value in self.scenario.plant.fmu_parameters().items():  # the plant, fixed at instantiation
             table.add(f"SIM_ACV_{name.upper()}", value)
         return table
@@ -147,8 +147,9 @@ class SimulatedVehicle:
             self._manual(msg, now)
         elif kind == "COMMAND_LONG":
             self._command(msg, now)
-        elif kind == "SET_MODE":
-            self._set_mode(msg, 0.0, float(msg.custom_mode), 0.0, mavlink.MAVLINK_MSG_ID_SET_MODE)
+        elif kind == "SET_MODE":  # PX4 unpacks SET_MODE's custom mode into DO_SET_MODE's main and sub mode
+            main, sub = self.flavour.unpack_custom_mode(msg.custom_mode)
+            self._set_mode(msg, float(msg.base_mode), main, sub, mavlink.MAVLINK_MSG_ID_SET_MODE)
         elif kind == "SET_ACTUATOR_CONTROL_TARGET" and self.autopilot == "px4" and msg.group_mlx == 0:
             self._actuators(msg.controls[2], msg.controls[3], now)
         elif kind == "FILE_TRANSFER_PROTOCOL":

@@ -20,7 +20,7 @@ from controller_runtime.runtime import PlantFMU
 from controller_runtime.scenario import load_scenario, parse_scenario
 from hil.calibration import ActuatorCalibration, calibration_of
 from hil.frames import GRAVITY
-from hil.sitl_physics import SitlPhysics, serve
+from hil.sitl_physics import LATE_WINDOW, PEER_SILENCE_S, RESTART_SILENCE_S, SitlPhysics, serve
 
 ROOT = Path(__file__).resolve().parent.parent
 REQUIRED = ("timestamp", "imu", "position", "velocity", "attitude")
@@ -57,7 +57,7 @@ def server(fmu3):
         assert text.startswith("\n") and text.endswith("\n")  # one JSON object on its own line
         return json.loads(text)
 
-    yield physics, exchange, scenario
+    yield physics, exchange, scenario, address
     stop.set()
     thread.join(5)
     sitl.close()
@@ -65,7 +65,7 @@ def server(fmu3):
 
 
 def test_bad_packets_are_refused_and_counted(server):
-    physics, exchange, _ = server
+    physics, exchange, *_ = server
     sitl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     good = servo_packet(1)
     bad = [struct.pack("<HHI16H", 1234, 400, 1, *[1500] * 16), good[:20], good + b"\0\0", b"\x1a",
@@ -81,7 +81,7 @@ def test_bad_packets_are_refused_and_counted(server):
 
 
 def test_replies_carry_every_required_field(server):
-    _, exchange, _ = server
+    _, exchange, *_ = server
     for packet in (servo_packet(1), servo_packet(2, wide=True)):
         reply = exchange(packet)
         assert set(REQUIRED) <= set(reply)
@@ -90,7 +90,7 @@ def test_replies_carry_every_required_field(server):
 
 
 def test_physics_advances_one_frame_per_new_frame_count(server):
-    physics, exchange, _ = server
+    physics, exchange, *_ = server
     stamps = [exchange(servo_packet(n, rate=400, throttle=1800))["timestamp"] for n in (5, 6, 7)]
     assert stamps == [0.0, 1 / 400, 2 / 400]
     again = exchange(servo_packet(7, rate=400, throttle=1800))  # a resend: no advance
@@ -98,14 +98,57 @@ def test_physics_advances_one_frame_per_new_frame_count(server):
     later = exchange(servo_packet(8, rate=200, throttle=1800))  # the frame rate changes: followed
     assert later["timestamp"] == pytest.approx(2 / 400 + 1 / 200, abs=1e-15)
     assert physics.counters.rate_changes == 1
+    time.sleep(RESTART_SILENCE_S + 0.1)  # a restarted SITL is silent a while, then counts from 0 again
     restart = exchange(servo_packet(1, rate=400))  # a lower count: SITL restarted, so does the plant
     assert restart["timestamp"] == 0.0 and physics.counters.restarts == 1
     x0, y0 = load_scenario("vehicle").initial[:2]
     assert restart["position"][:2] == [y0, x0]
 
 
+def test_a_late_frame_is_dropped_and_counted_not_a_restart(server):
+    physics, exchange, *_ = server
+    rate = 100
+    frame = lambda n, throttle=1900: servo_packet(n, rate=rate, throttle=throttle)  # noqa: E731
+    replies = [exchange(frame(n)) for n in range(200)]  # frames 0..199: two seconds of flight
+    speed = math.hypot(*replies[-1]["velocity"][:2])
+    assert speed > 0.05
+    assert exchange(frame(198)) is None  # late: overtaken by 199
+    c = physics.counters
+    assert c.late_frames == 1 and c.restarts == 0
+    on = exchange(frame(200))  # the next frame flies on from where 199 left off
+    assert on["timestamp"] == pytest.approx(200 / rate) and math.hypot(*on["velocity"][:2]) >= speed
+    far = exchange(frame(200 - LATE_WINDOW - 1))  # far behind, but past a new SITL's first second
+    assert far is None and c.late_frames == 2 and c.restarts == 0
+    restart = exchange(frame(0, 1500))  # far behind and back at SITL's start: a restart
+    assert restart["timestamp"] == 0.0 and restart["velocity"][:2] == [0.0, 0.0] and c.restarts == 1
+
+
+def test_the_first_peer_drives_the_plant_and_others_are_dropped(server):
+    physics, exchange, *_ = server
+    for n in range(10):
+        assert exchange(servo_packet(n, throttle=1900)) is not None
+    intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    intruder.settimeout(0.3)
+    address = ("127.0.0.1", physics_port(server))
+    for n in (0, 10, 11):
+        intruder.sendto(servo_packet(n, throttle=1000), address)
+        with pytest.raises(TimeoutError):
+            intruder.recv(65536)  # never answered
+    assert physics.counters.other_peers == 3 and physics.counters.restarts == 0
+    assert exchange(servo_packet(10, throttle=1900))["timestamp"] == pytest.approx(10 / 400)
+    time.sleep(PEER_SILENCE_S + 0.2)  # the peer has gone quiet: a SITL starting afresh elsewhere takes over
+    intruder.sendto(servo_packet(0), address)
+    reply = json.loads(intruder.recv(65536).decode())
+    assert reply["timestamp"] == 0.0 and physics.counters.peer_changes == 1 and physics.counters.restarts == 1
+    intruder.close()
+
+
+def physics_port(server) -> int:
+    return server[3][0][1]
+
+
 def test_constant_throttle_gives_the_fmu_trajectory(server, fmu3):
-    _, exchange, scenario = server
+    _, exchange, scenario, _ = server
     frames, rate, throttle, steer = 400, 400, 1750, 1600
     replies = [exchange(servo_packet(n, rate=rate, steer=steer, throttle=throttle)) for n in range(frames + 1)]
     thrust, delta = calibration_of(scenario).pwm_to_command(steer, throttle)
@@ -121,7 +164,7 @@ def test_constant_throttle_gives_the_fmu_trajectory(server, fmu3):
 
 
 def test_accelerometer_at_rest_reads_minus_g_on_z(server):
-    _, exchange, _ = server
+    _, exchange, *_ = server
     reply = exchange(servo_packet(1))
     reply = exchange(servo_packet(2))
     assert reply["imu"]["accel_body"] == [0.0, 0.0, -GRAVITY]

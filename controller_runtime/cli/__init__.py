@@ -6,6 +6,7 @@ with the parsed options."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from controller_runtime.errors import UserError
@@ -29,15 +30,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse, run the command; SIGINT, SIGTERM and SIGHUP end it as Ctrl-C does
+    (runtime.stop_signals), with 128 + the signal's number."""
+    from controller_runtime.runtime import stop_signals
+
     args = build_parser().parse_args(argv)
+    stop_signals.install()
     try:
         return args.func(args)
     except UserError as exc:
-        print(f"acv {args.command}: {exc}", file=sys.stderr)
+        _complain(f"acv {args.command}: {exc}")
         return 2
-    except KeyboardInterrupt:
-        print(f"acv {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        stop = stop_signals.stop_of(exc)
+        _complain(f"acv {args.command}: {stop.description}")
+        return stop.exit_code
+
+
+def _complain(text: str) -> None:
+    """To stderr, which may be a terminal that has gone (SIGHUP)."""
+    with contextlib.suppress(OSError):
+        print(text, file=sys.stderr)
 
 
 def run() -> int:

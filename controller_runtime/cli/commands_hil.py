@@ -41,7 +41,10 @@ def _sitl_physics(args: argparse.Namespace) -> int:
         raise UserError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
     refused = ", ".join(f"{k} {v}" for k, v in c.refused.items()) or "0"
     print(f"frames {c.frames}, replies {c.replies}, resends {c.resends}, restarts {c.restarts}, rate changes "
-          f"{c.rate_changes}, lost {c.lost_frames}, refused {refused}")
+          f"{c.rate_changes}, lost {c.lost_frames}, late {c.late_frames}, refused {refused}")
+    if c.other_peers:
+        print(f"  warning: {c.other_peers} datagrams from addresses other than the SITL that drove the plant were "
+              "dropped: another process is sending to this port")
     print(f"log: {out.resolve()}")
     if c.log_error:
         print(f"acv sitl-physics: {c.log_error}; stopped serving SITL, what reached the disk is kept", file=sys.stderr)

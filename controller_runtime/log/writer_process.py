@@ -140,7 +140,8 @@ class _Writer:
 def writer_main(spec, fd: int, ring_name: str, width: int, capacity: int, events: mp.Queue,
                  done: mp.Queue, parent_pid: int) -> None:
     """Body of the writer process: drain ticks and events into the MCAP file until told to stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the control process's to handle
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the control process's to handle: it tells
+        signal.signal(sig, signal.SIG_IGN)  # us to finish (or dies, and we finish what it published)
     if hasattr(os, "sched_setscheduler"):  # a helper runs at normal priority, never the loop's
         with contextlib.suppress(OSError):
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))

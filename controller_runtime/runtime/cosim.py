@@ -20,16 +20,18 @@ from controller_runtime.runtime.executive import Executive, SimulatedClock, Task
 from controller_runtime.runtime.metadata import default_log_path, reference_path, run_metadata
 from controller_runtime.runtime.plant_fmu import FmuError, PlantFMU
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
+from controller_runtime.runtime.stop_signals import EXIT_CODES as STOP_EXIT_CODES
+from controller_runtime.runtime.stop_signals import stop_of
 from controller_runtime.scenario import Scenario
 
-EXIT_CODES = {"completed": 0, "diverged": 3, "interrupted": 130, "log_failed": 6}
+EXIT_CODES = {"completed": 0, "diverged": 3, "log_failed": 6, **STOP_EXIT_CODES}  # 130, 143, 129 on a signal
 MAX_SKIP_EVENTS = 1000
 
 
 @dataclass
 class RunResult:
     log_path: Path | None
-    status: str  # completed, diverged, interrupted, log_failed
+    status: str  # completed, diverged, log_failed, interrupted / terminated / hung_up (a stop signal)
     message: str
     ticks: int
     wall_s: float
@@ -80,8 +82,9 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
                 executive.run(scenario.ticks * scenario.divider)
             finally:
                 wall = time.perf_counter() - t0
-    except KeyboardInterrupt:
-        status, message = "interrupted", "interrupted by the user (Ctrl-C); the log is finished"
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (runtime.stop_signals)
+        stop = stop_of(exc)
+        status, message = stop.status, f"{stop.description}; the log is finished"
     except DivergenceError as exc:
         status, message = "diverged", f"diverged: {exc}"
     except FmuError as exc:

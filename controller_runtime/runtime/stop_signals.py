@@ -1,0 +1,100 @@
+"""SIGINT (Ctrl-C), SIGTERM (`kill`, systemd, `docker stop`) and SIGHUP (a closed terminal or SSH
+session) end every command the same way: the first one raises `StopRequested` (a
+KeyboardInterrupt, so every Ctrl-C path handles it) in the main thread; later ones are noted and
+never raise again, so a second signal cannot break into the shut-down (neutral, release, disarm,
+log finished) that the first one started. Exit status 128 + the signal's number, as a shell
+reports a process killed by it: 130, 143, 129.
+
+After SIGHUP the terminal is gone: standard output and error are pointed at /dev/null when they
+were a terminal, so the summary printed at the end cannot fail on a dead tty (the log holds it)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import stat
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+_STATUS = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated", signal.SIGHUP: "hung_up"}
+_WORDS = {signal.SIGINT: "interrupted by the user (Ctrl-C)", signal.SIGTERM: "terminated (SIGTERM)",
+          signal.SIGHUP: "hung up (SIGHUP: the terminal or session closed)"}
+EXIT_CODES = {_STATUS[s]: 128 + int(s) for s in STOP_SIGNALS}  # interrupted 130, terminated 143, hung_up 129
+
+
+class StopRequested(KeyboardInterrupt):
+    """A stop signal arrived: end the run as on Ctrl-C."""
+
+    def __init__(self, signum: int = signal.SIGINT) -> None:
+        super().__init__(_WORDS.get(signum, f"signal {signum}"))
+        self.signum = signum
+
+    @property
+    def status(self) -> str:
+        """interrupted, terminated or hung_up."""
+        return _STATUS.get(self.signum, "interrupted")
+
+    @property
+    def description(self) -> str:
+        return _WORDS.get(self.signum, f"stopped by signal {self.signum}")
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.signum)
+
+
+_received: list[int] = []  # the stop signals that arrived, in order
+
+
+def _handler(signum: int, _frame) -> None:
+    first = not _received
+    _received.append(signum)
+    if signum == signal.SIGHUP:
+        _detach_from_dead_terminal()
+    if first:
+        raise StopRequested(signum)
+
+
+def _detach_from_dead_terminal() -> None:
+    with contextlib.suppress(OSError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        for fd in (1, 2):
+            try:
+                is_tty = stat.S_ISCHR(os.fstat(fd).st_mode) and os.isatty(fd)
+            except OSError:
+                is_tty = True  # gone already
+            if is_tty:
+                os.dup2(devnull, fd)
+        os.close(devnull)
+
+
+def install() -> None:
+    """Route the three stop signals to StopRequested (main thread, once per process)."""
+    _received.clear()
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, _handler)
+
+
+def ignore_in_helper() -> None:
+    """For a helper process (log writer, physics backend): its parent decides when it ends, and
+    tells it; a signal to the whole process group must not cut it off mid-write."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
+
+
+def received() -> int | None:
+    """The first stop signal of this process, if any."""
+    return _received[0] if _received else None
+
+
+def stop_of(exc: BaseException) -> StopRequested:
+    """A KeyboardInterrupt as a StopRequested (Python's own SIGINT handler raises the plain one)."""
+    return exc if isinstance(exc, StopRequested) else StopRequested(received() or signal.SIGINT)
+
+
+def forward_to(pid: int) -> None:
+    """Send the first stop signal received on to a child (a re-run of this command elsewhere)."""
+    signum = received()
+    if signum is not None:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signum)
