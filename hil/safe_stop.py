@@ -8,8 +8,9 @@ carries it, retried within a bounded time, and a plain verdict when it cannot be
 - Release: RC_CHANNELS_OVERRIDE with 0 on our channels, sent three times; MAVLink has no message
   that reports an override, so nothing can confirm it (the vehicle's RC_OVERRIDE_TIME is the
   fallback).
-- Disarm: MAV_CMD_COMPONENT_ARM_DISARM resent every DISARM_RETRY_S until a HEARTBEAT that left
-  the vehicle after the first one reports disarmed, for at most DISARM_CONFIRM_S. A lost
+- Disarm: MAV_CMD_COMPONENT_ARM_DISARM resent every DISARM_RETRY_S without an ACCEPTED
+  COMMAND_ACK (HEARTBEAT_WAIT_S with one) until a HEARTBEAT that left the vehicle after the
+  first one reports disarmed, for at most DISARM_CONFIRM_S. A lost
   datagram (command or ACK) costs one retry; a vehicle that never confirms makes the run's
   status `unsafe` (exit 10): "the craft may still be armed"."""
 
@@ -23,7 +24,8 @@ from hil.mavlink import mavlink
 
 NEUTRAL_CONFIRM_S = 1.0
 DISARM_CONFIRM_S = 6.0
-DISARM_RETRY_S = 0.5
+DISARM_RETRY_S = 0.5  # no COMMAND_ACK within this: the command or its answer was lost, send again
+HEARTBEAT_WAIT_S = 2.5  # an accepted DISARM with no disarmed HEARTBEAT after this: send again
 RELEASES = 3
 NEUTRAL_TOLERANCE_US = 5
 
@@ -107,8 +109,13 @@ class SafeStop:
                 if _quiet(lambda: link.send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)):
                     tries += 1
                 next_try = now + DISARM_RETRY_S
-            with contextlib.suppress(Exception):
-                link.receive()
+            try:
+                msgs = link.receive()
+            except Exception:
+                msgs = []
+            if any(m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and
+                   m.result == mavlink.MAV_RESULT_ACCEPTED for m in msgs):
+                next_try = time.monotonic() + HEARTBEAT_WAIT_S  # accepted: its HEARTBEAT (1 Hz) will say so
             t = link.tel
             if t.heartbeat_time > first and not t.armed:
                 return "confirmed (HEARTBEAT)", tries

@@ -4,15 +4,18 @@ process, drains it. No lock, no pickling, no system call on the producer's side.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import itertools
+import mmap
 import os
-from multiprocessing import shared_memory
 
 import numpy as np
 
 _serial = itertools.count()
 
+SHM_DIR = "/dev/shm"  # POSIX shared memory as files: no multiprocessing resource tracker, a helper process
+# that a signal to the whole process group kills and that then prints tracebacks of its own
 _HEADER = 4  # int64 slots: rows written, rows read, writer state, tick epoch
 WRITER_FAILED = 1  # header[2]: the consumer could not write what it drained
 TICK_EPOCH = 3  # header[3]: ns from the log's start to t = 0 of the ticks (a HIL loop starts after its preflight)
@@ -26,20 +29,29 @@ class TickRing:
         self.owner = name is None
         if self.owner:  # a name that says whose it is, so a killed run's segment can be found and removed
             name = f"acv_ring_{os.getpid()}_{next(_serial)}"
-        self.shm = shared_memory.SharedMemory(name=name, create=self.owner, size=size if self.owner else 0)
+        self._name = name
+        self.path = os.path.join(SHM_DIR if os.path.isdir(SHM_DIR) else "/tmp", name)
+        fd = os.open(self.path, (os.O_RDWR | os.O_CREAT | os.O_EXCL) if self.owner else os.O_RDWR, 0o600)
+        try:
+            if self.owner:
+                os.ftruncate(fd, size)
+            self._map = mmap.mmap(fd, size)
+        finally:
+            os.close(fd)
+        self._buf = buf = memoryview(self._map)
         self.width, self.capacity = width, capacity
-        self.header = np.ndarray((_HEADER,), dtype=np.int64, buffer=self.shm.buf)
-        self.rows = np.ndarray((capacity, width), dtype=np.float64, buffer=self.shm.buf, offset=_HEADER * 8)
+        self.header = np.ndarray((_HEADER,), dtype=np.int64, buffer=buf)
+        self.rows = np.ndarray((capacity, width), dtype=np.float64, buffer=buf, offset=_HEADER * 8)
         # ctypes views for the producer: element and slice stores from Python floats and lists
         # cost a fraction of NumPy's per-call overhead
-        self._counts = (ctypes.c_int64 * _HEADER).from_buffer(self.shm.buf)
-        self._flat = (ctypes.c_double * (capacity * width)).from_buffer(self.shm.buf, _HEADER * 8)
+        self._counts = (ctypes.c_int64 * _HEADER).from_buffer(self._map)
+        self._flat = (ctypes.c_double * (capacity * width)).from_buffer(self._map, _HEADER * 8)
         if self.owner:
             self.header[:] = 0
 
     @property
     def name(self) -> str:
-        return self.shm.name
+        return self._name
 
     # -- producer -----------------------------------------------------------------------------
     def push(self, row: list[float]) -> bool:
@@ -67,12 +79,16 @@ class TickRing:
 
     def release(self) -> None:
         del self.header, self.rows, self._counts, self._flat
-        self.shm.close()
+        with contextlib.suppress(BufferError):
+            self._buf.release()
+        with contextlib.suppress(BufferError):  # a view still held elsewhere: the mapping goes with it
+            self._map.close()
         if self.owner:
-            self.shm.unlink()
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.path)
 
 
-def remove_orphaned_rings(shm_dir: str = "/dev/shm") -> list[str]:
+def remove_orphaned_rings(shm_dir: str = SHM_DIR) -> list[str]:
     """Unlink the rings of runs that died without releasing them (their pid is gone); returns
     the names removed. Rings of live processes are left alone."""
     removed = []
