@@ -43,6 +43,13 @@ CASES = [  # (id, command, scenario file, exit status, message)
     ("extends-itself", SIM, 'extends = "x.toml"', 2, "extends loops back to"),
     ("extends-missing", SIM, 'extends = "nothere"', 2, "nothere"),
     ("disturbance-nan", SIM, "[disturbance]\nF_wu = nan", 2, "disturbance.F_wu"),
+    ("config-dev-zero", ["sim", "--config", "/dev/zero"], None, 2, "is not a regular file"),
+    ("config-nested-arrays", SIM, "a = " + "[" * 5000, 2, "nests tables or arrays too deeply"),
+    ("config-nested-tables", SIM, "a = " + "{a=" * 3000, 2, "nests tables or arrays too deeply"),
+    ("h-internal-1e-15", SIM, P + "[fmu]\nh_internal = 1e-15", 2, "fmu.h_internal must be a number >= 1e-09"),
+    ("h-internal-1e-300", SIM, P + "[fmu]\nh_internal = 1e-300", 2, "fmu.h_internal must be a number >= 1e-09"),
+    ("vehicle-listen-ipv6", ["vehicle", "--listen", "udpin:[::1]:14550"], None, 2, "not IPv6"),
+    ("hil-connect-ipv6", ["hil", "--connect", "udpout:[::1]:14550", "--autopilot", "px4"], None, 2, "not IPv6"),
     ("config-missing", ["sim", "--config", "{tmp}/nothere.toml"], None, 2, "cannot read scenario file"),
     ("scenario-unknown", ["sim", "--scenario", "nothere"], None, 2, "no built-in scenario 'nothere'"),
     ("sim-duration-nan", ["sim", "--duration", "nan"], None, 2, "duration must be a finite number, got nan"),
@@ -92,3 +99,16 @@ def test_bad_input_gets_its_exit_status_and_a_message_naming_it(tmp_path, comman
     assert "Traceback" not in run.stdout + run.stderr
     made = sorted(p.name for p in tmp_path.rglob("*") if p != cfg)
     assert made == [], f"a refused command wrote {made}"  # nothing started: no log, no logs/ folder
+
+
+def test_a_config_that_never_ends_is_refused_at_once(tmp_path):
+    """A FIFO (whose open() would wait for a writer) and an `extends` symlink to /dev/urandom."""
+    import os
+
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    (tmp_path / "random.toml").symlink_to("/dev/urandom")
+    (tmp_path / "ext.toml").write_text('extends = "random.toml"\n')
+    for config, words in ((fifo, "fifo.toml is not a regular file"), (tmp_path / "ext.toml", "is not a regular file")):
+        run = acv_run("sim", "--config", str(config), timeout=30, cwd=tmp_path)
+        assert run.returncode == 2 and words in run.stderr and "Traceback" not in run.stderr, run.stderr

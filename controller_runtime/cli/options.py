@@ -48,6 +48,9 @@ def mavlink_url(text: str) -> str:
     scheme, _, rest = text.partition(":")
     if scheme in URL_SCHEMES:
         host, _, port = rest.rpartition(":")
+        if ":" in host or "[" in host or "]" in host:  # pymavlink's network links are IPv4 sockets
+            raise argparse.ArgumentTypeError(f"takes an IPv4 address or a host name, not IPv6 {host!r} "
+                                             f"(pymavlink's {scheme} link is IPv4 only), got {text!r}")
         if not host or not port.isdigit() or not 0 < int(port) <= 65535:
             raise argparse.ArgumentTypeError(f"must be {scheme}:HOST:PORT with a port 1..65535, got {text!r}")
         return text

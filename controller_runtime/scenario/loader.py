@@ -7,6 +7,8 @@ way, and the result is decoded once against scenario.schema."""
 from __future__ import annotations
 
 import copy
+import os
+import stat
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -33,11 +35,19 @@ def _builtin_path(name: str) -> Path:
 
 
 def read_toml(path: Path) -> tuple[dict[str, Any], str]:
-    """(table, text) of a TOML file; unreadable, non-UTF-8 or invalid files are refused by name."""
+    """(table, text) of a TOML file; unreadable, non-UTF-8 or invalid files are refused by name.
+    Only a regular file is read (not a FIFO, /dev/zero or /dev/urandom, which never end), and at
+    most MAX_FILE_BYTES + 1 of it; nesting too deep for the parser is refused, not a crash."""
     try:
         if path.is_dir():
             raise ConfigError(f"scenario file {path} is a directory")
-        raw = path.read_bytes()[: MAX_FILE_BYTES + 1]
+        not_regular = ConfigError(f"scenario file {path} is not a regular file (a device, FIFO or socket)")
+        if path.exists() and not path.is_file():
+            raise not_regular  # before opening it: a FIFO's open() waits for a writer
+        with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK), "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                raise not_regular
+            raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"cannot read scenario file {path}: {exc.strerror or exc}") from None
     if len(raw) > MAX_FILE_BYTES:
@@ -50,6 +60,8 @@ def read_toml(path: Path) -> tuple[dict[str, Any], str]:
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"scenario file {path} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"scenario file {path} nests tables or arrays too deeply to be a scenario") from None
 
 
 def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:

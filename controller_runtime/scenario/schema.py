@@ -88,7 +88,7 @@ class ModelMismatch(_Table):
 
 class FmuOptions(_Table):
     fmi: Literal[2, 3] = 3
-    h_internal: Annotated[float, Meta(gt=0.0, le=0.1)] = 1e-4
+    h_internal: Annotated[float, Meta(ge=1e-9, le=0.1)] = 1e-4  # the FMU takes at most 1e9 steps a tick
     sign_epsilon: NonNegative = 0.0
 
 

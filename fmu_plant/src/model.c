@@ -397,12 +397,12 @@ ModelStatus model_do_step(ModelInstance *M, double t, double dt) {
         model_log(M, MODEL_ERROR, "currentCommunicationPoint %.17g s differs from the FMU time %.17g s", t, now);
         return model_fail(M);
     }
-    n_real = pm_floor_nonneg(dt / h * (1.0 + 1e-12));
-    if (n_real > 1e9) {
+    n_real = dt / h * (1.0 + 1e-12);  /* compared before flooring: no cast of a huge value to int64 */
+    if (!(n_real <= 1e9)) {
         model_log(M, MODEL_ERROR, "communication step %g s needs more than 1e9 internal steps of h_internal = %g s", dt, h);
         return model_fail(M);
     }
-    n = (long)n_real;
+    n = (long)pm_floor_nonneg(n_real);
     load_states(&M->d, s);
     update_modes(M->d.v, M->d.mode, s);  /* new inputs may have pushed a vehicle at rest past d */
     for (k = 0; k < n && ok; k++) ok = integrate_step(&M->d, s, h);

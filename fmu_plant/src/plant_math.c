@@ -28,6 +28,7 @@ double pm_fmax(double a, double b) {
 }
 
 double pm_floor_nonneg(double x) {
+    if (!(x < 4503599627370496.0)) return x;  /* 2^52 and beyond (or NaN): already whole; no int64 cast */
     const double t = (double)(int64_t)x;
     return t > x ? t - 1.0 : t;
 }
