@@ -28,7 +28,7 @@ def main() -> None:
             pass
         t_read = time.perf_counter() - t0
         t0 = time.perf_counter()
-        checked, divergence = verify(LogStream(log))
+        checked, divergence, _ = verify(LogStream(log))
         t_verify = time.perf_counter() - t0
     assert divergence is None, divergence
     print(f"log: {checked} ticks recorded at {scenario.rate:g} ticks/s ({args.duration:g} s)")

@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 from controller_runtime.cli import main
 from controller_runtime.log.reader import read_run
 
+DAMAGED = 11  # the README's exit status for a damaged or truncated log
 FLIPS = 60
 CUTS = 20
 
@@ -46,7 +47,8 @@ def test_a_flipped_bit_anywhere_is_never_read_as_a_complete_log(log, tmp_path, c
         flipped[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
         bad.write_bytes(flipped)
         status, text = _replay(bad, capsys)  # an exception here fails the test
-        assert status in (0, 2), text
+        assert status in (0, 2, DAMAGED), text
+        assert (status == 0) == ("file: complete" in text), text  # a script can tell from the status alone
         if "file: complete" in text:
             complete += 1
             got = read_run(bad)
@@ -63,8 +65,9 @@ def test_a_flip_inside_a_chunk_names_the_skipped_chunk_and_keeps_the_others(log,
     bad = tmp_path / "chunk.mcap"
     bad.write_bytes(flipped)
     run = acv_run("replay", str(bad))
-    assert run.returncode == 0 and "Traceback" not in run.stderr
+    assert run.returncode == DAMAGED and "Traceback" not in run.stderr
     assert "damaged: chunk" in run.stdout and "file: complete" not in run.stdout
+    assert "the log is damaged or truncated" in run.stderr
     got = read_run(bad)
     assert 0 < got.ticks.size < original.ticks.size
     assert np.isin(got.ticks["t"], original.ticks["t"]).all()  # what is kept is what was written
@@ -77,8 +80,107 @@ def test_a_log_cut_anywhere_replays_what_it_holds(log, tmp_path, capsys):
     for n in sorted(rng.randrange(len(data)) for _ in range(CUTS)):
         cut.write_bytes(data[:n])
         status, text = _replay(cut, capsys)
-        assert status in (0, 2), text
+        assert status in (2, DAMAGED), text
         assert "file: complete" not in text
-        if status == 0:
+        if status == DAMAGED:
             got = read_run(cut)
             assert np.array_equal(got.ticks, original.ticks[: got.ticks.size])  # a prefix, exactly
+
+
+def _rewrite(src, dst, chunked: bool = True, chunk_size: int = 1 << 20, metadata_last: bool = False,
+             metadata=None) -> None:
+    """The log rewritten by mcap's own Writer, as another tool would write it."""
+    from mcap.writer import Writer
+
+    with open(src, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        meta = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+        messages = [(ch.id, m) for _, ch, m in reader.iter_messages(log_time_order=False)]
+    with open(dst, "wb") as out:
+        w = Writer(out, use_chunking=chunked, chunk_size=chunk_size)
+        w.start(profile="", library="another writer")
+        schemas = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
+        channels = {cid: w.register_channel(c.topic, c.message_encoding, schemas.get(c.schema_id, 0))
+                    for cid, c in summary.channels.items()}
+        meta = [(name, metadata(values)) for name, values in meta] if metadata else meta
+        for name, values in [] if metadata_last else meta:
+            w.add_metadata(name, values)
+        for cid, m in messages:
+            w.add_message(channels[cid], m.log_time, m.data, m.publish_time, m.sequence)
+        for name, values in meta if metadata_last else []:
+            w.add_metadata(name, values)
+        w.finish()
+
+
+def test_logs_from_other_writers_are_read_whole(log, tmp_path):
+    path, _, original = log
+    unchunked, late_meta = tmp_path / "unchunked.mcap", tmp_path / "late-meta.mcap"
+    _rewrite(path, unchunked, chunked=False)  # the MCAP spec allows messages outside chunks
+    _rewrite(path, late_meta, chunk_size=4096, metadata_last=True)  # acv.run after every message
+    for other in (unchunked, late_meta):
+        got = read_run(other)
+        assert np.array_equal(got.ticks, original.ticks)
+        run = acv_run("replay", str(other), "--verify", "--export", "csv", str(tmp_path / other.stem))
+        assert run.returncode == 0, run.stderr
+        assert f"verify: {original.ticks.size} ticks reproduced bit for bit" in run.stdout
+        rows = (tmp_path / other.stem / "ticks.csv").read_text().count("\n") - 1
+        assert rows == original.ticks.size
+
+
+def test_crafted_metadata_values_are_named_not_a_traceback(log, tmp_path):
+    path, _, _ = log
+    crafted = tmp_path / "crafted.mcap"
+    _rewrite(path, crafted, metadata=lambda values: {k: "[1,2]" for k in values})
+    for args in ((), ("--verify",), ("--plot", str(tmp_path / "figs")), ("--export", "csv", str(tmp_path / "csv"))):
+        run = acv_run("replay", str(crafted), *args)
+        assert "Traceback" not in run.stdout + run.stderr, run.stderr
+        assert run.returncode in (2, DAMAGED), run.stderr
+    assert "acv.result holds values acv never writes" in acv_run("replay", str(crafted)).stdout
+
+
+def test_truncated_and_unfinished_logs_never_verify_as_passed(log, tmp_path):
+    path, data, _ = log
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:3000])  # header, schemas and metadata only: no tick survives
+    run = acv_run("replay", str(cut), "--verify")
+    assert run.returncode != 0 and "no ticks to verify" in run.stderr, run.stdout + run.stderr
+    half = tmp_path / "half.mcap"
+    half.write_bytes(data[: _chunk_data_spans(path)[-1][1] + 10])  # as a log still being written looks: no end
+    run = acv_run("replay", str(half), "--verify")
+    assert run.returncode == DAMAGED and "ticks reproduced bit for bit" in run.stdout, run.stderr
+
+
+def test_a_skipped_chunk_is_a_gap_in_verify_not_a_false_divergence(log, tmp_path):
+    path, data, original = log
+    spans = _chunk_data_spans(path)
+    start, end = spans[len(spans) // 2]
+    flipped = bytearray(data)
+    flipped[(start + end) // 2] ^= 0x10
+    bad = tmp_path / "gap.mcap"
+    bad.write_bytes(flipped)
+    run = acv_run("replay", str(bad), "--verify")
+    assert run.returncode == DAMAGED, run.stdout + run.stderr
+    assert "FAILED" not in run.stderr and "a damaged chunk" in run.stdout
+    long_log = tmp_path / "long.mcap"  # a gap in the middle: verified up to it, and said so
+    assert acv_run("sim", "--duration", "6", "--out", str(long_log)).returncode == 0
+    spans = _chunk_data_spans(long_log)
+    assert len(spans) >= 3
+    start, end = spans[len(spans) // 2]
+    flipped = bytearray(long_log.read_bytes())
+    flipped[(start + end) // 2] ^= 0x10
+    bad.write_bytes(flipped)
+    run = acv_run("replay", str(bad), "--verify")
+    assert run.returncode == DAMAGED and "FAILED" not in run.stderr, run.stdout + run.stderr
+    checked = int(run.stdout.split("verify: ")[1].split()[0])
+    assert 0 < checked < 6000 and "a damaged chunk was skipped after t =" in run.stdout
+
+
+def test_appended_bytes_are_named(log, tmp_path):
+    path, data, _ = log
+    for name, tail in (("two.mcap", data), ("garbage.mcap", b"not mcap at all\n")):
+        joined = tmp_path / name
+        joined.write_bytes(data + tail)
+        run = acv_run("replay", str(joined))
+        assert run.returncode == DAMAGED and "after the end of the log" in run.stdout, run.stdout
+        assert ("another MCAP file" in run.stdout) == (name == "two.mcap")

@@ -62,3 +62,30 @@ def test_a_second_run_on_the_same_out_is_refused_while_the_first_writes(tmp_path
     assert record.complete  # the first run's log, whole: every tick it ran (a wall-clock run may skip some)
     assert record.ticks.size + record.result()["missed_cycles"] == 6000 == record.result()["ticks"] + \
         record.result()["missed_cycles"]
+
+
+@pytest.mark.parametrize("where", ["read-only", "full", "proc", "dev-null", "a-file"])
+def test_figures_and_exports_into_a_place_that_cannot_take_them_are_refused_first(tmp_path, where):
+    """replay --export/--plot and sim --plot: exit 2 naming the folder, before any work."""
+    if where in ("read-only", "full") and (problem := _private_tmpfs_problem()):
+        pytest.skip(problem)
+    log = tmp_path / "run.mcap"
+    assert subprocess.run([sys.executable, "-m", "controller_runtime.cli", "sim", "--duration", "0.5", "--out",
+                           str(log)], cwd=ROOT, capture_output=True).returncode == 0
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    (tmp_path / "file").write_text("x")
+    target = {"read-only": mnt / "out", "full": mnt / "out", "proc": "/proc/acv-out", "dev-null": "/dev/null",
+              "a-file": tmp_path / "file"}[where]
+    mount = {"read-only": f"mount -t tmpfs -o ro,size=1m none {mnt} && ",
+             "full": f"mount -t tmpfs -o size=64k none {mnt} && (head -c 1m /dev/zero > {mnt}/fill || true) && "}
+    cli = f"{sys.executable} -m controller_runtime.cli"
+    for i, command in enumerate((f"replay {log} --export csv {target}", f"replay {log} --plot {target}",
+                                 f"sim --duration 0.5 --out {tmp_path}/x{where}.mcap --plot {target}")):
+        script = f"{mount.get(where, '')}cd {ROOT} && {cli} {command} > {tmp_path}/o{i} 2> {tmp_path}/e{i}; echo $? > " \
+                 f"{tmp_path}/rc{i}"
+        subprocess.run(["unshare", "--mount", "sh", "-c", script], timeout=120, check=True)
+        err = (tmp_path / f"e{i}").read_text()
+        assert (tmp_path / f"rc{i}").read_text().strip() == "2", err
+        assert str(target) in err and "Traceback" not in err, err
+    assert not (tmp_path / f"x{where}.mcap").exists()  # sim refused before it ran

@@ -44,6 +44,10 @@ def _sim(args: argparse.Namespace) -> int:
     from controller_runtime.scenario import load_scenario, with_overrides
 
     scenario = with_overrides(load_scenario(args.scenario, args.config), args.duration, args.rate)
+    if args.plot:  # before the run, not after it
+        from controller_runtime.log.destinations import check_output_dir
+
+        check_output_dir(Path(args.plot), "--plot")
     result = run_cosim(scenario, Path(args.out) if args.out else None, realtime=args.realtime,
                        progress=sys.stderr.isatty())
     clock = f"wall clock, {result.scheduler}" if args.realtime else "simulated clock"
@@ -66,55 +70,88 @@ def _sim(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
+DAMAGED_LOG = 11  # acv replay: the log is damaged or truncated; what could be recovered was used
+
+
 def _replay(args: argparse.Namespace) -> int:
+    """Every mode reads the log as far as it goes; a damaged or truncated one ends with
+    DAMAGED_LOG (unless a check failed on what was read: 1), so a script can tell."""
     from controller_runtime.log import replay
     from controller_runtime.log.reader import LogStream
-    from controller_runtime.runtime import resimulate, verify
     from hil.traffic import MavlinkTraffic
 
     path = Path(args.log)
+    _check_destinations(args)
     traffic = MavlinkTraffic()
-    print("\n".join(replay.summarize(LogStream(path), [traffic.add], fxtsmc_bound)))
+    stream = LogStream(path)
+    print("\n".join(replay.summarize(stream, [traffic.add], fxtsmc_bound)))
     print("\n".join(traffic.lines()))
-    status = 0
-    if args.verify:
-        checked, divergence = verify(LogStream(path))
-        if divergence is None:
-            print(f"verify: {checked} ticks reproduced bit for bit")
-        else:
-            print(f"verify: FAILED at {divergence}", file=sys.stderr)
-            status = 1
-    if args.resimulate:
-        if not (args.tolerance >= 0 and math.isfinite(args.tolerance)):
-            raise UserError(f"--tolerance must be a finite number >= 0, got {args.tolerance}")
-        diff, n = resimulate(LogStream(path), args.tolerance)
-        ok = diff <= args.tolerance
-        print(f"resimulate: max position difference {diff:.3g} m over {n} ticks "
-              f"({'within' if ok else 'BEYOND'} {args.tolerance:g} m)")
-        status = status or (0 if ok else 1)
+    status = _checks(args, path)
     if args.plot:
         from controller_runtime.log.plots import plot_log
 
         paths = plot_log(path, args.plot)
         print(f"figures: {len(paths)} PNGs in {Path(args.plot).resolve()}")
     if args.export:
-        kind, out_dir = args.export
-        if kind != "csv":
-            raise UserError(f"--export supports csv, not {kind!r}")
-        paths = replay.export_csv(LogStream(path), Path(out_dir))
+        paths = replay.export_csv(LogStream(path), Path(args.export[1]))
         print("exported: " + ", ".join(str(p) for p in paths))
     if args.mavlink:
         from hil.traffic import send_recorded
 
-        if not args.confirm_send:
-            raise UserError("--mavlink sends the recorded commands to a vehicle: add --confirm-send to do it")
         n = send_recorded(LogStream(path), args.mavlink, args.speed)
         print(f"mavlink: sent {n} frames to {args.mavlink}")
     if args.foxglove:
         print(f"foxglove: serving on ws://127.0.0.1:{args.port} at {args.speed:g}x; Ctrl-C stops", flush=True)
         n = replay.serve_foxglove(path, args.speed, args.port)
-        print(f"foxglove: {n} messages sent")
+        print(f"foxglove: {n} messages delivered")
+    if not stream.intact:
+        print(f"acv replay: the log is damaged or truncated ({'; '.join(stream.damaged) or stream.error}): what "
+              f"could be recovered was used", file=sys.stderr)
+        status = status or DAMAGED_LOG
     return status
+
+
+def _checks(args: argparse.Namespace, path: Path) -> int:
+    """--verify and --resimulate: 0 when they pass, 1 when a command or a position differs."""
+    from controller_runtime.log.reader import LogStream
+    from controller_runtime.runtime import resimulate, verify
+
+    status = 0
+    if args.verify:
+        checked, divergence, stopped = verify(LogStream(path))
+        if divergence is not None:
+            print(f"verify: FAILED at {divergence}", file=sys.stderr)
+            status = 1
+        elif not checked and stopped:
+            print(f"verify: nothing verified: {stopped}")
+        elif not checked:
+            print("verify: FAILED: the log holds no ticks to verify", file=sys.stderr)
+            status = 1
+        else:
+            print(f"verify: {checked} ticks reproduced bit for bit" + (f"; {stopped}" if stopped else ""))
+    if args.resimulate:
+        diff, n = resimulate(LogStream(path), args.tolerance)
+        ok = diff <= args.tolerance
+        print(f"resimulate: max position difference {diff:.3g} m over {n} ticks "
+              f"({'within' if ok else 'BEYOND'} {args.tolerance:g} m)")
+        status = status or (0 if ok else 1)
+    return status
+
+
+def _check_destinations(args: argparse.Namespace) -> None:
+    """Every option that writes or sends is checked before the log is read (UserError)."""
+    from controller_runtime.log.destinations import check_output_dir
+
+    if args.resimulate and not (args.tolerance >= 0 and math.isfinite(args.tolerance)):
+        raise UserError(f"--tolerance must be a finite number >= 0, got {args.tolerance}")
+    if args.export:
+        if args.export[0] != "csv":
+            raise UserError(f"--export supports csv, not {args.export[0]!r}")
+        check_output_dir(Path(args.export[1]), "--export")
+    if args.plot:
+        check_output_dir(Path(args.plot), "--plot")
+    if args.mavlink and not args.confirm_send:
+        raise UserError("--mavlink sends the recorded commands to a vehicle: add --confirm-send to do it")
 
 
 def add(sub) -> None:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from controller_runtime.errors import UserError
+from controller_runtime.log.destinations import write_failed
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.reader import LogStream, Ticks
 
@@ -91,7 +92,15 @@ def decimate_log(path: str | Path) -> tuple[MinMaxDecimator, np.ndarray, dict]:
 
 
 def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
-    """Write the PNGs of a log into out_dir; returns their paths."""
+    """Write the PNGs of a log into out_dir; returns their paths. A write that fails is a
+    UserError naming it."""
+    try:
+        return _plot_log(path, out_dir)
+    except OSError as exc:
+        raise write_failed("--plot", Path(out_dir), exc) from None
+
+
+def _plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")

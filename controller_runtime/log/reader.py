@@ -48,6 +48,11 @@ class Other:
     data: bytes
 
 
+def _table(value: Any) -> dict:
+    """A metadata value that must be a table: anything else (a crafted `[1, 2]`) reads as empty."""
+    return value if isinstance(value, dict) else {}
+
+
 def decode_metadata(values: dict[str, str]) -> dict[str, Any]:
     """acv metadata values are JSON texts; a value that is not (an older log) stays a string."""
     out: dict[str, Any] = {}
@@ -79,9 +84,27 @@ class LogStream:
         self._channels: dict[int, Channel] = {}
         self._schemas: dict[int, Schema] = {}
         self._records = 0
+        self.preload_metadata()
 
     def scenario(self) -> dict:
-        return self.metadata.get("acv.run", {}).get("scenario", {}) or {}
+        return _table(_table(self.metadata.get("acv.run")).get("scenario"))
+
+    @property
+    def intact(self) -> bool:
+        """Complete, nothing skipped, nothing after its end: what was written is what is read."""
+        return self.complete and not self.damaged and not self.bad_ticks
+
+    def preload_metadata(self) -> None:
+        """The metadata records through the summary's index, when the file has one: another writer
+        may put `acv.run` after the messages, where a streaming pass meets it last."""
+        from mcap.reader import make_reader
+
+        try:
+            with open(self.path, "rb") as f:
+                for record in make_reader(f).iter_metadata():
+                    self.metadata.setdefault(record.name, decode_metadata(dict(record.metadata)))
+        except _READ_ERRORS:
+            pass  # truncated or damaged: the streaming pass finds what there is
 
     def __iter__(self) -> Iterator[Ticks | Other]:
         with open(self.path, "rb") as f:
@@ -101,10 +124,19 @@ class LogStream:
                     self.error = str(exc)
             except _READ_ERRORS as exc:
                 self.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            if self.complete:
+                self._trailing(f)
         if not self.complete and not self.error:
             self.error = "the file ends before its footer"
         if self._records == 0 and self.error:
             raise UserError(f"{self.path} is not a readable MCAP log ({self.error})")
+
+    def _trailing(self, f) -> None:
+        """Bytes after the closing magic: another log appended (`cat a.mcap b.mcap`) or garbage."""
+        end, size = f.tell(), self.path.stat().st_size
+        if size > end:
+            what = "another MCAP file" if f.read(8) == b"\x89MCAP0\r\n" else "bytes that are no MCAP"
+            self.damaged.append(f"{size - end} bytes after the end of the log ({what}: appended, not read)")
 
     def _chunk(self, chunk: Chunk) -> Iterator[Ticks | Other]:
         try:
@@ -132,10 +164,16 @@ class LogStream:
         ch = self._channels.get(msg.channel_id)
         return ch.topic if ch is not None else None
 
-    def _record(self, rec) -> Iterator[Other]:
-        if isinstance(rec, Message):
+    def _record(self, rec) -> Iterator[Ticks | Other]:
+        if isinstance(rec, Message):  # outside a chunk: an unchunked file, which the spec allows
             topic = self._topic(rec)
-            if topic is not None:
+            if topic == TICK_TOPIC:
+                self.counts[topic] += 1
+                if len(rec.data) == _TICK_BYTES and rec.data[:4] == CDR_LE:
+                    yield Ticks(np.frombuffer(rec.data[4:], dtype=TICK_DTYPE), np.array([rec.log_time], np.int64))
+                else:
+                    self.bad_ticks += 1
+            elif topic is not None:
                 self.counts[topic] += 1
                 yield Other(topic, rec.log_time, rec.data)
         elif isinstance(rec, Schema):
@@ -170,7 +208,7 @@ class RunRecord:
     error: str = ""
 
     def scenario(self) -> dict:
-        return self.metadata.get("acv.run", {}).get("scenario", {}) or {}
+        return _table(_table(self.metadata.get("acv.run")).get("scenario"))
 
     def result(self) -> dict:
         return self.metadata.get("acv.result", {})

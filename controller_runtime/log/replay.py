@@ -12,6 +12,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from controller_runtime.errors import UserError
+from controller_runtime.log.destinations import write_failed
 from controller_runtime.log.link_delays import LinkDelays
 from controller_runtime.log.messages import TICK_FIELDS, TICK_TOPIC, encode_tick
 from controller_runtime.log.metrics import TickMetrics
@@ -43,15 +44,21 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
             for consume in consumers:
                 consume(item)
     delays.finish()
-    meta, s = stream.metadata.get("acv.run", {}), stream.scenario()
+    meta, s = _table(stream.metadata.get("acv.run")), stream.scenario()
     lines = [f"log: {stream.path}"]
     if s:
         lines.append(f"scenario: {s.get('name')} ({s.get('description', '')}); controller "
-                     f"{s.get('controller', {}).get('type')}; clock {meta.get('clock', '?')}")
+                     f"{_table(s.get('controller')).get('type')}; clock {meta.get('clock', '?')}")
     if n:
         rate = (n - 1) / (t_last - t_first) if n > 1 and t_last > t_first else math.nan
         lines.append(f"ticks: {n}, t = {t_first:.3f} .. {t_last:.3f} s, {rate:.4g} Hz")
-    complete = stream.complete and not stream.damaged and not stream.bad_ticks
+    recorded, odd = _plain_result(_table(stream.metadata.get("acv.result")))
+    if odd:
+        stream.damaged.append(f"acv.result holds values acv never writes for {', '.join(odd[:4])}"
+                              f"{f' and {len(odd) - 4} more' if len(odd) > 4 else ''}: ignored")
+    if "acv.run" in stream.metadata and not s:
+        stream.damaged.append("acv.run holds no scenario table")
+    complete = stream.intact
     if complete:
         lines.append("file: complete")
     elif stream.complete:
@@ -66,17 +73,48 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
     for topic, count in sorted(stream.counts.items()):
         name, _, _, msg_enc = stream.topics.get(topic, ("", "", b"", ""))
         lines.append(f"  {topic:<22} {count:>8}  {name} ({msg_enc})")
-    recorded = stream.metadata.get("acv.result", {})
     result = {**{k: v for k, v in recorded.items() if k not in metrics.result()}, **metrics.result()}
     lines.append("metrics:" if recorded else "metrics (no acv.result recorded: the run did not finish):")
-    lines += summary_lines(result, bound_s(s) if s else None, timing=bool(recorded))
+    try:
+        bound = bound_s(s) if s else None
+    except (UserError, TypeError, ValueError, AttributeError):  # a scenario no acv run wrote
+        bound = None
+        lines.append("  damaged: acv.run's scenario does not decode: no bound shown")
+    lines += summary_lines(result, bound, timing=bool(recorded))
     if recorded.get("status") not in (None, "completed"):
         lines.append(f"  run ended: {recorded.get('status')}: {recorded.get('message', '')}")
     return lines + delays.lines()
 
 
+def _table(value) -> dict:
+    return value if isinstance(value, dict) else {}
+
+
+def _plain_result(recorded: dict) -> tuple[dict, list[str]]:
+    """acv.result as acv writes it: numbers, words and flags, and `overruns` a table of counts;
+    anything else (a crafted `[1, 2]`) is left out and named."""
+    kept, odd = {}, []
+    for key, value in recorded.items():
+        plain = value is None or isinstance(value, bool | int | float | str)
+        counts = isinstance(value, dict) and all(isinstance(v, int | float) for v in value.values())
+        if plain or (counts and key in ("overruns", "counts", "refused")) or (key == "warnings" and
+                                                                             isinstance(value, list)):
+            kept[key] = value
+        else:
+            odd.append(key)
+    return kept, odd
+
+
 def export_csv(stream: LogStream, out_dir: Path) -> list[Path]:
-    """ticks.csv (every tick, exact float reprs) and events.csv (/acv/log), written as read."""
+    """ticks.csv (every tick, exact float reprs) and events.csv (/acv/log), written as read; a
+    write that fails is a UserError naming it."""
+    try:
+        return _export_csv(stream, out_dir)
+    except OSError as exc:
+        raise write_failed("--export", out_dir, exc) from None
+
+
+def _export_csv(stream: LogStream, out_dir: Path) -> list[Path]:
     from controller_runtime.log.decode import ProtobufDecoder
 
     decoder = ProtobufDecoder(stream)

@@ -49,31 +49,42 @@ def command_bound(meta: dict[str, Any]) -> tuple[float, float] | None:
     return (float(bound[0]), float(bound[1])) if bound else None
 
 
-def verify(stream: LogStream) -> tuple[int, Divergence | None]:
-    """Returns (ticks checked, first divergence or None). HIL ticks without fresh telemetry
-    (lateness_us = -1: the controller did not run, the command was neutral) are skipped."""
+def verify(stream: LogStream) -> tuple[int, Divergence | None, str]:
+    """Returns (ticks checked, first divergence or None, why it stopped early or ''). HIL ticks
+    without fresh telemetry (lateness_us = -1: the controller did not run, the command was
+    neutral) are skipped. A tick's index is its time times the rate, as the run numbered it; at
+    a damaged chunk the check stops, since the controller's state after a gap is unknown."""
     loop: ClosedLoop | None = None
-    checked = k = 0
+    checked, rate, last_t = 0, 0.0, math.nan
     state = [0.0] * 6
     for item in stream:
         if not isinstance(item, Ticks):
             continue
         if loop is None:
             meta = stream.metadata.get("acv.run", {})
-            loop = ClosedLoop(scenario_of(meta, stream.path), bound=command_bound(meta))
+            scenario = scenario_of(meta if isinstance(meta, dict) else {}, stream.path)
+            loop, rate = ClosedLoop(scenario, bound=command_bound(meta)), scenario.rate
+            t0 = float(item.rows["t"][0]) if item.rows.size else 0.0
+            if stream.damaged or round(t0 * rate) != 0:
+                return 0, None, (f"the ticks before t = {t0:.6f} s are missing (a damaged chunk): the controller's "
+                                 "state from there on is unknown, so nothing can be verified")
+        elif stream.damaged:
+            return checked, None, (f"a damaged chunk was skipped after t = {last_t:.6f} s: the ticks after it are not "
+                                   "verified (the controller's state across a gap is unknown)")
         cols = [item.rows[name].tolist() for name in (*STATE_NAMES, "t", "thrust", "delta", "lateness_us")]
         *state_cols, ts, thrusts, deltas, lates = cols
         for i in range(len(ts)):
+            last_t = ts[i]
             if lates[i] != STALE:
+                k = round(ts[i] * rate)
                 for j in range(6):
                     state[j] = state_cols[j][i]
                 thrust, delta, _ = loop.command(k, ts[i], state)
                 checked += 1
                 for name, logged, mine in (("thrust", thrusts[i], thrust), ("delta", deltas[i], delta)):
                     if logged != mine:
-                        return checked, Divergence(k, ts[i], name, logged, mine)
-            k += 1
-    return checked, None
+                        return checked, Divergence(k, ts[i], name, logged, mine), ""
+    return checked, None, ""
 
 
 def resimulate(stream: LogStream, tolerance: float) -> tuple[float, int]:
