@@ -3,6 +3,8 @@
   sitl_gcs.py ready [--speedup 1]     wait until ArduPilot is ready (our VehicleLink and
                                       Preflight), then set SIM_SPEEDUP; prints "ready"
   sitl_gcs.py params NAME...          read each parameter back; prints JSON {name: value|null}
+  sitl_gcs.py armed                   on SERIAL1 (tcp 5762), a second ground station: prints
+                                      "armed" or "disarmed" from the vehicle's own HEARTBEAT
 """
 
 from __future__ import annotations
@@ -18,6 +20,13 @@ from hil.preflight import Preflight
 
 
 def main() -> int:
+    if sys.argv[1] == "armed":
+        watcher = VehicleLink("tcp:127.0.0.1:5762", sysid=254)
+        watcher.wait_for_vehicle(20)
+        watcher.pump(2.5)  # the newest HEARTBEAT
+        print("armed" if watcher.tel.armed else "disarmed", flush=True)
+        watcher.close()
+        return 0
     link = VehicleLink("tcp:127.0.0.1:5760")
     link.wait_for_vehicle(60)
     if sys.argv[1] == "ready":

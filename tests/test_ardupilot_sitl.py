@@ -10,6 +10,7 @@ import math
 import re
 import signal
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -100,6 +101,42 @@ def test_acv_hil_flies_real_ardupilot_through_acv_sitl_physics(sitl, sim_rms):
     assert any(m.startswith("vehicle: ") for m in log_messages(record))  # STATUSTEXT reach /acv/log
 
 
+def _fly_until_armed(ns, log, connect: str = "tcp:127.0.0.1:5760"):
+    hil = ns.acv("hil", "--connect", connect, "--autopilot", "ardupilot", "--duration", "60", "--out", str(log))
+    for line in hil.stdout:
+        if line.strip() == "armed":
+            return hil
+    raise AssertionError("acv hil never armed ArduPilot")
+
+
+def test_sigterm_to_acv_hil_leaves_ardupilot_disarmed(sitl):
+    ns, work, _ = sitl
+    hil = _fly_until_armed(ns, work / "term.mcap")
+    time.sleep(2.0)
+    assert ns.python("sitl_gcs.py", "armed").stdout.strip() == "armed"  # a second GCS on SERIAL1 sees it flying
+    hil.send_signal(signal.SIGTERM)
+    out, _ = hil.communicate(timeout=60)
+    assert hil.returncode == 143 and "Traceback" not in out, out
+    assert "disarm confirmed (HEARTBEAT)" in out
+    assert ns.python("sitl_gcs.py", "armed").stdout.strip() == "disarmed"
+    assert read_run(work / "term.mcap").complete
+
+
+def test_a_lost_disarm_is_sent_again_to_ardupilot(sitl):
+    ns, work, _ = sitl
+    relay = ns.popen(sys.executable, str(ROOT / "tests" / "mavlink_proxy.py"), "tcp", "5770", "5760", text=True,
+                     stderr=subprocess.DEVNULL)
+    assert relay.stdout.readline().strip() == "ready"
+    hil = _fly_until_armed(ns, work / "lost.mcap", "tcp:127.0.0.1:5770")
+    hil.send_signal(signal.SIGINT)
+    out, _ = hil.communicate(timeout=60)
+    relay.wait(timeout=20)  # it ends when acv hil closes its side
+    assert hil.returncode == 130, out
+    assert "dropped 1" in relay.stdout.read()
+    assert "disarm confirmed (HEARTBEAT)" in out and "DISARM sent" in out
+    assert ns.python("sitl_gcs.py", "armed").stdout.strip() == "disarmed"
+
+
 def test_a_killed_sitl_ends_the_run_neutral_with_telemetry_lost(sitl):
     ns, work, _ = sitl
     log = work / "killed.mcap"
@@ -111,9 +148,9 @@ def test_a_killed_sitl_ends_the_run_neutral_with_telemetry_lost(sitl):
     sitl_proc = ns.procs[1]
     sitl_proc.send_signal(signal.SIGKILL)
     out, _ = hil.communicate(timeout=60)
-    assert hil.returncode == 4, out
+    assert hil.returncode == 10, out  # telemetry lost, and no autopilot left to confirm the disarm: said so
     assert "Traceback" not in out
-    assert "no fresh telemetry" in out
+    assert "no fresh telemetry" in out and "THE CRAFT MAY STILL BE ARMED" in out
     record = read_run(log)
     assert record.complete
     ticks = record.ticks

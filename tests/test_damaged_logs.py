@@ -152,7 +152,7 @@ def test_truncated_and_unfinished_logs_never_verify_as_passed(log, tmp_path):
 
 
 def test_a_skipped_chunk_is_a_gap_in_verify_not_a_false_divergence(log, tmp_path):
-    path, data, original = log
+    path, data, _original = log
     spans = _chunk_data_spans(path)
     start, end = spans[len(spans) // 2]
     flipped = bytearray(data)
@@ -177,7 +177,7 @@ def test_a_skipped_chunk_is_a_gap_in_verify_not_a_false_divergence(log, tmp_path
 
 
 def test_appended_bytes_are_named(log, tmp_path):
-    path, data, _ = log
+    _path, data, _ = log
     for name, tail in (("two.mcap", data), ("garbage.mcap", b"not mcap at all\n")):
         joined = tmp_path / name
         joined.write_bytes(data + tail)

@@ -99,8 +99,9 @@ def test_bridge_goes_neutral_when_the_vehicle_goes_away(tmp_path):
                "--out", str(tmp_path / "lost.mcap"))
     _out, err = hil.communicate(timeout=90)
     vehicle.communicate(timeout=30)
-    assert hil.returncode == 4, err  # telemetry lost
-    assert "no fresh telemetry" in err
+    # telemetry lost (exit 4), and with the vehicle gone nobody can confirm the disarm: exit 10 says so
+    assert hil.returncode == 10, err
+    assert "no fresh telemetry" in err and "THE CRAFT MAY STILL BE ARMED" in err
     record = read_run(tmp_path / "lost.mcap")
     assert record.complete
     ticks = record.ticks
@@ -109,8 +110,8 @@ def test_bridge_goes_neutral_when_the_vehicle_goes_away(tmp_path):
     after = ticks[last_fresh + 1:]
     assert after.size > 0
     assert np.all(after["thrust"] == 0.0) and np.all(after["delta"] == 0.0)
-    tx = [m for m in _frames(record, "/mavlink/tx") if m.get_type() == "RC_CHANNELS_OVERRIDE"]
-    assert (tx[-4].chan1_raw, tx[-4].chan3_raw) == (1500, 1500)  # neutral before the release
+    tx = [(m.chan1_raw, m.chan3_raw) for m in _frames(record, "/mavlink/tx") if m.get_type() == "RC_CHANNELS_OVERRIDE"]
+    assert tx[-3:] == [(0, 0)] * 3 and tx[-4] == (1500, 1500)  # neutral, then released
     assert any("no fresh, plausible telemetry" in m for m in log_messages(record))
 
 
@@ -179,9 +180,9 @@ def test_ctrl_c_goes_neutral_releases_and_disarms(tmp_path):
     assert record.complete
     tx = _frames(record, "/mavlink/tx")
     tail = [m for m in tx if m.get_type() in ("RC_CHANNELS_OVERRIDE", "COMMAND_LONG")][-5:]
-    assert [(m.chan1_raw, m.chan3_raw) for m in tail[:3]] == [(1500, 1500)] * 3  # neutral
-    assert (tail[3].chan1_raw, tail[3].chan3_raw) == (0, 0)  # released
-    assert tail[4].get_type() == "COMMAND_LONG" and tail[4].param1 == 0.0  # disarmed
+    assert (tail[0].chan1_raw, tail[0].chan3_raw) == (1500, 1500)  # neutral (streamed until confirmed)
+    assert [(m.chan1_raw, m.chan3_raw) for m in tail[1:4]] == [(0, 0)] * 3  # released
+    assert tail[4].get_type() == "COMMAND_LONG" and tail[4].param1 == 0.0  # disarmed, once: the ACK came
 
 
 def test_signed_link_works_and_an_unsigned_bridge_is_refused(tmp_path):

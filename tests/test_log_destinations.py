@@ -82,8 +82,8 @@ def test_figures_and_exports_into_a_place_that_cannot_take_them_are_refused_firs
     cli = f"{sys.executable} -m controller_runtime.cli"
     for i, command in enumerate((f"replay {log} --export csv {target}", f"replay {log} --plot {target}",
                                  f"sim --duration 0.5 --out {tmp_path}/x{where}.mcap --plot {target}")):
-        script = f"{mount.get(where, '')}cd {ROOT} && {cli} {command} > {tmp_path}/o{i} 2> {tmp_path}/e{i}; echo $? > " \
-                 f"{tmp_path}/rc{i}"
+        script = (f"{mount.get(where, '')}cd {ROOT} && {cli} {command} > {tmp_path}/o{i} 2> {tmp_path}/e{i}; "
+                  f"echo $? > {tmp_path}/rc{i}")
         subprocess.run(["unshare", "--mount", "sh", "-c", script], timeout=120, check=True)
         err = (tmp_path / f"e{i}").read_text()
         assert (tmp_path / f"rc{i}").read_text().strip() == "2", err
