@@ -112,3 +112,17 @@ def test_a_config_that_never_ends_is_refused_at_once(tmp_path):
     for config, words in ((fifo, "fifo.toml is not a regular file"), (tmp_path / "ext.toml", "is not a regular file")):
         run = acv_run("sim", "--config", str(config), timeout=30, cwd=tmp_path)
         assert run.returncode == 2 and words in run.stderr and "Traceback" not in run.stderr, run.stderr
+
+
+def test_foxglove_on_a_busy_port_is_refused_by_name(tmp_path):
+    import socket
+
+    log = tmp_path / "x.mcap"
+    assert acv_run("sim", "--duration", "0.2", "--out", str(log)).returncode == 0
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        run = acv_run("replay", str(log), "--foxglove", "--port", str(port), timeout=30)
+    assert run.returncode == 2 and f"--foxglove cannot serve on 127.0.0.1:{port}" in run.stderr, run.stderr
+    assert "Traceback" not in run.stderr

@@ -103,7 +103,8 @@ def _replay(args: argparse.Namespace) -> int:
     if args.foxglove:
         print(f"foxglove: serving on ws://127.0.0.1:{args.port} at {args.speed:g}x; Ctrl-C stops", flush=True)
         n = replay.serve_foxglove(path, args.speed, args.port)
-        print(f"foxglove: {n} messages delivered")
+        print(f"foxglove: {n} messages handed to the WebSocket server (a client more than its backlog behind "
+              "loses the oldest: lower --speed for a slow client)")
     if not stream.intact:
         print(f"acv replay: the log is damaged or truncated ({'; '.join(stream.damaged) or stream.error}): what "
               f"could be recovered was used", file=sys.stderr)

@@ -177,7 +177,11 @@ def serve_foxglove(path: Path, speed: float = 1.0, port: int = 8765, host: str =
     header = LogStream(path)
     for _ in header:  # one pass for the channel list (schemas) of the whole file
         pass
-    server = foxglove.start_server(host=host, port=port, name=f"acv replay {path.name}", server_listener=Listener())
+    try:
+        server = foxglove.start_server(host=host, port=port, name=f"acv replay {path.name}",
+                                       server_listener=Listener())
+    except RuntimeError as exc:  # the port is taken, or the address cannot be bound
+        raise UserError(f"--foxglove cannot serve on {host}:{port}: {exc}") from None
     channels = {}
     for topic in header.counts:
         name, schema_encoding, data, message_encoding = header.topics[topic]
