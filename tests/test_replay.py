@@ -112,7 +112,7 @@ def test_a_truncated_log_replays_its_readable_part(sim_log, tmp_path):
     data = sim_log.read_bytes()
     cut.write_bytes(data[: int(len(data) * 0.6)])
     result = _acv("replay", str(cut), "--verify")
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 11, result.stderr  # the README: a damaged or truncated log
     assert "file: TRUNCATED" in result.stdout
     record = read_run(cut)
     assert 0 < record.ticks.size < 3000
