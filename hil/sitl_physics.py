@@ -80,6 +80,11 @@ def encode_servo_cdr(frame: ServoFrame) -> bytes:
     return struct.pack(f"<4sH2xII{n}H", b"\x00\x01\x00\x00", frame.frame_rate, frame.frame_count, n, *frame.pwm)
 
 
+def _fresh(frame: ServoFrame) -> bool:
+    """Whether a frame count lies within a newly started SITL's first second of frames."""
+    return frame.frame_count < max(frame.frame_rate, 1)
+
+
 @dataclass
 class Counters:
     frames: int = 0
@@ -175,7 +180,7 @@ class SitlPhysics:
 
     def _restart(self, frame: ServoFrame) -> bool:
         """A lower frame count: SITL started again (True), or a late frame (False)."""
-        fresh = frame.frame_count < max(frame.frame_rate, 1)  # within a new SITL's first second
+        fresh = _fresh(frame)
         far_behind = self.last_count - frame.frame_count > LATE_WINDOW
         silent = time.monotonic() - self.last_frame_time > RESTART_SILENCE_S
         return fresh and (far_behind or silent)
@@ -186,7 +191,7 @@ class SitlPhysics:
             frame = parse_servo_packet(data)
         except PacketError:
             return False
-        return frame.frame_count < max(frame.frame_rate, 1)
+        return _fresh(frame)
 
     def _reply_again(self) -> bytes:
         self.counters.replies += 1

@@ -38,6 +38,17 @@ def _chunk_data_spans(path) -> list[tuple[int, int]]:
     return [(i.chunk_start_offset + 60, i.chunk_start_offset + i.chunk_length) for i in summary.chunk_indexes]
 
 
+def _flip_in_middle_chunk(path, out) -> int:
+    """A copy of the log at `out` with one bit flipped inside its middle chunk; how many chunks
+    the log has."""
+    spans = _chunk_data_spans(path)
+    start, end = spans[len(spans) // 2]
+    flipped = bytearray(path.read_bytes())
+    flipped[(start + end) // 2] ^= 0x10
+    out.write_bytes(flipped)
+    return len(spans)
+
+
 def test_a_flipped_bit_anywhere_is_never_read_as_a_complete_log(log, tmp_path, capsys):
     _, data, original = log
     rng = random.Random(12)
@@ -57,13 +68,9 @@ def test_a_flipped_bit_anywhere_is_never_read_as_a_complete_log(log, tmp_path, c
 
 
 def test_a_flip_inside_a_chunk_names_the_skipped_chunk_and_keeps_the_others(log, tmp_path):
-    path, data, original = log
-    spans = _chunk_data_spans(path)
-    start, end = spans[len(spans) // 2]
-    flipped = bytearray(data)
-    flipped[(start + end) // 2] ^= 0x10
+    path, _, original = log
     bad = tmp_path / "chunk.mcap"
-    bad.write_bytes(flipped)
+    _flip_in_middle_chunk(path, bad)
     run = acv_run("replay", str(bad))
     assert run.returncode == DAMAGED and "Traceback" not in run.stderr
     assert "damaged: chunk" in run.stdout and "file: complete" not in run.stdout
@@ -152,24 +159,15 @@ def test_truncated_and_unfinished_logs_never_verify_as_passed(log, tmp_path):
 
 
 def test_a_skipped_chunk_is_a_gap_in_verify_not_a_false_divergence(log, tmp_path):
-    path, data, _original = log
-    spans = _chunk_data_spans(path)
-    start, end = spans[len(spans) // 2]
-    flipped = bytearray(data)
-    flipped[(start + end) // 2] ^= 0x10
+    path, *_ = log
     bad = tmp_path / "gap.mcap"
-    bad.write_bytes(flipped)
+    _flip_in_middle_chunk(path, bad)
     run = acv_run("replay", str(bad), "--verify")
     assert run.returncode == DAMAGED, run.stdout + run.stderr
     assert "FAILED" not in run.stderr and "a damaged chunk" in run.stdout
     long_log = tmp_path / "long.mcap"  # a gap in the middle: verified up to it, and said so
     assert acv_run("sim", "--duration", "6", "--out", str(long_log)).returncode == 0
-    spans = _chunk_data_spans(long_log)
-    assert len(spans) >= 3
-    start, end = spans[len(spans) // 2]
-    flipped = bytearray(long_log.read_bytes())
-    flipped[(start + end) // 2] ^= 0x10
-    bad.write_bytes(flipped)
+    assert _flip_in_middle_chunk(long_log, bad) >= 3
     run = acv_run("replay", str(bad), "--verify")
     assert run.returncode == DAMAGED and "FAILED" not in run.stderr, run.stdout + run.stderr
     checked = int(run.stdout.split("verify: ")[1].split()[0])

@@ -48,7 +48,7 @@ class Other:
     data: bytes
 
 
-def _table(value: Any) -> dict:
+def as_table(value: Any) -> dict:
     """A metadata value that must be a table: anything else (a crafted `[1, 2]`) reads as empty."""
     return value if isinstance(value, dict) else {}
 
@@ -87,7 +87,7 @@ class LogStream:
         self.preload_metadata()
 
     def scenario(self) -> dict:
-        return _table(_table(self.metadata.get("acv.run")).get("scenario"))
+        return as_table(as_table(self.metadata.get("acv.run")).get("scenario"))
 
     @property
     def intact(self) -> bool:
@@ -96,15 +96,19 @@ class LogStream:
 
     def preload_metadata(self) -> None:
         """The metadata records through the summary's index, when the file has one: another writer
-        may put `acv.run` after the messages, where a streaming pass meets it last."""
-        from mcap.reader import make_reader
+        may put `acv.run` after the messages, where a streaming pass meets it last. Without a
+        summary (a truncated file) nothing is read here: mcap's fallback would be a second whole pass."""
+        from mcap.reader import SeekingReader
 
         try:
             with open(self.path, "rb") as f:
-                for record in make_reader(f).iter_metadata():
+                reader = SeekingReader(f, record_size_limit=RECORD_SIZE_LIMIT)
+                if reader.get_summary() is None:
+                    return
+                for record in reader.iter_metadata():
                     self.metadata.setdefault(record.name, decode_metadata(dict(record.metadata)))
         except _READ_ERRORS:
-            pass  # truncated or damaged: the streaming pass finds what there is
+            pass  # damaged: the streaming pass finds what there is
 
     def __iter__(self) -> Iterator[Ticks | Other]:
         with open(self.path, "rb") as f:
@@ -114,8 +118,8 @@ class LogStream:
                     self._records += 1
                     if isinstance(rec, Chunk):
                         yield from self._chunk(rec)
-                    else:
-                        yield from self._record(rec)
+                    else:  # a message here is outside any chunk: an unchunked file, which the spec allows
+                        yield from self._records_of((rec,))
             except CRCValidationError as exc:
                 if isinstance(exc.record, DataEnd):
                     self.damaged.append("data section CRC mismatch: a record outside the chunks is damaged")
@@ -145,6 +149,10 @@ class LogStream:
             span = f"{chunk.message_start_time / 1e9:.3f}..{chunk.message_end_time / 1e9:.3f} s (log time)"
             self.damaged.append(f"chunk {span} skipped: {exc}")
             return
+        yield from self._records_of(records)
+
+    def _records_of(self, records) -> Iterator[Ticks | Other]:
+        """Ticks gathered into one batch, every other record handled in order."""
         data: list[bytes] = []
         times: list[int] = []
         for rec in records:
@@ -164,16 +172,10 @@ class LogStream:
         ch = self._channels.get(msg.channel_id)
         return ch.topic if ch is not None else None
 
-    def _record(self, rec) -> Iterator[Ticks | Other]:
-        if isinstance(rec, Message):  # outside a chunk: an unchunked file, which the spec allows
+    def _record(self, rec) -> Iterator[Other]:
+        if isinstance(rec, Message):
             topic = self._topic(rec)
-            if topic == TICK_TOPIC:
-                self.counts[topic] += 1
-                if len(rec.data) == _TICK_BYTES and rec.data[:4] == CDR_LE:
-                    yield Ticks(np.frombuffer(rec.data[4:], dtype=TICK_DTYPE), np.array([rec.log_time], np.int64))
-                else:
-                    self.bad_ticks += 1
-            elif topic is not None:
+            if topic is not None:
                 self.counts[topic] += 1
                 yield Other(topic, rec.log_time, rec.data)
         elif isinstance(rec, Schema):
@@ -208,7 +210,7 @@ class RunRecord:
     error: str = ""
 
     def scenario(self) -> dict:
-        return _table(_table(self.metadata.get("acv.run")).get("scenario"))
+        return as_table(as_table(self.metadata.get("acv.run")).get("scenario"))
 
     def result(self) -> dict:
         return self.metadata.get("acv.result", {})

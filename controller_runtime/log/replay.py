@@ -16,7 +16,7 @@ from controller_runtime.log.destinations import write_failed
 from controller_runtime.log.link_delays import LinkDelays
 from controller_runtime.log.messages import TICK_FIELDS, TICK_TOPIC, encode_tick
 from controller_runtime.log.metrics import TickMetrics
-from controller_runtime.log.reader import LogStream, Other, Ticks
+from controller_runtime.log.reader import LogStream, Other, Ticks, as_table
 from controller_runtime.log.report import summary_lines
 
 REORDER_WINDOW_NS = 2_000_000_000  # the writer interleaves topics within one flush interval (0.5 s)
@@ -44,15 +44,15 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
             for consume in consumers:
                 consume(item)
     delays.finish()
-    meta, s = _table(stream.metadata.get("acv.run")), stream.scenario()
+    meta, s = as_table(stream.metadata.get("acv.run")), stream.scenario()
     lines = [f"log: {stream.path}"]
     if s:
         lines.append(f"scenario: {s.get('name')} ({s.get('description', '')}); controller "
-                     f"{_table(s.get('controller')).get('type')}; clock {meta.get('clock', '?')}")
+                     f"{as_table(s.get('controller')).get('type')}; clock {meta.get('clock', '?')}")
     if n:
         rate = (n - 1) / (t_last - t_first) if n > 1 and t_last > t_first else math.nan
         lines.append(f"ticks: {n}, t = {t_first:.3f} .. {t_last:.3f} s, {rate:.4g} Hz")
-    recorded, odd = _plain_result(_table(stream.metadata.get("acv.result")))
+    recorded, odd = _plain_result(as_table(stream.metadata.get("acv.result")))
     if odd:
         stream.damaged.append(f"acv.result holds values acv never writes for {', '.join(odd[:4])}"
                               f"{f' and {len(odd) - 4} more' if len(odd) > 4 else ''}: ignored")
@@ -84,10 +84,6 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
     if recorded.get("status") not in (None, "completed"):
         lines.append(f"  run ended: {recorded.get('status')}: {recorded.get('message', '')}")
     return lines + delays.lines()
-
-
-def _table(value) -> dict:
-    return value if isinstance(value, dict) else {}
 
 
 def _plain_result(recorded: dict) -> tuple[dict, list[str]]:

@@ -18,7 +18,7 @@ import numpy as np
 from controller_runtime.control import STATE_NAMES
 from controller_runtime.errors import UserError
 from controller_runtime.log.messages import STALE
-from controller_runtime.log.reader import LogStream, Ticks
+from controller_runtime.log.reader import LogStream, Ticks, as_table
 from controller_runtime.runtime.closed_loop import ClosedLoop
 from controller_runtime.scenario import Scenario, parse_scenario, with_overrides
 
@@ -61,8 +61,8 @@ def verify(stream: LogStream) -> tuple[int, Divergence | None, str]:
         if not isinstance(item, Ticks):
             continue
         if loop is None:
-            meta = stream.metadata.get("acv.run", {})
-            scenario = scenario_of(meta if isinstance(meta, dict) else {}, stream.path)
+            meta = as_table(stream.metadata.get("acv.run"))
+            scenario = scenario_of(meta, stream.path)
             loop, rate = ClosedLoop(scenario, bound=command_bound(meta)), scenario.rate
             t0 = float(item.rows["t"][0]) if item.rows.size else 0.0
             if stream.damaged or round(t0 * rate) != 0:
