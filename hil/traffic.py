@@ -1,13 +1,11 @@
-"""A HIL log's MAVLink traffic: message counts by name and direction for `acv replay`'s summary,
-and the recorded outgoing frames sent onto a link again (`acv replay --mavlink`)."""
+"""A HIL log's MAVLink traffic: message counts by name and direction for `acv replay`'s summary."""
 
 from __future__ import annotations
 
-import time
 from collections import Counter
 
-from controller_runtime.log.reader import LogStream, Other
-from hil.mavlink import connect, decode_frame, mavlink
+from controller_runtime.log.reader import Other
+from hil.mavlink import decode_frame, mavlink
 
 TOPICS = ("/mavlink/rx", "/mavlink/tx")
 
@@ -27,32 +25,3 @@ class MavlinkTraffic:
     def lines(self) -> list[str]:
         return [f"MAVLink {topic.rsplit('/', 1)[1]}: " + ", ".join(f"{k} {v}" for k, v in counts.most_common())
                 for topic, counts in self.counts.items() if counts]
-
-
-def send_recorded(stream: LogStream, url: str, speed: float = 1.0) -> int:
-    """Send the log's recorded outgoing MAVLink frames onto a link again, paced as recorded."""
-    from controller_runtime.errors import UserError
-
-    if not speed > 0:
-        raise UserError(f"--speed must be > 0, got {speed}")
-    conn = None
-    sent = 0
-    t0_log = t0_wall = 0.0
-    try:
-        for item in stream:
-            if not isinstance(item, Other) or item.topic != "/mavlink/tx":
-                continue
-            if conn is None:
-                conn = connect(url, source_system=255, source_component=190)
-                t0_log, t0_wall = item.log_ns, time.monotonic()
-            delay = t0_wall + (item.log_ns - t0_log) / 1e9 / speed - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            conn.write(decode_frame(item.data)[1])
-            sent += 1
-    finally:
-        if conn is not None:
-            conn.close()
-    if not sent:
-        raise UserError(f"{stream.path} holds no /mavlink/tx frames (not an acv hil log)")
-    return sent

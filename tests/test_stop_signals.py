@@ -172,3 +172,32 @@ def test_replay_streams_end_on_sigterm(tmp_path):
     os.killpg(proc.pid, signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 143 and "Traceback" not in err, err
+
+
+def test_an_interrupted_mavlink_replay_disarms_what_it_armed(tmp_path):
+    """The replayed frames arm `acv vehicle` and override its channels; SIGTERM before the log's own
+    DISARM: the replay releases the channels and confirms the disarm by the vehicle's HEARTBEAT."""
+    port = free_port()
+    vehicle = _vehicle(port, "120")
+    log = tmp_path / "flown.mcap"
+    try:
+        flown = acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "20",
+                    "--out", str(log))
+        flown.communicate(timeout=90)
+        assert flown.returncode == 0
+        watcher = Watcher(port)
+        assert not watcher.armed()
+        replay = acv("replay", str(log), "--mavlink", f"udpout:127.0.0.1:{port}", "--confirm-send",
+                     start_new_session=True)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and not watcher.armed(wait=1.0):
+            pass
+        assert watcher.armed(), "the replayed ARM did not arm the vehicle"
+        os.killpg(replay.pid, signal.SIGTERM)
+        out, err = replay.communicate(timeout=30)
+        assert replay.returncode == 143, err
+        assert "Traceback" not in err
+        assert "disarm confirmed (HEARTBEAT)" in out and "neutral released to the RC input" in out, out
+        assert not watcher.armed()
+    finally:
+        _stop(vehicle)

@@ -96,10 +96,7 @@ def _replay(args: argparse.Namespace) -> int:
         paths = replay.export_csv(LogStream(path), Path(args.export[1]))
         print("exported: " + ", ".join(str(p) for p in paths))
     if args.mavlink:
-        from hil.traffic import send_recorded
-
-        n = send_recorded(LogStream(path), args.mavlink, args.speed)
-        print(f"mavlink: sent {n} frames to {args.mavlink}")
+        status = _resend(args, path) or status
     if args.foxglove:
         print(f"foxglove: serving on ws://127.0.0.1:{args.port} at {args.speed:g}x; Ctrl-C stops", flush=True)
         n = replay.serve_foxglove(path, args.speed, args.port)
@@ -110,6 +107,24 @@ def _replay(args: argparse.Namespace) -> int:
               f"could be recovered was used", file=sys.stderr)
         status = status or DAMAGED_LOG
     return status
+
+
+def _resend(args: argparse.Namespace, path: Path) -> int:
+    """--mavlink: the recorded frames sent again, then what they left undone (hil.replay_send);
+    10 when the disarm was not confirmed, which outranks the signal that stopped the replay."""
+    from controller_runtime.log.reader import LogStream
+    from hil.replay_send import send_recorded
+
+    sent = send_recorded(LogStream(path), args.mavlink, args.speed)
+    print(f"mavlink: sent {sent.frames} frames to {args.mavlink}", flush=True)
+    if sent.stop is not None:
+        print(f"stop: {sent.stop.describe()}", flush=True)
+        if sent.stop.unsafe:
+            print(f"acv replay: {sent.stop.disarm}", file=sys.stderr)
+            return 10
+    if sent.interrupted is not None:
+        raise sent.interrupted
+    return 0
 
 
 def _checks(args: argparse.Namespace, path: Path) -> int:
