@@ -7,15 +7,17 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import acv_run, log_messages, mavlink_frames
+from conftest import acv, acv_run, log_messages, mavlink_frames
 from sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
 
 from controller_runtime.log.reader import read_run
@@ -179,3 +181,37 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     assert (tmp_path / "sitl.sitl.txt").read_text().count("Starting sketch 'Rover'") == 1
     left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
     assert not left, "acv sitl left processes behind"
+
+
+@pytest.mark.parametrize(("signum", "group"), [(signal.SIGTERM, False), (signal.SIGHUP, True)],
+                         ids=["sigterm", "sighup-group"])
+def test_a_signal_to_acv_sitl_stops_everything_it_started(tmp_path, signum, group):
+    """The whole command: SIGTERM to the outer process alone (`kill PID`: it must reach the child in
+    the network namespace), and SIGHUP to the process group as a closed SSH session sends it (the
+    outer process, its netns child, the physics process, ardurover and the log writer at once)."""
+    log = tmp_path / "stopped.mcap"
+    rings = set(Path("/dev/shm").glob("acv_ring_*"))
+    proc = acv("sitl", "--ardupilot", str(ARDUPILOT), "--duration", "60", "--out", str(log), start_new_session=True)
+    seen = []
+    for line in proc.stdout:
+        seen.append(line)
+        if line.strip() == "armed":
+            break
+    assert seen and seen[-1].strip() == "armed", "".join(seen)
+    time.sleep(3.0)
+    if group:
+        os.killpg(proc.pid, signum)
+    else:
+        proc.send_signal(signum)
+    out, err = proc.communicate(timeout=90)
+    assert proc.returncode == 128 + signum, "".join(seen) + out + err
+    assert "Traceback" not in out + err
+    assert "disarm confirmed (HEARTBEAT)" in out
+    record = read_run(log)
+    assert record.complete and record.result()["status"] == ("hung_up" if group else "terminated")
+    assert record.counts.get("/sitl/plant", 0) > 100
+    left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    assert not left, "acv sitl left processes behind"
+    orphans = [r.name for r in set(Path("/dev/shm").glob("acv_ring_*")) - rings
+               if not Path(f"/proc/{r.name.split('_')[2]}").exists()]  # its process is gone, the ring stayed
+    assert not orphans, f"shared-memory rings were left in /dev/shm: {orphans}"
