@@ -186,6 +186,50 @@ def test_foxglove_websocket_client_subscribes_and_receives_ticks(sim_log):
     assert first.tolist() == [float(ticks[name][0]) for name in TICK_FIELDS]  # from the very start
 
 
+def test_a_slow_foxglove_client_at_1000x_loses_no_message(sim_log):
+    """Played 1000 times faster than recorded to a client that reads one message every 0.5 ms:
+    the client falls behind but receives every message of the log, and the server, once the
+    client has left, ends by itself and says nothing was lost."""
+    websockets = pytest.importorskip("websockets")
+    port = free_port(socket.SOCK_STREAM)
+    total = sum(read_run(sim_log).counts.values())
+    proc = acv("replay", str(sim_log), "--foxglove", "--port", str(port), "--speed", "1000")
+
+    async def client() -> int:
+        for _ in range(200):
+            try:
+                ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                                              max_queue=1)
+                break
+            except OSError:
+                await asyncio.sleep(0.1)
+        channels: dict[str, dict] = {}
+        while len(channels) < len(read_run(sim_log).counts):
+            msg = json.loads(await ws.recv())
+            if msg["op"] == "advertise":
+                channels.update({c["topic"]: c for c in msg["channels"]})
+        subs = [{"id": i, "channelId": c["id"]} for i, c in enumerate(channels.values())]
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+        got = 0
+        while got < total:
+            msg = await asyncio.wait_for(ws.recv(), 10)
+            if isinstance(msg, bytes) and msg[0] == 1:
+                got += 1
+                await asyncio.sleep(0.0005)
+        await ws.close()
+        return got
+
+    try:
+        got = asyncio.run(asyncio.wait_for(client(), 60))
+        out, err = proc.communicate(timeout=30)  # ends by itself once its client has gone
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert got == total
+    assert proc.returncode == 0, err
+    assert f"{total} messages sent; no client lost a message" in out
+
+
 def test_mavlink_resend_needs_confirmation_and_sends_the_recorded_frames(hil_log):
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink.dialects.v20 import ardupilotmega as mavlink

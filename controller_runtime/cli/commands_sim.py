@@ -99,9 +99,11 @@ def _replay(args: argparse.Namespace) -> int:
         status = _resend(args, path) or status
     if args.foxglove:
         print(f"foxglove: serving on ws://127.0.0.1:{args.port} at {args.speed:g}x; Ctrl-C stops", flush=True)
-        n = replay.serve_foxglove(path, args.speed, args.port)
-        print(f"foxglove: {n} messages handed to the WebSocket server (a client more than its backlog behind "
-              "loses the oldest: lower --speed for a slow client)")
+        served = replay.serve_foxglove(path, args.speed, args.port)
+        print(f"foxglove: {served.sent} messages sent; " + (
+            "no client lost a message of the channels it subscribed to (each one's backlog held the whole log)"
+            if served.lossless else f"a client more than {served.backlog} messages behind, or still subscribed "
+            f"when the server stopped ({served.still_subscribed} subscriptions), may have missed some"))
     if not stream.intact:
         print(f"acv replay: the log is damaged or truncated ({'; '.join(stream.damaged) or stream.error}): what "
               f"could be recovered was used", file=sys.stderr)

@@ -9,6 +9,7 @@ import heapq
 import math
 import time
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 from controller_runtime.errors import UserError
@@ -152,10 +153,32 @@ def timeline(stream: LogStream) -> Iterator[tuple[int, str, bytes]]:
         yield ns, topic, data
 
 
+@dataclass
+class Served:
+    """What `serve_foxglove` sent; `lossless` when no client could have lost a message: each one's
+    backlog held the whole log, and none was still subscribed when the server stopped."""
+
+    sent: int
+    backlog: int
+    whole_log: bool  # the backlog held every message of the log
+    still_subscribed: int = 0  # subscriptions left when the server stopped (LINGER_S ran out, or a stop)
+
+    @property
+    def lossless(self) -> bool:
+        return self.whole_log and not self.still_subscribed
+
+
+BACKLOG_LIMIT = 1_000_000  # messages held per client (foxglove-sdk's own default is 1024)
+LINGER_S = 30.0  # after the log's end, the server waits this long at most for its clients to leave
+
+
 def serve_foxglove(path: Path, speed: float = 1.0, port: int = 8765, host: str = "127.0.0.1",
-                   on_ready=None, stop=lambda: False) -> int:
+                   on_ready=None, stop=lambda: False) -> Served:
     """Serve the log over the Foxglove WebSocket protocol (foxglove-sdk), paced at `speed` times
-    the recorded rate, from the first subscription on. Returns the number of messages sent."""
+    the recorded rate, from the first subscription on. Each client's backlog holds the whole log
+    (up to BACKLOG_LIMIT), so a client slower than `speed` falls behind instead of losing
+    messages; after the end the server stays up until every client has unsubscribed (a client
+    that leaves has read what it wanted), for at most LINGER_S."""
     try:
         import foxglove
     except ImportError:
@@ -164,18 +187,25 @@ def serve_foxglove(path: Path, speed: float = 1.0, port: int = 8765, host: str =
         raise UserError(f"--speed must be a finite number > 0, got {speed}")
     import threading
 
+    subscriptions: set[tuple[int, int]] = set()
     subscribed = threading.Event()
 
     class Listener(foxglove.ServerListener):
         def on_subscribe(self, client, channel) -> None:
+            subscriptions.add((client.id, channel.id))
             subscribed.set()
+
+        def on_unsubscribe(self, client, channel) -> None:
+            subscriptions.discard((client.id, channel.id))
 
     header = LogStream(path)
     for _ in header:  # one pass for the channel list (schemas) of the whole file
         pass
+    total = sum(header.counts.values())
+    served = Served(0, min(BACKLOG_LIMIT, total + 16), total + 16 <= BACKLOG_LIMIT)
     try:
         server = foxglove.start_server(host=host, port=port, name=f"acv replay {path.name}",
-                                       server_listener=Listener())
+                                       server_listener=Listener(), message_backlog_size=served.backlog)
     except RuntimeError as exc:  # the port is taken, or the address cannot be bound
         raise UserError(f"--foxglove cannot serve on {host}:{port}: {exc}") from None
     channels = {}
@@ -185,11 +215,10 @@ def serve_foxglove(path: Path, speed: float = 1.0, port: int = 8765, host: str =
         channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding=message_encoding)
     if on_ready is not None:
         on_ready(server.port)
-    sent = 0
     try:
         while not subscribed.wait(0.1):  # play from the start once someone is watching
             if stop():
-                return 0
+                return served
         t0_log = t0_wall = None
         for ns, topic, data in timeline(LogStream(path)):
             if stop():
@@ -200,8 +229,11 @@ def serve_foxglove(path: Path, speed: float = 1.0, port: int = 8765, host: str =
             if delay > 0:
                 time.sleep(delay)
             channels[topic].log(data, log_time=ns)
-            sent += 1
+            served.sent += 1
+        end = time.monotonic() + LINGER_S
+        while subscriptions and time.monotonic() < end and not stop():
+            time.sleep(0.05)
     finally:
+        served.still_subscribed = len(subscriptions)
         server.stop()
-    return sent
-
+    return served
