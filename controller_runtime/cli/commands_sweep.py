@@ -8,9 +8,13 @@ from pathlib import Path
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from controller_runtime.runtime.stop_signals import stop_of
     from controller_runtime.sweep import load_sweep, run_sweep
+    from controller_runtime.sweep.engine import ResultsNotWritten
 
     spec = load_sweep(args.sweep)
+    for warning in spec.rows.warnings:
+        print(f"acv sweep: warning: {warning}", file=sys.stderr)
     tty = sys.stderr.isatty()
     marks = {"next": 0.1}
 
@@ -31,10 +35,14 @@ def _sweep(args: argparse.Namespace) -> int:
 
     try:
         report = run_sweep(spec, Path(args.out), args.workers, args.scheduler, args.keep_logs, progress, on_start)
-    except KeyboardInterrupt:
-        print(f"\nacv sweep: interrupted; every finished run is in {Path(args.out) / 'results.parquet'} "
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: the table was rewritten from the journal
+        stop = stop_of(exc)
+        print(f"\nacv sweep: {stop.description}; every finished run is in {Path(args.out) / 'results.parquet'} "
               "(run it again to finish)", file=sys.stderr)
-        return 130
+        return stop.exit_code
+    except ResultsNotWritten as exc:
+        print(f"\nacv sweep: {exc}", file=sys.stderr)
+        return 6
     if tty:
         sys.stderr.write("\n")
     if report.ran == 0:

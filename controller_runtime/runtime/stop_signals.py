@@ -46,12 +46,18 @@ class StopRequested(KeyboardInterrupt):
 _received: list[int] = []  # the stop signals that arrived, in order
 
 
+_deferring: list[bool] = []  # inside deferred(): a first signal is held, not raised
+_held: list[int] = []
+
+
 def _handler(signum: int, _frame) -> None:
     first = not _received
     _received.append(signum)
     if signum == signal.SIGHUP:
         _detach_from_dead_terminal()
-    if first:
+    if first and _deferring:
+        _held.append(signum)
+    elif first:
         raise StopRequested(signum)
 
 
@@ -71,6 +77,7 @@ def _detach_from_dead_terminal() -> None:
 def install() -> None:
     """Route the three stop signals to StopRequested (main thread, once per process)."""
     _received.clear()
+    _held.clear()
     for sig in STOP_SIGNALS:
         signal.signal(sig, _handler)
 
@@ -98,3 +105,48 @@ def forward_to(pid: int) -> None:
     if signum is not None:
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signum)
+
+
+TERMINAL_SIGNALS = (signal.SIGINT, signal.SIGHUP)  # what a terminal sends to its whole process group
+
+
+def ignore_terminal_signals() -> None:
+    """For a pool worker that its parent shuts down itself (Dask's, through its nanny, which ends
+    it with SIGTERM): Ctrl-C and a closed terminal reach the whole group, and must not print a
+    worker's traceback or kill it before the parent has the rows it holds."""
+    for sig in TERMINAL_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def spared_helpers():
+    """Helper processes started inside (multiprocessing's resource tracker) ignore SIGINT and
+    SIGHUP, which they inherit over exec: the tracker ignores SIGINT and SIGTERM itself but not
+    SIGHUP, and killed by it leaves its semaphores in /dev/shm. The signals are blocked in this
+    thread meanwhile, so one that arrives is delivered after the window, not lost."""
+    from multiprocessing import resource_tracker
+
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, TERMINAL_SIGNALS)
+    old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in TERMINAL_SIGNALS}
+    try:
+        resource_tracker.ensure_running()
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+
+
+@contextlib.contextmanager
+def deferred():
+    """A first stop signal that arrives inside is held and raised at the end, after the block has
+    run (a table's last write, which a Ctrl-C must not cut short). Python runs handlers in the
+    main thread whichever thread the kernel picks, so this is a flag, not a signal mask."""
+    _deferring.append(True)
+    try:
+        yield
+    finally:
+        _deferring.pop()
+    if _held and not _deferring:
+        signum = _held.pop()
+        raise StopRequested(signum)

@@ -6,7 +6,6 @@ way, and the result is decoded once against scenario.schema."""
 
 from __future__ import annotations
 
-import copy
 import os
 import stat
 import tomllib
@@ -64,15 +63,25 @@ def read_toml(path: Path) -> tuple[dict[str, Any], str]:
         raise ConfigError(f"scenario file {path} nests tables or arrays too deeply to be a scenario") from None
 
 
+def copy_tree(value: Any) -> Any:
+    """A copy of a TOML value: its tables and arrays new, its scalars (immutable) shared; a
+    tenth of copy.deepcopy's time, which a million-row sweep pays per row."""
+    if isinstance(value, dict):
+        return {k: copy_tree(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [copy_tree(v) for v in value]
+    return value
+
+
 def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     """`over` merged into a copy of `base`, table by table; lists and values replace."""
-    out = copy.deepcopy(base)
+    out = copy_tree(base)
     for key, value in over.items():
         old = out.get(key)
         if isinstance(value, dict) and isinstance(old, dict) and value.get("type", old.get("type")) == old.get("type"):
             out[key] = merge(old, value)
         else:
-            out[key] = copy.deepcopy(value)
+            out[key] = copy_tree(value)
     return out
 
 
@@ -120,22 +129,31 @@ def parse_scenario(data: dict[str, Any], source: str = "", source_name: str = ""
     """Decode a scenario table (already merged) against the schema."""
     if not isinstance(data, dict):
         raise ConfigError(f"a scenario is a table, got {type(data).__name__}")
-    data = _with_defaults(copy.deepcopy(data))
+    data = _with_defaults(copy_tree(data))
     data.pop("extends", None)
     if source_name and "name" not in data:
         data["name"] = Path(source_name).stem
     return Scenario(decode(ScenarioConfig, data), source=source, source_name=source_name, table=data)
 
 
+def resolve_scenario(name_or_path: str | None = None, config: str | Path | None = None,
+                     overrides: dict[str, Any] | None = None) -> tuple[dict[str, Any], str, str]:
+    """(table, source text, file name) that load_scenario decodes: the file and what it extends
+    merged, the dotted overrides over them, not yet decoded."""
+    path = Path(config) if config is not None else _builtin_path(name_or_path or "paper")
+    data, text = _resolve(path)
+    data = _with_defaults(data)
+    if overrides:
+        data = merge(data, dotted(overrides))
+    return data, text, path.name
+
+
 def load_scenario(name_or_path: str | None = None, config: str | Path | None = None,
                   overrides: dict[str, Any] | None = None) -> Scenario:
     """A built-in scenario by name, or a TOML file (--config wins over --scenario), with dotted
     overrides applied before it is decoded."""
-    path = Path(config) if config is not None else _builtin_path(name_or_path or "paper")
-    data, text = _resolve(path)
-    if overrides:
-        data = merge(_with_defaults(data), dotted(overrides))
-    return parse_scenario(data, source=text, source_name=path.name)
+    data, text, name = resolve_scenario(name_or_path, config, overrides)
+    return parse_scenario(data, source=text, source_name=name)
 
 
 def with_overrides(scenario: Scenario, duration: float | None = None, rate: float | None = None) -> Scenario:

@@ -16,17 +16,23 @@ from pathlib import Path
 from typing import Any
 
 from controller_runtime.errors import UserError
+from controller_runtime.runtime import stop_signals
 from controller_runtime.sweep.runs import COLUMNS, run_rows, warm_worker
 from controller_runtime.sweep.spec import SweepSpec
 
 PARQUET_EVERY_S = 2.0
 MAX_RUNS_PER_TASK = 10  # what a kill can lose of a task in flight; at least 4 tasks a worker
+IN_FLIGHT_PER_WORKER = 4  # tasks handed out ahead of the results: workers never wait, memory stays flat
 # A worker's statistical profiler samples every thread's stack each 10 ms, its event loop wakes each
 # 20 ms to check itself, and its memory and system monitors poll psutil every 100 and 500 ms, all
 # taking the GIL from the run: 20 % of a run's time, then 8 % with the first two quiet
 # (bench/sweep.py). Runs are small: a memory check each 2 s still pauses a worker in time.
 QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
                  "distributed.worker.memory.monitor-interval": "2s", "distributed.admin.system-monitor.interval": "2s"}
+
+
+class ResultsNotWritten(Exception):
+    """DIR's journal or table could not be written during the sweep (exit 6, as a log that cannot be)."""
 
 
 @dataclass
@@ -49,14 +55,58 @@ class Progress:
     eta_s: float
 
 
-def _claim(out_dir: Path, spec: SweepSpec) -> dict[int, dict[str, Any]]:
-    """Make DIR this sweep's (sweep.toml), or check it is; the rows already done."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+def _claim(out_dir: Path, spec: SweepSpec) -> tuple[dict[int, dict[str, Any]], Any]:
+    """Make DIR this sweep's (locked, sweep.toml), or check it is; the rows already done whose
+    scenario is still the one they ran (a row without a digest is run again). Returns (rows, lock)."""
     stamp = out_dir / "sweep.toml"
-    if stamp.exists() and stamp.read_text() != spec.text:
-        raise UserError(f"{out_dir} holds the results of another sweep (its sweep.toml differs): choose another --out")
-    stamp.write_text(spec.text)
-    return read_rows(out_dir, spec)
+    if stamp.exists() and not stamp.is_file():
+        raise UserError(f"--out {out_dir}: {stamp} is not a file; choose another --out")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        lock = folder_lock(out_dir)
+        if stamp.exists() and stamp.read_text() != spec.text:
+            lock.close()
+            raise UserError(f"{out_dir} holds the results of another sweep (its sweep.toml differs): choose another "
+                            "--out")
+        stamp.write_text(spec.text)
+    except OSError as exc:
+        raise UserError(f"--out {out_dir}: {exc.strerror or exc}") from None
+    try:
+        return _still_valid(out_dir, spec, read_rows(out_dir, spec)), lock
+    except UserError:
+        lock.close()
+        raise
+
+
+def folder_lock(out_dir: Path):
+    """An exclusive lock on DIR/.lock (held until the sweep's process ends, whatever ends it);
+    UserError naming the holder when another sweep has it."""
+    import fcntl
+
+    f = open(out_dir / ".lock", "a+")  # noqa: SIM115 - held for the sweep's life
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "?"
+        f.close()
+        raise UserError(f"{out_dir} is in use by another acv sweep (pid {holder}): wait for it to end or choose "
+                        "another --out") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    return f
+
+
+def _still_valid(out_dir: Path, spec: SweepSpec, rows: dict[int, dict[str, Any]]) -> dict[int, dict[str, Any]]:
+    changed = sorted(run for run, row in rows.items() if "scenario_sha" in row and row["scenario_sha"] !=
+                     spec.digest(run))
+    if changed:
+        raise UserError(f"{len(changed)} finished runs of {out_dir} (first: run {changed[0]}) ran another scenario "
+                        f"than this one: {spec.source_file} or a file it extends has changed since. Choose another "
+                        f"--out, or delete {out_dir / 'rows.jsonl'} to run them all again")
+    return {run: row for run, row in rows.items() if "scenario_sha" in row}
 
 
 def read_rows(out_dir: Path, spec: SweepSpec) -> dict[int, dict[str, Any]]:
@@ -64,11 +114,12 @@ def read_rows(out_dir: Path, spec: SweepSpec) -> dict[int, dict[str, Any]]:
     done: dict[int, dict[str, Any]] = {}
     rows = Path(out_dir) / "rows.jsonl"
     if rows.exists():
-        for line in rows.read_text().splitlines():
-            with contextlib.suppress(ValueError, KeyError, TypeError):
-                row = json.loads(line)
-                if 0 <= int(row["run"]) < len(spec.rows):
-                    done[int(row["run"])] = row
+        with open(rows) as f:
+            for line in f:
+                with contextlib.suppress(ValueError, KeyError, TypeError):
+                    row = json.loads(line)
+                    if 0 <= int(row["run"]) < len(spec.rows):
+                        done[int(row["run"])] = row
     return done
 
 
@@ -80,7 +131,7 @@ def write_results(out_dir: Path, spec: SweepSpec, rows: dict[int, dict[str, Any]
     ordered = [rows[i] for i in sorted(rows)]
     columns: dict[str, list] = {"run": [r["run"] for r in ordered]}
     for key in spec.keys:
-        columns[key] = [spec.rows[r["run"]][key] for r in ordered]
+        columns[key] = spec.rows.column(key, columns["run"])
     for name in COLUMNS[1:]:
         columns[name] = [r.get(name) for r in ordered]
     path = out_dir / "results.parquet"
@@ -98,6 +149,39 @@ def _finish(out_dir: Path, spec: SweepSpec, rows: dict[int, dict[str, Any]]) -> 
         plot_summary(spec, rows, out_dir)
 
 
+def check_scheduler(url: str) -> None:
+    """UserError unless `url` is tcp://HOST:PORT and a Dask scheduler answers there: it greets
+    every connection with its handshake (a msgpack map naming compression, python and
+    pickle-protocol), which an HTTP server or anything else does not."""
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(url)
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:
+        raise UserError(f"--scheduler {url!r} is no scheduler address ({exc}): give tcp://HOST:8786") from None
+    if parts.scheme != "tcp" or not host or port is None or parts.path not in ("", "/"):
+        raise UserError(f"--scheduler {url!r} is no scheduler address: give tcp://HOST:PORT (e.g. tcp://HOST:8786)")
+    try:
+        with socket.create_connection((host, port), timeout=5.0) as sock:
+            sock.settimeout(3.0)
+            greeting = b""
+            while len(greeting) < 96 and b"pickle-protocol" not in greeting:
+                data = sock.recv(256)
+                if not data:
+                    break
+                greeting += data
+    except TimeoutError:
+        greeting = b""
+    except OSError as exc:
+        raise UserError(f"cannot reach the Dask scheduler at {url}: {exc.strerror or exc}") from None
+    length = int.from_bytes(greeting[:8], "little") if len(greeting) >= 8 else -1
+    if not (0 < length < 1 << 20 and b"pickle-protocol" in greeting):
+        what = f"it sent {greeting[:16]!r}" if greeting else "it sent no greeting within 3 s"
+        raise UserError(f"--scheduler {url}: something accepts connections there, but not a Dask scheduler ({what})")
+
+
 def _client(workers: int | None, scheduler: str | None):
     import dask
     from dask.distributed import Client, LocalCluster
@@ -106,11 +190,13 @@ def _client(workers: int | None, scheduler: str | None):
     if scheduler:
         try:
             return Client(scheduler, timeout="10s"), None
-        except (OSError, TimeoutError) as exc:
-            raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        except Exception as exc:  # whatever the scheduler did, the sweep has not started
+            raise UserError(f"cannot use the Dask scheduler at {scheduler}: {type(exc).__name__}: {exc}") from None
     dashboard = ":0" if _has_bokeh() else None
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                           silence_logs=logging.ERROR, dashboard_address=dashboard)
+    with stop_signals.spared_helpers():
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               silence_logs=logging.ERROR, dashboard_address=dashboard,
+                               preload=["controller_runtime.sweep.runs"])
     return Client(cluster), cluster
 
 
@@ -125,9 +211,22 @@ def _has_bokeh() -> bool:
 def run_sweep(spec: SweepSpec, out_dir: Path, workers: int | None = None, scheduler: str | None = None,
               keep_logs: bool = False, progress: Callable[[Progress], None] | None = None,
               on_start: Callable[[str, int], None] | None = None) -> SweepReport:
-    """Run the rows DIR lacks; returns what was done. Ctrl-C keeps every finished row."""
+    """Run the rows DIR lacks; returns what was done. Any stop (Ctrl-C, SIGTERM, SIGHUP, a full
+    disk) keeps every finished row: DIR/results.parquet is rewritten from the journal."""
+    from controller_runtime.log.destinations import check_output_dir
+
     out_dir = Path(out_dir)
-    rows = _claim(out_dir, spec)
+    check_output_dir(out_dir, "--out")
+    if scheduler:
+        check_scheduler(scheduler)  # before DIR is made: a wrong address creates nothing
+    rows, lock = _claim(out_dir, spec)
+    try:
+        return _run_claimed(spec, out_dir, rows, workers, scheduler, keep_logs, progress, on_start)
+    finally:
+        lock.close()
+
+
+def _run_claimed(spec, out_dir, rows, workers, scheduler, keep_logs, progress, on_start) -> SweepReport:
     done_before = len(rows)
     todo = [i for i in range(len(spec.rows)) if i not in rows]
     t0 = time.perf_counter()
@@ -137,39 +236,75 @@ def run_sweep(spec: SweepSpec, out_dir: Path, workers: int | None = None, schedu
         return report
     if keep_logs:
         (out_dir / "runs").mkdir(exist_ok=True)
-    tables = [spec.scenario_for(spec.rows[i]).table for i in todo]  # decoded here: the worker only runs
-    logs = [str((out_dir / "runs" / f"{i}.mcap").resolve()) if keep_logs else None for i in todo]
     client, cluster = _client(workers, scheduler)
     report.dashboard = client.dashboard_link if _has_bokeh() else ""
     if on_start is not None:
         on_start(report.dashboard, len(todo))
     try:
-        _collect(client, todo, tables, logs, rows, out_dir, spec, report, progress, t0)
-    finally:
-        _finish(out_dir, spec, rows)
-        client.close()
-        if cluster is not None:
-            cluster.close()
-        report.wall_s = time.perf_counter() - t0
+        _collect(client, todo, keep_logs, rows, out_dir, spec, report, progress, t0)
+    except BaseException:
+        _close(client, cluster, out_dir, spec, rows)  # the table as the journal has it; the stop goes on
+        raise
+    report.wall_s = time.perf_counter() - t0
+    failed = _close(client, cluster, out_dir, spec, rows)
+    if failed is not None:
+        raise ResultsNotWritten(f"{out_dir}: writing the results table failed ({failed.strerror or failed}); every "
+                                f"row is kept in {out_dir / 'rows.jsonl'} and a rerun into it rewrites the table")
     return report
 
 
-def _collect(client, todo, tables, logs, rows, out_dir, spec, report, progress, t0) -> None:
+def _close(client, cluster, out_dir: Path, spec: SweepSpec, rows: dict[int, dict[str, Any]]) -> OSError | None:
+    """The table rewritten from the rows, the workers gone; a second signal waits until both are
+    done. Returns the OSError that stopped the table's write (a full disk), if one did."""
+    with stop_signals.deferred():
+        failed = None
+        try:
+            _finish(out_dir, spec, rows)
+        except OSError as exc:
+            failed = exc
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return failed
+
+
+def _collect(client, todo, keep_logs, rows, out_dir, spec, report, progress, t0) -> None:
+    """Tasks of up to MAX_RUNS_PER_TASK runs, at most IN_FLIGHT_PER_WORKER a worker at a time:
+    each task's scenario tables are built as it is handed out, so memory does not grow with the
+    sweep; each finished row is journaled (with its scenario's digest) at once."""
     from dask.distributed import as_completed
 
     client.run(warm_worker)
     workers = max(1, len(client.scheduler_info().get("workers", {})))
     size = max(1, min(MAX_RUNS_PER_TASK, len(todo) // (4 * workers)))
-    chunks = [slice(i, i + size) for i in range(0, len(todo), size)]
-    futures = client.map(run_rows, [todo[c] for c in chunks], [tables[c] for c in chunks], [logs[c] for c in chunks],
-                         pure=False)
+    chunks = iter(range(0, len(todo), size))
+    log_dir = (out_dir / "runs").resolve()
+    pending = as_completed()
+    futures = set()
+
+    def hand_out() -> None:
+        start = next(chunks, None)
+        if start is None:
+            return
+        runs = todo[start:start + size]
+        tables = [spec.scenario_for(spec.rows[i]).table for i in runs]  # decoded here: the worker only runs
+        logs = [str(log_dir / f"{i}.mcap") if keep_logs else None for i in runs]
+        future = client.submit(run_rows, runs, tables, logs, pure=False)
+        futures.add(future)
+        pending.add(future)
+
+    for _ in range(IN_FLIGHT_PER_WORKER * workers):
+        hand_out()
     last_write = time.monotonic()
     try:
         with open(out_dir / "rows.jsonl", "a") as journal:
-            for future in as_completed(futures):
+            for future in pending:
                 done = future.result()
+                futures.discard(future)
                 future.release()  # the worker forgets the result: 2000 held rows slowed a sweep by a third
+                hand_out()
                 for row in done:
+                    row["scenario_sha"] = spec.digest(row["run"])
                     journal.write(json.dumps(row) + "\n")
                     rows[row["run"]] = row
                     report.ran += 1
@@ -183,6 +318,9 @@ def _collect(client, todo, tables, logs, rows, out_dir, spec, report, progress, 
                     rate = report.ran / elapsed if elapsed > 0 else 0.0
                     left = len(todo) - report.ran
                     progress(Progress(len(rows), report.failed, report.total, rate, left / rate if rate else 0.0))
+    except OSError as exc:  # the journal or the table cannot be written (a full disk): stop, keep what is there
+        raise ResultsNotWritten(f"{out_dir}: writing the results failed ({exc.strerror or exc}); every row "
+                                f"journaled before is kept in {out_dir / 'rows.jsonl'}") from None
     except BaseException:
         for future in futures:
             future.cancel()

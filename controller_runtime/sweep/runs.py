@@ -59,3 +59,11 @@ def warm_worker() -> None:
 
     from controller_runtime.runtime import run_cosim  # noqa: F401
     from controller_runtime.scenario import parse_scenario  # noqa: F401
+
+
+def dask_setup(worker) -> None:
+    """Dask's preload hook, run in each local worker process as it starts: the terminal's signals
+    are the parent's to handle (runtime.stop_signals.ignore_terminal_signals)."""
+    from controller_runtime.runtime.stop_signals import ignore_terminal_signals
+
+    ignore_terminal_signals()

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from controller_runtime.control.bounds import finite_time_bound, underactuated_bounds, velocity_bound
+from controller_runtime.sweep.designs import Choice
 from controller_runtime.sweep.spec import SweepSpec
 
 VELOCITY = ("initial_velocity_error_mps", "settling_velocity_s", "initial velocity error |e(0)| [m/s]",
@@ -52,7 +53,7 @@ def plot_summary(spec: SweepSpec, rows: dict[int, dict[str, Any]], out_dir: Path
     import matplotlib.pyplot as plt
 
     path = Path(out_dir) / "summary.png"
-    grid_keys = [k for k, v in spec.vary.items() if isinstance(v, list) and _numeric(v)]
+    grid_keys = [k for k, v in spec.vary.items() if isinstance(v, Choice) and _numeric(list(v.values))]
     fig, ax = plt.subplots(figsize=(7.5, 5))
     if spec.mode == "grid" and len(spec.vary) == 2 and len(grid_keys) == 2:
         _heat_map(fig, ax, spec, rows, grid_keys)
@@ -65,7 +66,7 @@ def plot_summary(spec: SweepSpec, rows: dict[int, dict[str, Any]], out_dir: Path
 
 
 def _heat_map(fig, ax, spec: SweepSpec, rows: dict[int, dict[str, Any]], keys: list[str]) -> None:
-    a, b = (spec.vary[k] for k in keys)
+    a, b = (list(spec.vary[k].values) for k in keys)
     grid = np.full((len(b), len(a)), np.nan)
     for run, row in rows.items():
         values = spec.rows[run]
