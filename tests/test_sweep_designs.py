@@ -130,3 +130,15 @@ def test_values_a_table_cannot_hold_are_refused_when_decoding(tmp_path, vary, me
     path.write_text(f'scenario = "paper"\n[sweep]\nmode = "random"\nruns = 4\n[sweep.vary]\n{vary}\n')
     with pytest.raises(ConfigError, match=message.replace("+", r"\+")):
         load_sweep(path)
+
+
+def test_a_table_axis_with_a_key_into_it_is_not_written_into(tmp_path):
+    """`initial = [{x, y}, ...]` beside `"initial.u"`: each row's scenario has both, and the
+    tables the rows share are left as the file gives them (they were once written into)."""
+    path = tmp_path / "tables.toml"
+    path.write_text('scenario = "paper"\n[sweep]\nmode = "grid"\n[sweep.vary]\n'
+                    'initial = [{ x = 0.0, y = 0.0 }, { x = 0.5, y = -0.5 }]\n"initial.u" = [-1.0, 2.0]\n')
+    spec = load_sweep(path)
+    starts = [spec.scenario_for(spec.rows[i]).table["initial"] for i in range(4)]
+    assert [(s["x"], s["u"]) for s in starts] == [(0.0, -1.0), (0.0, 2.0), (0.5, -1.0), (0.5, 2.0)]
+    assert [spec.rows[i]["initial"] for i in range(4)] == [{"x": 0.0, "y": 0.0}] * 2 + [{"x": 0.5, "y": -0.5}] * 2

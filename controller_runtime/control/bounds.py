@@ -50,7 +50,8 @@ def underactuated_bounds(p: UnderactuatedParams) -> tuple[float, float, float]:
 
 
 def velocity_bound(controller: object) -> float | None:
-    """Within this every velocity error settles, whatever the start: Theorem 3 (eq. 32) for the
+    """Within this every velocity error settles, whatever the start of the reduced error dynamics
+    (docs/region_of_attraction.md: not of the whole plant): Theorem 3 (eq. 32) for the
     FxTSMC, 2 T_S for the underactuated FxTSMC; None for the baselines, which have none."""
     if isinstance(controller, FxTSMCParams):
         return theorem3_bound(controller)

@@ -96,7 +96,9 @@ def dotted(overrides: dict[str, Any]) -> dict[str, Any]:
             if not isinstance(nxt, dict):
                 raise ConfigError(f"override {key}: {name} is a value, not a table")
             node = nxt
-        node[last] = merge(node[last], value) if isinstance(value, dict) and isinstance(node.get(last), dict) else value
+        # a copy: the caller's tables (a sweep's list of them, shared by many rows) are never written into
+        node[last] = merge(node[last], value) if isinstance(value, dict) and isinstance(node.get(last), dict) \
+            else copy_tree(value)
     return out
 
 
