@@ -1,7 +1,9 @@
-"""The region-of-attraction map of a `region_of_attraction.toml` sweep: for each controller and
-position offset, every start (u, v, one marker per heading) coloured by what the run did:
+"""The region-of-attraction map of a `region_of_attraction*.toml` sweep: for each controller and
+initial position error, every start (u, v, one marker per heading) coloured by what the run did:
 settled within its bound, settled late, not settled by the end, or diverged (and which state
-or command left its bound, read from the row's message). Prints the counts as a table.
+or command left its bound, read from the row's message). Prints the counts as a table. What
+settles: the velocity errors and surfaces (FxTSMC, Theorem 3's bound; the finite-time baseline,
+its bound for the run's initial error) or the yaw-rate surface S2 (underactuated FxTSMC, T_S).
 
     python docs/sweeps/region_map.py logs/region_of_attraction docs/figures/region_of_attraction.png
 """
@@ -17,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from controller_runtime.control.bounds import finite_time_bound, theorem3_bound
+from controller_runtime.control.bounds import finite_time_bound, theorem3_bound, underactuated_bounds
 from controller_runtime.scenario import load_scenario
 
 CLASSES = {  # class -> colour
@@ -28,7 +30,17 @@ CLASSES = {  # class -> colour
     "diverged: thrust": "tab:purple",
     "diverged: other": "black",
 }
-HEADING_SHIFT = {0.0: (-0.18, 0.18), 1.5708: (0.18, 0.18), 3.14159: (0.18, -0.18), -1.5708: (-0.18, -0.18)}
+HEADING_SHIFT = {0.0: (-1, 1), 1.5708: (1, 1), 3.14159: (1, -1), -1.5708: (-1, -1)}  # x a twentieth of the span
+
+
+def settling(row: dict) -> float:
+    if row["controller.type"] == "underactuated_fxtsmc":
+        return row["settling_s2_s"]
+    return max(row["settling_velocity_s"], row["settling_surfaces_s"])
+
+
+def offset_of(row: dict) -> float:
+    return round(row["initial_position_error_m"], 2)
 
 
 def classify(row: dict, bound: float) -> str:
@@ -38,13 +50,15 @@ def classify(row: dict, bound: float) -> str:
         return f"diverged: {name}" if f"diverged: {name}" in CLASSES else "diverged: other"
     if row["status"] != "completed":
         return "diverged: other"
-    settle = max(row["settling_velocity_s"], row["settling_surfaces_s"])
+    settle = settling(row)
     if not math.isfinite(settle):
         return "not settled by the end"
     return "within its bound" if settle <= bound else "settled late"
 
 
 def bound_of(controller: str, e0: float) -> float:
+    if controller == "underactuated_fxtsmc":
+        return underactuated_bounds(load_scenario("vehicle").config.controller)[0]
     p = load_scenario("paper", overrides={"controller.type": controller}).config.controller
     return theorem3_bound(p) if controller == "fxtsmc" else 2.0 * finite_time_bound(p.beta, p.p, p.q, e0)
 
@@ -56,24 +70,27 @@ def main(results: Path, figure: Path) -> None:
     import matplotlib.pyplot as plt
 
     t = pq.read_table(results / "results.parquet").to_pylist()
-    offsets = sorted({round(math.hypot(r["initial"]["x"], r["initial"]["y"]), 3) for r in t})
+    offsets = sorted({offset_of(r) for r in t})
+    span = max(r["initial.u"] for r in t) - min(r["initial.u"] for r in t)
+    reach = 0.575 * span
     controllers = sorted({r["controller.type"] for r in t})
     counts: Counter = Counter()
     fig, axes = plt.subplots(len(controllers), len(offsets), figsize=(3.2 * len(offsets), 3.3 * len(controllers)),
                              squeeze=False, sharex=True, sharey=True)
     for r in t:
-        offset = round(math.hypot(r["initial"]["x"], r["initial"]["y"]), 3)
+        offset = offset_of(r)
         kind = classify(r, bound_of(r["controller.type"], r["initial_velocity_error_mps"]))
         counts[(r["controller.type"], offset, kind)] += 1
         ax = axes[controllers.index(r["controller.type"])][offsets.index(offset)]
         dx, dy = HEADING_SHIFT.get(r["initial.theta"], (0.0, 0.0))
-        ax.scatter(r["initial.u"] + dx, r["initial.v"] + dy, s=9, color=CLASSES[kind], marker="s")
+        ax.scatter(r["initial.u"] + dx * span / 40, r["initial.v"] + dy * span / 40, s=9, color=CLASSES[kind],
+                   marker="s")
     for i, name in enumerate(controllers):
         for j, offset in enumerate(offsets):
             ax = axes[i][j]
-            ax.set_title(f"{name}, offset {offset:g} m", fontsize=9)
-            ax.set_xlim(-4.6, 4.6)
-            ax.set_ylim(-4.6, 4.6)
+            ax.set_title(f"{name}, position error {offset:g} m", fontsize=9)
+            ax.set_xlim(-reach, reach)
+            ax.set_ylim(-reach, reach)
             if i == len(controllers) - 1:
                 ax.set_xlabel("u(0) [m/s]")
             if j == 0:
@@ -85,16 +102,18 @@ def main(results: Path, figure: Path) -> None:
     figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(figure, dpi=100, metadata={"Software": None})
     kinds = [k for k in CLASSES if any(key[2] == k for key in counts)]
-    print(f"{'controller':<18}{'offset [m]':>11}" + "".join(f"{k:>24}" for k in kinds))
+    print(f"{'controller':<22}{'pos. error [m]':>15}" + "".join(f"{k:>24}" for k in kinds))
     for name in controllers:
         for offset in offsets:
             cells = [counts[(name, offset, k)] for k in kinds]
-            print(f"{name:<18}{offset:>11g}" + "".join(f"{c:>24}" for c in cells))
-    settled = np.array([max(r["settling_velocity_s"], r["settling_surfaces_s"]) for r in t
-                        if r["controller.type"] == "fxtsmc" and r["status"] == "completed"])
-    finite = settled[np.isfinite(settled)]
-    print(f"fxtsmc: worst settling among runs that settled {finite.max():.3f} s; Theorem 3's bound "
-          f"{bound_of('fxtsmc', 0.0):g} s")
+            print(f"{name:<22}{offset:>15g}" + "".join(f"{c:>24}" for c in cells))
+    for name in controllers:
+        if name == "finite_time_tsmc":
+            continue
+        settled = np.array([settling(r) for r in t if r["controller.type"] == name and r["status"] == "completed"])
+        finite = settled[np.isfinite(settled)]
+        print(f"{name}: worst settling among runs that settled {finite.max():.3f} s; its bound "
+              f"{bound_of(name, 0.0):.3g} s")
 
 
 if __name__ == "__main__":
