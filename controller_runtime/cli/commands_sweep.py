@@ -50,6 +50,8 @@ def _sweep(args: argparse.Namespace) -> int:
     print(f"acv sweep: {report.ran} runs in {report.wall_s:.1f} s, {report.failed} not completed (their status and "
           f"message are rows of the table)")
     _print_table(spec, Path(args.out))
+    if spec.analysis:
+        _sensitivity(spec, Path(args.out))
     print(f"results: {(Path(args.out) / 'results.parquet').resolve()}")
     print(f"summary: {(Path(args.out) / 'summary.png').resolve()}")
     return 0
@@ -64,6 +66,21 @@ def _print_table(spec, out: Path) -> None:
     if rows:
         print("settling (< 1e-3) by the initial error:")
         print("\n".join(settling_table(spec, rows)))
+
+
+def _sensitivity(spec, out: Path) -> None:
+    """[analysis] sobol_indices: DIR/sensitivity.csv and .png once every row is in."""
+    from controller_runtime.sweep.engine import read_rows
+    from controller_runtime.sweep.sensitivity import table, write_sensitivity
+
+    rows = read_rows(out, spec)
+    if len(rows) < len(spec.rows):
+        print(f"sensitivity: not computed, {len(rows)} of {len(spec.rows)} rows are in (run the sweep again)")
+        return
+    results = write_sensitivity(spec, rows, out)
+    print("Sobol' indices (first order S1 and total ST, 95 % bootstrap intervals):")
+    print("\n".join(table(results)))
+    print(f"sensitivity: {(out / 'sensitivity.csv').resolve()}, {(out / 'sensitivity.png').resolve()}")
 
 
 def add(sub) -> None:

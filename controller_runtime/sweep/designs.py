@@ -10,6 +10,10 @@ choices (equal shares of [0, 1)). Only U differs between designs:
   equal strata of [0, 1) exactly once;
 - sobol: a scrambled Sobol' sequence (scipy.stats.qmc.Sobol, seeded); its balance holds for a
   power of 2 runs, so other counts are warned about;
+- saltelli: the design Sobol' indices are estimated from (Saltelli 2002, 2010): a scrambled
+  Sobol' matrix of 2d columns split into A and B (`runs` rows each), then A, B and, for each key
+  i in sorted order, A with its column i taken from B: runs·(d + 2) rows in that block order
+  (sweep.sensitivity reads them back so);
 - grid: every combination of lists and linspace axes, in the file's order, no U at all.
 
 A design is held as columns (a float or an index array per key), never as a list of rows, so a
@@ -24,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-MODES = ("random", "grid", "lhs", "sobol")
+MODES = ("random", "grid", "lhs", "sobol", "saltelli")
 _EDGE = 2.0 ** -53  # U is kept inside (0, 1): the normal's inverse CDF is infinite at both ends
 
 
@@ -73,7 +77,8 @@ class Design:
             self.size = math.prod(self.shape) if vary else 1
             self._columns: dict[str, np.ndarray] = {}
             return
-        self.size = runs
+        self.base_runs = runs  # saltelli: N, the rows of A and of B
+        self.size = runs * (len(vary) + 2) if mode == "saltelli" else runs
         u = self._unit_matrix(mode, sorted(vary), runs, seed)
         self._columns = {}
         for j, key in enumerate(sorted(vary)):
@@ -90,6 +95,20 @@ class Design:
 
         if mode == "lhs":
             return qmc.LatinHypercube(d=d, rng=seed).random(runs)
+        if mode == "saltelli":
+            base = self._sobol(2 * d, runs, seed)
+            a, b = base[:, :d], base[:, d:]
+            blocks = [a, b]
+            for i in range(d):
+                ab = a.copy()
+                ab[:, i] = b[:, i]
+                blocks.append(ab)
+            return np.vstack(blocks)
+        return self._sobol(d, runs, seed)
+
+    def _sobol(self, d: int, runs: int, seed: int) -> np.ndarray:
+        from scipy.stats import qmc
+
         if runs & (runs - 1):
             self.warnings.append(f"sweep.runs = {runs} is not a power of 2: a Sobol' sequence is balanced only "
                                  f"at powers of 2 ({1 << (runs.bit_length() - 1)} or {1 << runs.bit_length()})")

@@ -7,7 +7,8 @@ scenario = "paper"                 # a built-in name or a scenario file (relativ
 [overrides]                        # every run; dotted keys or tables, as in a scenario file
 duration = 5.0
 [sweep]
-mode = "random"                    # random, lhs, sobol: `runs` rows from `seed`; grid: every combination
+mode = "random"                    # random, lhs, sobol: `runs` rows from `seed`; grid: every combination;
+                                   # saltelli: runs * (keys + 2) rows, for [analysis]
 runs = 120
 seed = 7
 [sweep.vary]                       # dotted scenario keys
@@ -15,6 +16,8 @@ seed = 7
 "initial.v" = { normal = [0.0, 1.0] }
 "controller.type" = ["fxtsmc", "finite_time_tsmc"]   # a list: choices (random, lhs, sobol), an axis (grid)
 "model_mismatch.mass" = { linspace = [0.8, 1.2, 5] } # grid only
+[analysis]                         # with mode = "saltelli": Sobol' indices of these results columns
+sobol_indices = ["rms_position_m", "settling_velocity_s"]
 ```
 How the rows are drawn: sweep.designs."""
 
@@ -38,7 +41,7 @@ from controller_runtime.scenario.loader import merge, read_toml, resolve_scenari
 from controller_runtime.sweep.designs import MODES, Choice, Design, Distribution, Normal, Uniform
 
 MAX_RUNS = 1_000_000
-_TOP_KEYS = {"scenario", "overrides", "sweep"}
+_TOP_KEYS = {"scenario", "overrides", "sweep", "analysis"}
 _SWEEP_KEYS = {"mode", "runs", "seed", "vary"}
 _NORMAL_REACH = 9.0  # sd: the farthest a normal draw goes (the inverse CDF at 2^-53 is 8.2 sd)
 
@@ -58,6 +61,7 @@ class SweepSpec:
     base: dict[str, Any]  # the scenario table with the overrides merged, before any row's values
     source: tuple[str, str] = ("", "")  # the scenario file's text and name
     text: str = ""
+    analysis: list[str] = field(default_factory=list)  # the results columns whose Sobol' indices are wanted
     digests: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint64))
     _controllers: dict[tuple, Any] = field(default_factory=dict, repr=False)
 
@@ -162,6 +166,29 @@ def _distribution(key: str, spec: Any, mode: str) -> Distribution:
     return Normal(a, b)
 
 
+def _analysis(data: Any, mode: str, vary: dict[str, Any]) -> list[str]:
+    """[analysis] sobol_indices: results columns, with the saltelli design they are estimated from."""
+    from controller_runtime.sweep.runs import METRICS
+
+    if not isinstance(data, dict):
+        raise ConfigError("analysis must be a table: [analysis] sobol_indices = [results columns]")
+    unknown = sorted(set(data) - {"sobol_indices"})
+    if unknown:
+        raise ConfigError(f"unknown key analysis.{unknown[0]} (sobol_indices)")
+    columns = data.get("sobol_indices", [])
+    if not isinstance(columns, list) or not columns or not all(isinstance(c, str) for c in columns):
+        raise ConfigError("analysis.sobol_indices must list results columns, e.g. [\"rms_position_m\"]")
+    bad = [c for c in columns if c not in METRICS]
+    if bad:
+        raise ConfigError(f"analysis.sobol_indices: {bad[0]!r} is no results column ({', '.join(METRICS)})")
+    if mode != "saltelli":
+        raise ConfigError("analysis.sobol_indices needs sweep.mode = \"saltelli\", the design Sobol' indices are "
+                          "estimated from")
+    if not vary:
+        raise ConfigError("analysis.sobol_indices needs at least one key in sweep.vary")
+    return list(dict.fromkeys(columns))
+
+
 def _checked_table(data: dict[str, Any]) -> tuple[str, dict[str, Any], str, int, int, dict[str, Any]]:
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
@@ -199,13 +226,18 @@ def load_sweep(path: str | Path, progress: Callable[[int, int], None] | None = N
     is_file = scenario.endswith(".toml") or "/" in scenario
     config = (path.parent / scenario) if is_file else None
     dists = {k: _distribution(k, v, mode) for k, v in vary.items()}
+    analysis = _analysis(data["analysis"], mode, dists) if "analysis" in data else []
+    if mode == "saltelli" and runs * (len(dists) + 2) > MAX_RUNS:
+        raise ConfigError(f"sweep.runs = {runs} with {len(dists)} keys is {runs * (len(dists) + 2)} saltelli rows, "
+                          f"more than {MAX_RUNS}")
     if mode == "grid":
         size = math.prod(len(d.values) for d in dists.values())
         if size > MAX_RUNS:
             raise ConfigError(f"the grid has {size} runs, more than {MAX_RUNS}")
     base, source, source_name = resolve_scenario(scenario, config, dotted(overrides))
     spec = SweepSpec(scenario=scenario, config=config, overrides=dotted(overrides), mode=mode, seed=seed, vary=dists,
-                     rows=Design(mode, dists, runs, seed), base=base, source=(source, source_name), text=text)
+                     rows=Design(mode, dists, runs, seed), base=base, source=(source, source_name), text=text,
+                     analysis=analysis)
     spec.scenario_for({})  # the base: its errors name the overrides' keys
     _check_rows(spec, progress or _print_progress)
     return spec
