@@ -168,6 +168,25 @@ echo $rc
     assert rows and all(r["status"] == "completed" for r in rows)
 
 
+def _mapped_semaphores() -> set[Path]:
+    """The /dev/shm semaphores some live process has mapped (another test's sweep, running beside),
+    matched by inode: glibc maps a semaphore under a temporary name before linking it to its own."""
+    held = set()
+    for maps in Path("/proc").glob("[0-9]*/maps"):
+        try:
+            held |= {int(line.split()[4]) for line in maps.read_text().splitlines() if "/dev/shm/sem." in line}
+        except (OSError, ValueError, IndexError):
+            continue  # the process has gone, or is not ours to read
+    found = set()
+    for sem in Path("/dev/shm").glob("sem.mp-*"):
+        try:
+            if sem.stat().st_ino in held:
+                found.add(sem)
+        except OSError:
+            continue
+    return found
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["int", "term", "hup"])
 def test_any_signal_to_the_group_keeps_the_table_whole_and_leaves_nothing(tmp_path, signum):
     shm_before = set(Path("/dev/shm").glob("sem.mp-*"))
@@ -184,12 +203,13 @@ def test_any_signal_to_the_group_keeps_the_table_whole_and_leaves_nothing(tmp_pa
     journaled = {json.loads(line)["run"] for line in journal.read_text().splitlines()}
     table = pq.read_table(tmp_path / "out" / "results.parquet").to_pydict()
     assert sorted(table["run"]) == sorted(journaled) and len(journaled) >= 20  # the parquet is the journal
-    assert set(Path("/dev/shm").glob("sem.mp-*")) <= shm_before, "semaphores were left in /dev/shm"
     deadline, left = time.monotonic() + 10, ["?"]
-    while left and time.monotonic() < deadline:  # the resource tracker ends once its parent has gone
+    while left and time.monotonic() < deadline:  # the resource tracker cleans up and ends once its parent has gone
         left = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
         time.sleep(0.2)
     assert not left, f"processes of the sweep were left: {left}"
+    leaked = set(Path("/dev/shm").glob("sem.mp-*")) - shm_before - _mapped_semaphores()
+    assert not leaked, f"semaphores no live process holds were left in /dev/shm: {leaked}"
     resumed = acv_run("sweep", str(sweep), "--out", str(tmp_path / "out"), "--workers", "2", timeout=600)
     assert resumed.returncode == 0 and f"({len(journaled)} already in" in resumed.stdout, resumed.stderr
 

@@ -57,6 +57,11 @@ def test_a_sweep_with_an_analysis_table_writes_indices_and_an_unused_key_explain
         else:
             assert float(r["ST"]) > 0.5, r  # alpha is the only key that acts
     assert int(lines[0]["base_rows_used"]) + int(lines[0]["base_rows_dropped"]) == 16
+    # an analysis changed on a sweep that has run: the rows are the same, so none runs again
+    (tmp_path / "s.toml").write_text(text.replace('"settling_velocity_s"]', '"rms_velocity_mps"]'))
+    again = acv_run("sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--workers", "1")
+    assert again.returncode == 0 and "all 64 runs were already in" in again.stdout, again.stdout + again.stderr
+    assert "rms_velocity_mps" in (tmp_path / "out" / "sensitivity.csv").read_text()
 
 
 def test_an_analysis_needs_the_saltelli_design(tmp_path):

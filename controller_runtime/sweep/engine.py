@@ -64,7 +64,7 @@ def _claim(out_dir: Path, spec: SweepSpec) -> tuple[dict[int, dict[str, Any]], A
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         lock = folder_lock(out_dir)
-        if stamp.exists() and stamp.read_text() != spec.text:
+        if stamp.exists() and not same_rows(stamp.read_text(), spec.text):
             lock.close()
             raise UserError(f"{out_dir} holds the results of another sweep (its sweep.toml differs): choose another "
                             "--out")
@@ -76,6 +76,22 @@ def _claim(out_dir: Path, spec: SweepSpec) -> tuple[dict[int, dict[str, Any]], A
     except UserError:
         lock.close()
         raise
+
+
+def same_rows(old: str, new: str) -> bool:
+    """Whether two sweep files give the same rows: equal as TOML, [analysis] aside (an analysis
+    may be added to, or changed on, a sweep that has run)."""
+    import tomllib
+
+    if old == new:
+        return True
+    try:
+        a, b = tomllib.loads(old), tomllib.loads(new)
+    except tomllib.TOMLDecodeError:
+        return False
+    a.pop("analysis", None)
+    b.pop("analysis", None)
+    return a == b
 
 
 def folder_lock(out_dir: Path):

@@ -6,8 +6,9 @@ of f over A and B together:
   key i explains alone;
 - total, Jansen (1999): ST_i = mean((f_A - f_ABi)^2) / (2 V), its share with every interaction.
 95 % intervals by bootstrap over the N base rows (1000 resamples, seeded). A base row whose A,
-B or any AB_i run has no finite value (a run that diverged, a surface that never settled) is left
-out of every index, and counted.
+B or any AB_i run has no finite value (a run that diverged or failed, a settling time of a run
+that never settled) is left out of that result's indices, and counted: the indices are then of
+the inputs' effect where every run of the row completed, which the table says.
 
 Written here on numpy rather than taken from SALib: the two estimators are four lines, the design
 is scipy's Sobol' sequence, and tests/test_sweep_sensitivity.py checks both against the Ishigami
@@ -24,6 +25,7 @@ import numpy as np
 
 RESAMPLES = 1000
 BATCH = 50
+MIN_BASE_ROWS = 16  # with fewer complete base rows the indices are noise: not computed
 
 
 @dataclass
@@ -53,7 +55,7 @@ def sobol_indices(keys: list[str], f: np.ndarray, n: int, seed: int = 0) -> Indi
     ok = np.all(np.isfinite(blocks), axis=0)
     fa, fb, fab = blocks[0, ok], blocks[1, ok], blocks[2:, ok]
     used = int(ok.sum())
-    if used < 2 or np.var(np.concatenate([fa, fb])) == 0.0:
+    if used < MIN_BASE_ROWS or np.var(np.concatenate([fa, fb])) == 0.0:
         nan = np.full(d, np.nan)
         return Indices(keys, nan, nan, np.full((d, 2), np.nan), np.full((d, 2), np.nan), used, n - used)
     first, total = _estimate(fa, fb, fab)
@@ -72,7 +74,8 @@ def write_sensitivity(spec, rows: dict[int, dict[str, Any]], out_dir: Path) -> l
     keys, n = sorted(spec.vary), spec.rows.base_runs
     results = []
     for column in spec.analysis:
-        f = np.array([rows[i].get(column, np.nan) for i in range(len(spec.rows))], float)
+        f = np.array([rows[i].get(column, np.nan) if rows[i]["status"] == "completed" else np.nan
+                      for i in range(len(spec.rows))], float)  # a diverged run's metrics are of its start only
         results.append((column, sobol_indices(keys, f, n, spec.seed)))
     with open(out_dir / "sensitivity.csv", "w", newline="") as out:
         w = csv.writer(out)
@@ -119,5 +122,7 @@ def table(results: list[tuple[str, Indices]]) -> list[str]:
                          f"{ind.first[i]:>8.3f} [{ind.first_ci[i, 0]:6.3f}, {ind.first_ci[i, 1]:6.3f}]"
                          f"{ind.total[i]:>8.3f} [{ind.total_ci[i, 0]:6.3f}, {ind.total_ci[i, 1]:6.3f}]")
         if ind.dropped:
-            lines.append(f"  {column:<22}({ind.dropped} base rows left out: a run without a finite value)")
+            lines.append(f"  {column:<22}({ind.dropped} of {ind.used + ind.dropped} base rows left out: a run "
+                         "without a finite value" + (f"; fewer than {MIN_BASE_ROWS} left, not computed)"
+                                                      if ind.used < MIN_BASE_ROWS else ")"))
     return lines
