@@ -40,7 +40,8 @@ def test_the_estimators_find_the_ishigami_indices(tmp_path):
 
 
 def test_a_sweep_with_an_analysis_table_writes_indices_and_an_unused_key_explains_nothing(tmp_path):
-    text = ('scenario = "paper"\n[overrides]\nduration = 3.0\n[sweep]\nmode = "saltelli"\nruns = 16\nseed = 4\n'
+    text = ('scenario = "paper"\n[overrides]\nduration = 3.0\n"initial.x" = 0.0\n"initial.y" = 0.0\n"initial.u" = 1.0\n'
+            '[sweep]\nmode = "saltelli"\nruns = 16\nseed = 4\n'
             '[sweep.vary]\n"controller.alpha" = { uniform = [3.0, 5.0] }\n"controller.lam" = { uniform = [0.5, 1.0] }\n'
             '[analysis]\nsobol_indices = ["rms_position_m", "settling_velocity_s"]\n')
     (tmp_path / "s.toml").write_text(text)
