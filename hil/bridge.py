@@ -162,7 +162,7 @@ class HilBridge:
                                      self.scenario.source.encode()), (fmu.name, "application/zip", fmu.read_bytes())],
                        extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
                                        ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF)],
-                       reference_path=reference_path(self.scenario), writer_cpus=control_cpu_split()[1])
+                       reference_path=reference_path(self.scenario, cfg.duration), writer_cpus=control_cpu_split()[1])
 
     def run(self, log: RunLog | None = None, after_ready=None) -> BridgeResult:
         """Fly the run. `log`: an open log to write into (its owner closes it with

@@ -255,3 +255,22 @@ def test_mavlink_resend_needs_confirmation_and_sends_the_recorded_frames(hil_log
     recorded = len(read_run(hil_log).messages["/mavlink/tx"])
     assert len(got) == recorded
     assert sum(m.get_type() == "RC_CHANNELS_OVERRIDE" for m in got) >= 200
+
+
+def test_a_short_hil_runs_reference_path_is_drawn_for_its_own_duration(hil_log):
+    """`acv hil --duration 4` on a 60 s scenario: /acv/reference_path ends where the reference
+    is at 4 s, not at 60 s (decoded by mcap-protobuf-support, foxglove.SceneUpdate)."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from controller_runtime.scenario import parse_scenario
+
+    with open(hil_log, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        (_, _, _, update), = list(reader.iter_decoded_messages(topics=["/acv/reference_path"]))
+    points = update.entities[0].lines[0].points
+    scenario = parse_scenario(read_run(hil_log).scenario())  # the run's scenario, as the log holds it
+    assert scenario.duration > 30
+    ref, out = scenario.build_reference(), [0.0] * 6
+    ref.sample(4.0, out)
+    assert (points[-1].x, points[-1].y) == pytest.approx((out[0], out[1]), abs=1e-9)

@@ -37,11 +37,14 @@ def run_metadata(scenario: Scenario, clock: str, scheduler: str, **extra: Any) -
             **extra}
 
 
-def reference_path(scenario: Scenario) -> list[tuple[float, float]]:
+def reference_path(scenario: Scenario, duration: float | None = None) -> list[tuple[float, float]]:
+    """The reference's path over the run: `duration` when the run is not the scenario's length
+    (`acv hil` and `acv sitl --duration`), else the scenario's."""
+    span = scenario.duration if duration is None else duration
     ref = scenario.build_reference()
     buf = [0.0] * 6
     points = []
     for i in range(REFERENCE_PATH_POINTS + 1):
-        ref.sample(scenario.duration * i / REFERENCE_PATH_POINTS, buf)
+        ref.sample(span * i / REFERENCE_PATH_POINTS, buf)
         points.append((buf[0], buf[1]))
     return points
