@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import acv, log_messages
+from conftest import acv, acv_run, log_messages
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory
@@ -188,3 +188,30 @@ def test_writer_finishes_the_log_when_the_control_process_dies(tmp_path):
             break
         time.sleep(0.1)
     assert record is not None and record.complete and record.ticks.size >= 200
+
+
+def test_the_flown_path_is_drawn_at_least_every_2_s_in_bounded_memory(tmp_path):
+    """/acv/flown_path (foxglove.SceneUpdate, decoded by mcap-protobuf-support): the craft's path
+    so far, a message at least every 2 s of run time and one at the end holding the whole run,
+    its points on the logged states, never more than FlownPath.MAX_POINTS."""
+    from controller_runtime.log.messages import FlownPath
+
+    log = tmp_path / "path.mcap"
+    assert acv_run("sim", "--scenario", "vehicle", "--duration", "90", "--out", str(log)).returncode == 0
+    ticks = read_run(log).ticks
+    with open(log, "rb") as f:
+        reader = make_reader(f, decoder_factories=[ProtobufDecoderFactory()])
+        updates = [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages(topics=["/acv/flown_path"])]
+    times = np.array([ns for ns, _ in updates]) / 1e9
+    assert np.diff(times).max() <= 2.0 and len(updates) >= 45
+    final = [(p.x, p.y) for p in updates[-1][1].entities[0].lines[0].points]
+    assert updates[-1][1].entities[0].id == "flown" and len(final) <= FlownPath.MAX_POINTS
+    assert final[0] == (float(ticks["x"][0]), float(ticks["y"][0]))
+    logged = set(zip(ticks["x"].tolist(), ticks["y"].tolist(), strict=True))
+    assert all(p in logged for p in final)  # every point is a state the craft was in
+    span = np.hypot(ticks["x"][-1] - final[-1][0], ticks["y"][-1] - final[-1][1])
+    assert span < 0.05  # the last point is within one spacing of the end (0.3 m/s x 0.1 s)
+    path = FlownPath()
+    for k in range(1_000_000):  # 14 hours at 20 Hz: still bounded, and spread over all of it
+        path.add(k * 0.05, float(k), 0.0)
+    assert len(path.points) <= FlownPath.MAX_POINTS and path.points[-1][0] > 0.99e6

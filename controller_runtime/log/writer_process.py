@@ -17,10 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from controller_runtime.log.messages import (
+    FLOWN_COLOR,
     FOXGLOVE_TOPICS,
     TICK_MSGDEF,
     TICK_SCHEMA,
     TICK_TOPIC,
+    FlownPath,
     encode_tick,
     foxglove_schema,
     frame_transform,
@@ -31,6 +33,7 @@ from controller_runtime.log.metrics import TickMetrics
 from controller_runtime.log.tick_ring import TICK_EPOCH, WRITER_FAILED, TickRing
 
 TF_MAX_HZ = 50.0
+FLOWN_PATH_EVERY_S = 1.0  # /acv/flown_path: the path so far, once a second of run time and at the end
 FLUSH_EVERY_S = 0.5
 CHUNK_SIZE = 256 * 1024
 COMPRESSION = "zstd"  # bench/log_format.py: 14 % smaller than lz4 for 10 % more writer CPU
@@ -107,6 +110,7 @@ class _Writer:
         self.next_tf_ns = 0
         self.tf_every_ns = round(1e9 / TF_MAX_HZ)
         self.metrics = TickMetrics()
+        self.flown, self.next_path_ns, self.last_ns = FlownPath(), 0, spec.start_ns
 
     def ticks_out(self, rows, epoch_ns: int = 0) -> None:
         self.metrics.update(rows)
@@ -118,7 +122,16 @@ class _Writer:
             if ns >= self.next_tf_ns:  # /tf at most TF_MAX_HZ, whatever the tick rate
                 add(tf_ch, ns, frame_transform(ns, row[1], row[2], row[3]), ns, sequence=self.ticks)
                 self.next_tf_ns = ns + self.tf_every_ns
+            self.flown.add(row[0], row[1], row[2])
+            if ns >= self.next_path_ns:
+                self.path_out(ns)
+                self.next_path_ns = ns + round(FLOWN_PATH_EVERY_S * 1e9)
             self.ticks += 1
+            self.last_ns = ns
+
+    def path_out(self, ns: int) -> None:
+        self.mcap.add_message(self.ch.topics["/acv/flown_path"], ns,
+                              scene_line(ns, self.flown.points, "flown", FLOWN_COLOR), ns)
 
     def item_out(self, item) -> None:
         topic, ns, payload = item
@@ -131,6 +144,8 @@ class _Writer:
         self.mcap.add_message(self.ch.topics[topic], ns, payload, ns, sequence=sequence)
 
     def finish(self, result: dict[str, Any]) -> dict[str, Any]:
+        if self.ticks:
+            self.path_out(self.last_ns)  # the whole path, at the last tick
         result = {**result, **self.metrics.result(), "log_ticks": self.ticks}
         self.mcap.add_metadata("acv.result", json_metadata(result))
         self.mcap.finish()
