@@ -203,14 +203,14 @@ def test_the_flown_path_is_drawn_at_least_every_2_s_in_bounded_memory(tmp_path):
         reader = make_reader(f, decoder_factories=[ProtobufDecoderFactory()])
         updates = [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages(topics=["/acv/flown_path"])]
     times = np.array([ns for ns, _ in updates]) / 1e9
-    assert np.diff(times).max() <= 2.0 and len(updates) >= 45
+    assert np.diff(times).max() <= 2.0 and len(updates) >= 90 / 1.5
     final = [(p.x, p.y) for p in updates[-1][1].entities[0].lines[0].points]
     assert updates[-1][1].entities[0].id == "flown" and len(final) <= FlownPath.MAX_POINTS
     assert final[0] == (float(ticks["x"][0]), float(ticks["y"][0]))
     logged = set(zip(ticks["x"].tolist(), ticks["y"].tolist(), strict=True))
     assert all(p in logged for p in final)  # every point is a state the craft was in
     span = np.hypot(ticks["x"][-1] - final[-1][0], ticks["y"][-1] - final[-1][1])
-    assert span < 0.05  # the last point is within one spacing of the end (0.3 m/s x 0.1 s)
+    assert span < 0.15  # the last point is within one spacing of the end (0.36 m/s x 0.4 s at most)
     path = FlownPath()
     for k in range(1_000_000):  # 14 hours at 20 Hz: still bounded, and spread over all of it
         path.add(k * 0.05, float(k), 0.0)

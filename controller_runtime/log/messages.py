@@ -88,7 +88,7 @@ class FlownPath:
     MAX_POINTS every other point is dropped and the spacing doubled, so a run of any length keeps
     at most MAX_POINTS, evenly spread over it."""
 
-    MAX_POINTS = 1000
+    MAX_POINTS = 500
 
     def __init__(self, spacing: float = 0.05) -> None:
         self.spacing, self.points, self._next = spacing, [], -math.inf

@@ -33,7 +33,7 @@ from controller_runtime.log.metrics import TickMetrics
 from controller_runtime.log.tick_ring import TICK_EPOCH, WRITER_FAILED, TickRing
 
 TF_MAX_HZ = 50.0
-FLOWN_PATH_EVERY_S = 1.0  # /acv/flown_path: the path so far, once a second of run time and at the end
+FLOWN_PATH_EVERY_S = 1.5  # /acv/flown_path: the path so far every 1.5 s of run time, and at the end
 FLUSH_EVERY_S = 0.5
 CHUNK_SIZE = 256 * 1024
 COMPRESSION = "zstd"  # bench/log_format.py: 14 % smaller than lz4 for 10 % more writer CPU
