@@ -98,8 +98,8 @@ def solve(scenario, dt: float, verbose: bool = False) -> dict:
     step = _interval(ca, scenario.plant, dt).map(n)
     opti = ca.Opti()
     X, U = opti.variable(6, n + 1), opti.variable(2, n)
-    w_cols = [ca.DM(_disturbance(scenario, mids[k * SUBSTEPS:(k + 1) * SUBSTEPS])) for k in range(n)]
-    opti.subject_to(X[:, 1:] == step(X[:, :n], U, ca.horzcat(*w_cols)))
+    # interval k's SUBSTEPS columns side by side, as the mapped function takes them
+    opti.subject_to(X[:, 1:] == step(X[:, :n], U, ca.DM(_disturbance(scenario, mids))))
     opti.subject_to(X[:, 0] == ca.DM(scenario.initial))
     lim = scenario.limits
     opti.subject_to(opti.bounded(0.0, U[0, :], lim.T_max))

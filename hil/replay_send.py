@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 from controller_runtime.errors import UserError
 from controller_runtime.log.reader import LogStream, Other
@@ -23,6 +24,12 @@ WATCHED = (mavlink.MAVLINK_MSG_ID_COMMAND_LONG, mavlink.MAVLINK_MSG_ID_RC_CHANNE
 RC_IGNORE, RC_RELEASE = 65535, 0  # RC_CHANNELS_OVERRIDE chan1..8: leave alone, hand back to RC
 
 
+def _parser():
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser
+
+
 @dataclass
 class ReplayState:
     """What the frames sent so far did to the vehicle."""
@@ -30,13 +37,12 @@ class ReplayState:
     armed: bool = False
     channels: set[int] = field(default_factory=set)  # overridden, not released
     target: tuple[int, int] = (1, 1)
+    parser: Any = field(default_factory=_parser, repr=False)  # decodes the frames it watches
 
     def add(self, frame: bytes) -> None:
         if frame_header(frame)[0] not in WATCHED:
             return
-        parser = mavlink.MAVLink(None)
-        parser.robust_parsing = True
-        for msg in parser.parse_buffer(frame) or []:
+        for msg in self.parser.parse_buffer(frame) or []:
             if msg.get_type() == "COMMAND_LONG" and msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                 self.armed, self.target = msg.param1 == 1.0, (msg.target_system, msg.target_component)
             elif msg.get_type() == "RC_CHANNELS_OVERRIDE":

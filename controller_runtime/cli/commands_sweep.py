@@ -49,31 +49,30 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"acv sweep: all {report.total} runs were already in {args.out}")
     print(f"acv sweep: {report.ran} runs in {report.wall_s:.1f} s, {report.failed} not completed (their status and "
           f"message are rows of the table)")
-    _print_table(spec, Path(args.out))
+    from controller_runtime.sweep.engine import read_rows
+
+    rows = read_rows(Path(args.out), spec)  # every run in the folder, this session's and earlier ones
+    _print_table(spec, rows)
     if spec.analysis:
-        _sensitivity(spec, Path(args.out))
+        _sensitivity(spec, rows, Path(args.out))
     print(f"results: {(Path(args.out) / 'results.parquet').resolve()}")
     print(f"summary: {(Path(args.out) / 'summary.png').resolve()}")
     return 0
 
 
-def _print_table(spec, out: Path) -> None:
-    """The settling table of every run in the folder (this session's and earlier ones)."""
-    from controller_runtime.sweep.engine import read_rows
+def _print_table(spec, rows: dict) -> None:
+    """The settling table of the folder's runs."""
     from controller_runtime.sweep.summary import settling_table
 
-    rows = read_rows(out, spec)
     if rows:
         print("settling (< 1e-3) by the initial error:")
         print("\n".join(settling_table(spec, rows)))
 
 
-def _sensitivity(spec, out: Path) -> None:
+def _sensitivity(spec, rows: dict, out: Path) -> None:
     """[analysis] sobol_indices: DIR/sensitivity.csv and .png once every row is in."""
-    from controller_runtime.sweep.engine import read_rows
     from controller_runtime.sweep.sensitivity import table, write_sensitivity
 
-    rows = read_rows(out, spec)
     if len(rows) < len(spec.rows):
         print(f"sensitivity: not computed, {len(rows)} of {len(spec.rows)} rows are in (run the sweep again)")
         return

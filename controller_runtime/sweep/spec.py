@@ -48,12 +48,12 @@ _NORMAL_REACH = 9.0  # sd: the farthest a normal draw goes (the inverse CDF at 2
 
 @dataclass
 class SweepSpec:
-    """A decoded sweep: where its scenario comes from, the overrides, the design (its rows, each
-    a dict of dotted key -> value) and each row's scenario digest."""
+    """A decoded sweep: where its scenario comes from, that scenario with the overrides merged
+    (base), the design (its rows, each a dict of dotted key -> value) and each row's scenario
+    digest."""
 
     scenario: str
     config: Path | None
-    overrides: dict[str, Any]
     mode: str
     seed: int
     vary: dict[str, Distribution]
@@ -192,7 +192,7 @@ def _analysis(data: Any, mode: str, vary: dict[str, Any]) -> list[str]:
 def _checked_table(data: dict[str, Any]) -> tuple[str, dict[str, Any], str, int, int, dict[str, Any]]:
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
-        raise ConfigError(f"unknown key {unknown[0]} in the sweep file (scenario, overrides, sweep)")
+        raise ConfigError(f"unknown key {unknown[0]} in the sweep file (scenario, overrides, sweep, analysis)")
     scenario, overrides, sweep = data.get("scenario", "paper"), data.get("overrides", {}), data.get("sweep", {})
     if not isinstance(scenario, str) or not scenario:
         raise ConfigError(f"scenario must be a built-in name or a scenario file, got {scenario!r}")
@@ -234,8 +234,8 @@ def load_sweep(path: str | Path, progress: Callable[[int, int], None] | None = N
         size = math.prod(len(d.values) for d in dists.values())
         if size > MAX_RUNS:
             raise ConfigError(f"the grid has {size} runs, more than {MAX_RUNS}")
-    base, source, source_name = resolve_scenario(scenario, config, dotted(overrides))
-    spec = SweepSpec(scenario=scenario, config=config, overrides=dotted(overrides), mode=mode, seed=seed, vary=dists,
+    base, source, source_name = resolve_scenario(scenario, config, overrides)
+    spec = SweepSpec(scenario=scenario, config=config, mode=mode, seed=seed, vary=dists,
                      rows=Design(mode, dists, runs, seed), base=base, source=(source, source_name), text=text,
                      analysis=analysis)
     spec.scenario_for({})  # the base: its errors name the overrides' keys

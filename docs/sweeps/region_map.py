@@ -10,6 +10,7 @@ its bound for the run's initial error) or the yaw-rate surface S2 (underactuated
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import sys
@@ -56,10 +57,17 @@ def classify(row: dict, bound: float) -> str:
     return "within its bound" if settle <= bound else "settled late"
 
 
+@functools.cache
+def _params(controller: str):
+    """A controller's built-in parameters (read once, not once per row)."""
+    scenario = "vehicle" if controller == "underactuated_fxtsmc" else "paper"
+    return load_scenario(scenario, overrides={"controller.type": controller}).config.controller
+
+
 def bound_of(controller: str, e0: float) -> float:
+    p = _params(controller)
     if controller == "underactuated_fxtsmc":
-        return underactuated_bounds(load_scenario("vehicle").config.controller)[0]
-    p = load_scenario("paper", overrides={"controller.type": controller}).config.controller
+        return underactuated_bounds(p)[0]
     return theorem3_bound(p) if controller == "fxtsmc" else 2.0 * finite_time_bound(p.beta, p.p, p.q, e0)
 
 
