@@ -127,11 +127,15 @@ def test_acv_sitl_physics_survives_a_fuzz_and_still_serves_sitl(tmp_path):
     absurd = [frame(2**32 - 1), frame(10**9), frame(41, rate=0), frame(42, rate=65535), frame(43, pwm=(65535,) * 16),
               frame(44, pwm=(0,) * 16), frame(45, wide=True)[:-1], struct.pack("<HHI16H", 1234, 400, 46, *[1500] * 16)]
     junk = _junk(rng, good, 100) + absurd
+    # Paced, so that a loaded machine's socket buffer never overflows: a datagram the kernel drops
+    # would never reach the counters this test reads.
     for datagram in junk:  # from SITL's own address (a forged source): each parsed and refused
         sitl.sendto(datagram, ("127.0.0.1", port))
+        time.sleep(0.002)
     attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     for datagram in [frame(n) for n in range(2, 22)]:  # from anywhere else: valid frames, never taken
         attacker.sendto(datagram, ("127.0.0.1", port))
+        time.sleep(0.002)
     time.sleep(0.3)
     with contextlib.suppress(TimeoutError):
         while sitl.recv(65536):  # the replies to whatever in the junk was a frame
@@ -145,7 +149,7 @@ def test_acv_sitl_physics_survives_a_fuzz_and_still_serves_sitl(tmp_path):
     refused = sum(int(n) for n in (part.rsplit(" ", 1)[-1] for part in out.split("refused ", 1)[1].splitlines()[0]
                                    .split(", ")))
     assert refused >= 100  # at least the random datagrams
-    assert "20 datagrams from addresses other than the SITL that drove the plant were dropped" in out
+    assert "20 datagrams from addresses other than the SITL that drove the plant were dropped" in out, out
     record = read_run(tmp_path / "s.mcap")
     assert record.complete and record.ticks["x"].max() > 0.0  # the craft moved on the good frames only
     assert all(math.isfinite(v) for v in record.ticks["x"])
