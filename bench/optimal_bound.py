@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from controller_runtime.control.eq3_casadi import rk4_interval
 from controller_runtime.control.references import REF_SIZE
 from controller_runtime.scenario import load_scenario, with_overrides
 
@@ -32,36 +33,6 @@ SUBSTEPS = 4
 SIGN_SMOOTHING = 1e-3
 SMOOTHNESS = 1e-9
 COST_SCALE = 1e6
-
-
-def _plant(ca, plant, x, u, w):
-    """Eq. (3), Coulomb friction's sign smoothed."""
-    sgn = lambda z: ca.tanh(z / SIGN_SMOOTHING)  # noqa: E731
-    _, _, th, uu, vv, r = (x[i] for i in range(6))
-    thrust, delta = u[0], u[1]
-    fx, fy = plant.b_f * thrust * ca.cos(delta), plant.b_f * thrust * ca.sin(delta)
-    return ca.vertcat(
-        ca.cos(th) * uu - ca.sin(th) * vv,
-        ca.sin(th) * uu + ca.cos(th) * vv,
-        r,
-        (-plant.d_us * sgn(uu) - plant.d_u * uu + fx + w[0]) / plant.m + vv * r,
-        (-plant.d_vs * sgn(vv) - plant.d_v * vv + fy + w[1]) / plant.m - uu * r,
-        (-plant.d_rs * sgn(r) - plant.d_r * r - plant.a * fy + w[2]) / plant.J,
-    )
-
-
-def _interval(ca, plant, dt: float):
-    """One control interval: RK4 in SUBSTEPS steps, the disturbance per substep (3 x SUBSTEPS)."""
-    x, u, w = ca.SX.sym("x", 6), ca.SX.sym("u", 2), ca.SX.sym("w", 3, SUBSTEPS)
-    h, xk = dt / SUBSTEPS, x
-    for j in range(SUBSTEPS):
-        wj = w[:, j]
-        k1 = _plant(ca, plant, xk, u, wj)
-        k2 = _plant(ca, plant, xk + h / 2 * k1, u, wj)
-        k3 = _plant(ca, plant, xk + h / 2 * k2, u, wj)
-        k4 = _plant(ca, plant, xk + h * k3, u, wj)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("interval", [x, u, w], [xk])
 
 
 def _reference(scenario, times: np.ndarray) -> np.ndarray:
@@ -95,7 +66,7 @@ def solve(scenario, dt: float, verbose: bool = False) -> dict:
     times = np.arange(n + 1) * dt
     ref = _reference(scenario, times)
     mids = (np.arange(n * SUBSTEPS) + 0.5) * (dt / SUBSTEPS)
-    step = _interval(ca, scenario.plant, dt).map(n)
+    step = rk4_interval(ca, scenario.plant, dt, SUBSTEPS, SIGN_SMOOTHING, disturbance_per_substep=True).map(n)
     opti = ca.Opti()
     X, U = opti.variable(6, n + 1), opti.variable(2, n)
     # interval k's SUBSTEPS columns side by side, as the mapped function takes them

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from controller_runtime.control.interface import Controller
+from controller_runtime.control.nmpc import NMPC, NMPCParams
 from controller_runtime.control.pid import PIDController, PIDParams
+from controller_runtime.control.references import Reference
 from controller_runtime.control.sliding_mode import (
     BoundaryLayerParams,
     BoundaryLayerSMC,
@@ -15,10 +17,14 @@ from controller_runtime.control.sliding_mode import (
 from controller_runtime.control.underactuated import UnderactuatedFxTSMC, UnderactuatedParams
 from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
 
-ControllerParams = FxTSMCParams | FiniteTimeParams | BoundaryLayerParams | PIDParams | UnderactuatedParams
+ControllerParams = FxTSMCParams | FiniteTimeParams | BoundaryLayerParams | PIDParams | UnderactuatedParams | NMPCParams
 CONTROLLERS = {FxTSMCParams: FxTSMC, FiniteTimeParams: FiniteTimeTSMC, BoundaryLayerParams: BoundaryLayerSMC,
                PIDParams: PIDController, UnderactuatedParams: UnderactuatedFxTSMC}
 
 
-def make_controller(params: ControllerParams, dt: float, model: VehicleModel, limits: ActuatorLimits) -> Controller:
+def make_controller(params: ControllerParams, dt: float, model: VehicleModel, limits: ActuatorLimits,
+                    reference: Reference | None = None) -> Controller:
+    """The controller; `reference` is previewed by the NMPC (the others take one sample a tick)."""
+    if isinstance(params, NMPCParams):
+        return NMPC(params, dt=dt, model=model, limits=limits, reference=reference)
     return CONTROLLERS[type(params)](params, dt=dt, model=model, limits=limits)

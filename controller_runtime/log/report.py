@@ -35,6 +35,12 @@ def _timing_rows(result: dict[str, Any]) -> list[tuple[str, str, str]]:
                              ("compute_mean_us", "controller mean", "us"), ("wall_s", "wall time", "s")):
         if key in result:
             rows.append((label, _fmt(result[key], unit), ""))
+    if result.get("nmpc_solves"):  # a planning controller: its solves, each a task run of its own
+        rows.append(("NMPC solves", _fmt(result["nmpc_solves"]),
+                     f"{_fmt(result.get('nmpc_failed_solves', 0))} stopped at max_iter or failed, "
+                     f"{_fmt(result.get('nmpc_rescues', 0))} solved again from the reference"))
+        rows.append(("NMPC solve mean / max", f"{result.get('nmpc_solve_mean_us', 0) / 1e3:.4g} / "
+                     f"{result.get('nmpc_solve_max_us', 0) / 1e3:.4g} ms", ""))
     wall, duration = result.get("wall_s"), result.get("duration_s")
     if wall and duration:
         rows.append(("real-time factor", _fmt(duration / wall, "x"), ""))

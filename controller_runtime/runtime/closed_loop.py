@@ -66,6 +66,14 @@ class ClosedLoop:
             thrust, delta = bound_command(thrust, delta, *self.bound)
         return thrust, delta, d
 
+    def plan(self, tick: int, t: float, state: Sequence[float]) -> None:
+        """A planning controller's solve (the NMPC's), run as a task of its own."""
+        self.state[:] = state
+        try:
+            self.controller.plan(t, self.state)
+        except ArithmeticError as exc:
+            raise DivergenceError(f"tick {tick} (t = {t:.3f} s): the controller's plan failed ({exc})") from None
+
     def fill_row(self, row: list[float], t: float, d: Diagnostics, thrust: float, delta: float) -> None:
         """The tick's log row (log.messages.TICK_FIELDS) but for lateness and compute time."""
         row[0] = t

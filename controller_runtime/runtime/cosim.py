@@ -69,13 +69,13 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
     except BaseException:
         plant.close()
         raise
-    status, message, executive, wall, rt_note = "completed", "", None, 0.0, ""
+    status, message, executive, loop, wall, rt_note = "completed", "", None, None, 0.0, ""
     try:
         with realtime_settings(realtime) as rt:
             rt_note = rt.description
             if realtime and not rt.fifo:
                 sink.event(0.0, "warning", rt.description)
-            executive = _executive(scenario, plant, sink, realtime)
+            executive, loop = _executive(scenario, plant, sink, realtime)
             t0 = time.perf_counter()
             try:
                 check_state(0, 0.0, plant.read_outputs(), scenario.divergence)
@@ -95,13 +95,15 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
     finally:
         plant.close()
     base_dt = 1.0 / scenario.plant_rate
-    ticks = executive.tasks[0].runs if executive else 0
+    ticks = next(t.runs for t in executive.tasks if t.name == "controller") if executive else 0
     if status != "completed" and status != "log_failed":
         t_end = executive.cycle * base_dt if executive else 0.0
         sink.event(t_end, "error" if status == "diverged" else "warning", message)
     stats = executive.stats.report() if executive else {}
     control_result = {"status": status, "message": message, "ticks": ticks, "wall_s": wall, "scheduler": rt_note,
                       **stats, "overruns": {t.name: t.overruns for t in executive.tasks} if executive else {}}
+    if executive and hasattr(loop.controller, "report"):
+        control_result.update(loop.controller.report())  # the NMPC's solves: count, failures, time
     result = sink.close(control_result)
     if result.get("error") and status in ("completed", "log_failed"):  # the writer's own words: disk full, ...
         status = "log_failed"
@@ -110,7 +112,7 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
                      result=result, scheduler=rt_note)
 
 
-def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> Executive:
+def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> tuple[Executive, ClosedLoop]:
     loop = ClosedLoop(scenario)
     signals = scenario.disturbance.signals()
     has_dist = scenario.disturbance.active()
@@ -154,5 +156,13 @@ def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> Exe
 
     tasks = [control_task, Task("logger", logger, divider=divider, budget_us=50.0),
              Task("plant", plant_step, divider=1, budget_us=1e6 * base_dt)]
+    plan_period = getattr(loop.controller, "plan_period", None)
+    if plan_period:  # a planning controller (the NMPC): its solve is a task of its own, before the control tick
+
+        def planner(k: int) -> None:
+            loop.plan(k // divider, k * base_dt, outputs[0:6])
+
+        tasks.insert(0, Task(loop.controller.name, planner, divider=round(plan_period * scenario.plant_rate),
+                             budget_us=1e6 * plan_period))
     executive = Executive(base_dt, tasks, WallClock() if realtime else SimulatedClock(), on_skip=on_skip)
-    return executive
+    return executive, loop

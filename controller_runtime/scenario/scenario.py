@@ -94,7 +94,8 @@ class Scenario:
         return round(self.duration * self.rate)
 
     def build_controller(self) -> Controller:
-        return make_controller(self.config.controller, 1.0 / self.rate, self.vehicle, self.limits)
+        return make_controller(self.config.controller, 1.0 / self.rate, self.vehicle, self.limits,
+                               reference=self.build_reference())
 
     def build_reference(self) -> Reference:
         return make_reference(self.config.reference)

@@ -12,6 +12,7 @@ from msgspec import Meta, field
 
 from controller_runtime.control.constraints import NonNegative, Positive
 from controller_runtime.control.factory import ControllerParams
+from controller_runtime.control.nmpc import NMPCParams
 from controller_runtime.control.references import PaperParams, ReferenceParams
 from controller_runtime.control.sliding_mode import FxTSMCParams
 from controller_runtime.control.vehicle_model import STATE_NAMES, VehicleModel
@@ -163,4 +164,12 @@ class ScenarioConfig(_Table):
             raise ValueError(f"duration ({self.duration:g} s) must hold at least one tick at rate {self.rate:g} Hz")
         if self.actuator_mode == "vehicle" and self.limits.delta_max > math.pi / 2:
             raise ValueError(f"limits.delta_max must be <= pi/2 rad in vehicle mode, got {self.limits.delta_max}")
+        if isinstance(self.controller, NMPCParams):
+            if self.actuator_mode != "vehicle":
+                raise ValueError('controller.type = "nmpc" plans within the actuator limits: it needs '
+                                 'actuator_mode = "vehicle"')
+            ticks = self.controller.interval * self.rate
+            if abs(ticks - round(ticks)) > 1e-6:
+                raise ValueError(f"controller.interval ({self.controller.interval:g} s) must be a whole number of "
+                                 f"control periods (rate {self.rate:g} Hz)")
 

@@ -1,0 +1,246 @@
+"""Nonlinear model predictive control on eq. (3): the baseline the field compares a tracking
+controller with. Direct multiple shooting (CasADi, IPOPT) over a horizon of `horizon` seconds
+in intervals of `interval`, each control held over its interval, eq. (3) of the nominal model
+integrated by RK4 (control.eq3_casadi), the limits 0 <= T <= T_max, |delta| <= delta_max as
+constraints, the reference previewed over the whole horizon, warm-started from the last plan
+shifted by one interval.
+
+Cost, per interval of length h (p the position, v = R(theta) (u, v) the world velocity):
+
+    J = sum_k h [ w_p (|p_k - p_d,k|^2 + w_v |v_k - v_d,k|^2) + w_T T_k^2 ] + w_du sum_k |u_k - u_k-1|^2
+
+The plan is solved at each interval's start and its first control held until the next: as a
+task of its own in `acv sim` (runtime.cosim puts `plan` in the task table at the plan's rate,
+budget one interval, its solve time counted like any task's), or from `step` when no task runs
+it (`acv hil`, `acv replay --verify`), so each caller gets the same commands. docs/nmpc.md says
+why the horizon is 8 s and what each weight does.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Annotated
+
+import msgspec
+import numpy as np
+
+from controller_runtime.control.constraints import NonNegative, Positive, PositiveInt
+from controller_runtime.control.eq3_casadi import rk4_interval
+from controller_runtime.control.interface import Diagnostics
+from controller_runtime.control.references import REF_SIZE, Reference
+from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
+from controller_runtime.errors import ConfigError
+
+MAX_INTERVALS = 400
+
+
+class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field="type", tag="nmpc"):
+    """horizon and interval [s]; substeps of RK4 an interval; position_weight w_p [1/(m^2 s)];
+    velocity_weight w_v [s^2] relative to the position's; thrust_weight w_T [1/(N^2 s)];
+    rate_weight w_du on each change of (T [N], delta [rad]) between intervals; sign_smoothing
+    [m/s, rad/s] of Coulomb friction's sign in the model; observer_gain in [0, 1]: each solve
+    moves the disturbance estimate that share toward what the last interval's prediction missed
+    (0: none, the gusts unknown); rescue_distance [m]: a plan that ends farther than this from
+    the reference is solved again from the reference itself (a cold start), and the cheaper of
+    the two kept, since a warm start can sit in a local optimum (at rest facing away from the
+    path, thrust's first effect is only a push the wrong way); max_iter of IPOPT a warm-started
+    solve, cold_max_iter one from the reference (the first, and those solved again)."""
+
+    horizon: Positive = 8.0
+    interval: Positive = 0.2
+    substeps: PositiveInt = 2
+    position_weight: Positive = 1e4
+    velocity_weight: NonNegative = 0.3
+    thrust_weight: NonNegative = 100.0
+    rate_weight: NonNegative = 1.0
+    sign_smoothing: Positive = 0.02
+    observer_gain: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
+    rescue_distance: Positive = 0.1
+    max_iter: PositiveInt = 100
+    cold_max_iter: PositiveInt = 1000
+
+    def __post_init__(self) -> None:
+        n = self.horizon / self.interval
+        if abs(n - round(n)) > 1e-9 or not 2 <= round(n) <= MAX_INTERVALS:
+            raise ValueError(f"horizon ({self.horizon:g} s) must be a whole number of intervals "
+                             f"({self.interval:g} s), 2 to {MAX_INTERVALS} of them")
+
+    @property
+    def intervals(self) -> int:
+        return round(self.horizon / self.interval)
+
+
+def _casadi():
+    try:
+        import casadi
+    except ImportError:
+        raise ConfigError('controller.type = "nmpc" needs CasADi: pip install "acv-cosim[nmpc]"') from None
+    return casadi
+
+
+class NMPC:
+    """The NMPC (module docstring) behind the Controller interface. `plan(t, state)` solves;
+    `step` holds the plan's first control and solves first when a plan is due."""
+
+    name = "nmpc"
+
+    def __init__(self, params: NMPCParams | None, dt: float, model: VehicleModel | None = None,
+                 limits: ActuatorLimits | None = None, reference: Reference | None = None) -> None:
+        if reference is None:
+            raise ValueError("the NMPC previews the reference: it needs one")
+        self.params = p = params or NMPCParams()
+        self.dt = float(dt)
+        self.model = model or VehicleModel()
+        self.limits = limits or ActuatorLimits(enabled=True)
+        self.reference = reference
+        self.n = p.intervals
+        self.plan_period = p.interval
+        self._ca = _casadi()
+        (self._warm, self._cold), self._one = self._build()
+        self._sample = [0.0] * REF_SIZE
+        self._preview = np.zeros((4, self.n + 1))
+        self.diag = Diagnostics()
+        self.reset()
+
+    def _build(self):
+        ca, p, n, lim = self._ca, self.params, self.n, self.limits
+        interval = rk4_interval(ca, self.model, p.interval, p.substeps, p.sign_smoothing)
+        opti = ca.Opti()
+        X, U = opti.variable(6, n + 1), opti.variable(2, n)
+        x0, ref, u_prev, w = opti.parameter(6), opti.parameter(4, n + 1), opti.parameter(2), opti.parameter(3)
+        opti.subject_to(X[:, 1:] == interval.map(n)(X[:, :n], U, ca.repmat(w, 1, n)))
+        opti.subject_to(X[:, 0] == x0)
+        opti.subject_to(opti.bounded(0.0, U[0, :], lim.T_max))
+        opti.subject_to(opti.bounded(-lim.delta_max, U[1, :], lim.delta_max))
+        th = X[2, 1:]
+        vx = ca.cos(th) * X[3, 1:] - ca.sin(th) * X[4, 1:]
+        vy = ca.sin(th) * X[3, 1:] + ca.cos(th) * X[4, 1:]
+        e_pos = ca.sumsqr(X[0:2, 1:] - ref[0:2, 1:])
+        e_vel = ca.sumsqr(ca.vertcat(vx, vy) - ref[2:4, 1:])
+        du = ca.horzcat(U[:, 0] - u_prev, U[:, 1:] - U[:, :-1])
+        h = p.interval
+        tracking = p.position_weight * (e_pos + p.velocity_weight * e_vel)
+        opti.minimize(h * (tracking + p.thrust_weight * ca.sumsqr(U[0, :])) + p.rate_weight * ca.sumsqr(du))
+        solvers = []
+        for max_iter in (p.max_iter, p.cold_max_iter):  # warm-started, and from the reference
+            opti.solver("ipopt", {"print_time": False, "expand": True, "error_on_fail": False},
+                        {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-6, "acceptable_tol": 1e-4,
+                         "mu_strategy": "adaptive"})
+            solvers.append(opti.to_function("nmpc", [x0, ref, u_prev, w, X, U], [X, U, opti.f]))
+        return solvers, interval
+
+    def reset(self) -> None:
+        self.t_next = -math.inf  # when the next plan is due
+        self.t_plan = 0.0
+        self.X: np.ndarray | None = None  # the plan: states at the interval boundaries, controls
+        self.U: np.ndarray | None = None
+        self.command = (0.0, 0.0)
+        self.disturbance = np.zeros(3)
+        self._start: np.ndarray | None = None  # the state the plan started from
+        self.solves = self.failures = self.iterations_max = self.rescues = 0
+        self.solve_ns_total = self.solve_ns_max = 0
+
+    def _fill_preview(self, t: float) -> None:
+        out, h = self._sample, self.params.interval
+        for k in range(self.n + 1):
+            self.reference.sample(t + k * h, out)
+            self._preview[:, k] = out[:4]
+
+    def _cold_guess(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The reference itself: its course as the heading, its speed, its turn rate; the thrust
+        that holds that speed against the drag."""
+        r, md = self._preview, self.model
+        heading = np.unwrap(np.arctan2(r[3], r[2]))
+        heading += round((state[2] - heading[0]) / (2 * math.pi)) * 2 * math.pi
+        speed = np.hypot(r[2], r[3])
+        xs = np.vstack([r[0], r[1], heading, speed, np.zeros_like(speed), np.gradient(heading, self.params.interval)])
+        xs[:, 0] = state
+        thrust = np.clip(md.d_u * speed[:-1] + md.d_us, 0.0, self.limits.T_max)
+        return xs, np.vstack([thrust, np.zeros(self.n)])
+
+    def _observe(self, state: np.ndarray) -> None:
+        """The disturbance estimate moved toward what the last interval's prediction missed:
+        eq. (3)'s velocity rows solved for (F_wu, F_wv, M_wr)."""
+        gain = self.params.observer_gain
+        if gain <= 0.0 or self._start is None:
+            return
+        predicted = np.asarray(self._one(self._start, self.command, self.disturbance)).ravel()
+        md = self.model
+        miss = (state[3:6] - predicted[3:6]) / self.params.interval * np.array([md.m, md.m, md.J])
+        self.disturbance = self.disturbance + gain * miss
+
+    def _solve(self, solver, x0: np.ndarray, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        t0 = time.perf_counter_ns()
+        X, U, cost = solver(x0, self._preview, np.array(self.command), self.disturbance, xs, us)
+        spent = time.perf_counter_ns() - t0
+        stats = solver.stats()
+        self.solves += 1
+        self.solve_ns_total += spent
+        self.solve_ns_max = max(self.solve_ns_max, spent)
+        self.iterations_max = max(self.iterations_max, int(stats.get("iter_count", 0)))
+        if not stats.get("success", False):
+            self.failures += 1
+        return np.array(X), np.array(U), float(cost)
+
+    def plan(self, t: float, state) -> None:
+        """Solve the plan from the state at t; its first control is held until t + interval."""
+        x0 = np.array(state[:6], dtype=float)
+        self._observe(x0)
+        self._fill_preview(t)
+        if self.X is None:
+            xs, us = self._cold_guess(x0)
+            X, U, cost = self._solve(self._cold, x0, xs, us)
+        else:
+            xs, us = np.hstack([self.X[:, 1:], self.X[:, -1:]]), np.hstack([self.U[:, 1:], self.U[:, -1:]])
+            xs[:, 0] = x0
+            X, U, cost = self._solve(self._warm, x0, xs, us)
+        terminal = math.hypot(X[0, -1] - self._preview[0, -1], X[1, -1] - self._preview[1, -1])
+        if not terminal <= self.params.rescue_distance:  # the warm start's basin gave up on the path
+            cold = self._cold_guess(x0)
+            X2, U2, cost2 = self._solve(self._cold, x0, *cold)
+            self.rescues += 1
+            if cost2 < cost or not math.isfinite(cost):
+                X, U, xs, us = X2, U2, *cold
+        if np.isfinite(X).all() and np.isfinite(U).all():
+            self.X, self.U = X, U
+        elif self.X is not None:  # a failed solve that left nothing usable: the last plan, shifted
+            self.X, self.U = xs, us
+        else:
+            self.X, self.U = xs, np.zeros_like(us)
+        thrust, delta, _, _ = self.limits.apply(float(self.U[0, 0]), float(self.U[1, 0]))
+        self.command = (thrust, delta)
+        self._start = x0
+        self.t_plan, self.t_next = t, t + self.params.interval
+
+    def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
+        if t >= self.t_next - 1e-9 * max(1.0, abs(t)):
+            self.plan(t, state)
+        thrust, delta = self.command
+        return thrust, delta, self._record(t, state, ref)
+
+    def _record(self, t: float, state: list[float], ref: list[float]) -> Diagnostics:
+        """The plan's state now (interpolated between its first two nodes) as the desired one:
+        u_d, v_d, heading_d; e_u, e_v, e_heading the errors to it, s1 the position's distance
+        from it and s2 the yaw rate's error to it (what the plan expected against what came)."""
+        d, X, lim = self.diag, self.X, self.limits
+        a = min(max((t - self.t_plan) / self.params.interval, 0.0), 1.0)
+        want = (1.0 - a) * X[:, 0] + a * X[:, 1]
+        x, y, theta, u, v, r = state[:6]
+        d.x_d, d.y_d, d.x_e, d.y_e = ref[0], ref[1], x - ref[0], y - ref[1]
+        d.u_d, d.v_d, d.heading_d = float(want[3]), float(want[4]), float(want[2])
+        d.e_u, d.e_v = u - d.u_d, v - d.v_d
+        d.s1, d.s2 = math.hypot(x - want[0], y - want[1]), r - float(want[5])
+        d.e_heading = math.remainder(theta - d.heading_d, 2 * math.pi)
+        d.T_raw, d.delta_raw = float(self.U[0, 0]), float(self.U[1, 0])
+        thrust, delta = self.command
+        d.thrust_clipped = thrust <= 0.0 or thrust >= lim.T_max
+        d.delta_clipped = abs(delta) >= lim.delta_max
+        return d
+
+    def report(self) -> dict[str, float]:
+        """The solver's counters, for the run's result."""
+        mean = self.solve_ns_total / self.solves / 1e3 if self.solves else 0.0
+        return {"nmpc_solves": self.solves, "nmpc_failed_solves": self.failures,
+                "nmpc_iterations_max": self.iterations_max, "nmpc_rescues": self.rescues, "nmpc_solve_mean_us": mean,
+                "nmpc_solve_max_us": self.solve_ns_max / 1e3}
