@@ -24,8 +24,8 @@ from controller_runtime.scenario.loader import read_toml
 
 # RMS position error over the second half of each 60 s run [m]: the goal, and what this
 # design reaches where it falls short of it (the README says why); the test holds both
-GOALS = {"vehicle": (0.05, 0.05), "vehicle_figure_eight": (0.10, 0.25), "vehicle_waypoints": (0.10, 0.40),
-         "vehicle_gusts": (0.10, 0.14)}
+GOALS = {"vehicle": (0.002, 0.002), "vehicle_figure_eight": (0.01, 0.01), "vehicle_waypoints": (0.02, 0.02),
+         "vehicle_gusts": (0.03, 0.095)}
 
 
 def _path(t: float) -> tuple[list[float], list[float]]:

@@ -23,8 +23,11 @@ CONTROLLERS = {FxTSMCParams: FxTSMC, FiniteTimeParams: FiniteTimeTSMC, BoundaryL
 
 
 def make_controller(params: ControllerParams, dt: float, model: VehicleModel, limits: ActuatorLimits,
-                    reference: Reference | None = None) -> Controller:
-    """The controller; `reference` is previewed by the NMPC (the others take one sample a tick)."""
+                    reference: Reference | None = None, duration: float | None = None) -> Controller:
+    """The controller; `reference` is previewed by the NMPC and flown ahead by the FxTSMC's
+    feed-forward over the run's `duration` (the others take one sample a tick)."""
     if isinstance(params, NMPCParams):
         return NMPC(params, dt=dt, model=model, limits=limits, reference=reference)
+    if isinstance(params, UnderactuatedParams) and params.feedforward:
+        return UnderactuatedFxTSMC(params, dt=dt, model=model, limits=limits, reference=reference, duration=duration)
     return CONTROLLERS[type(params)](params, dt=dt, model=model, limits=limits)

@@ -71,7 +71,7 @@ class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_fi
         return round(self.horizon / self.interval)
 
 
-def _casadi():
+def import_casadi():
     try:
         import casadi
     except ImportError:
@@ -96,7 +96,7 @@ class NMPC:
         self.reference = reference
         self.n = p.intervals
         self.plan_period = p.interval
-        self._ca = _casadi()
+        self._ca = import_casadi()
         (self._warm, self._cold), self._one = self._build()
         self._sample = [0.0] * REF_SIZE
         self._preview = np.zeros((4, self.n + 1))

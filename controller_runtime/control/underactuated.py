@@ -42,8 +42,10 @@ from controller_runtime.control.constraints import NonNegative, Positive, Positi
 from controller_runtime.control.delay_compensation import StatePredictor
 from controller_runtime.control.interface import Diagnostics, GuidedController
 from controller_runtime.control.notation import sgm, sign
+from controller_runtime.control.references import Reference
 from controller_runtime.control.surfaces import FixedTimeLaw
 from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
+from controller_runtime.control.virtual_craft import virtual_craft
 
 TWO_PI = 2.0 * math.pi
 
@@ -77,7 +79,10 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     translation's feedback the nose turns for; observer_time [s] (0: no disturbance observer);
     command_delay [s], from a command sent to the actuator, and state_age [s] of each part of the
     state, over a link: each is predicted over its age plus the command's delay
-    (delay_compensation, V-5; all 0: acted on as measured)."""
+    (delay_compensation, V-5; all 0: acted on as measured); feedforward: the virtual craft's
+    path, heading, yaw rate and yaw acceleration fed forward (control.virtual_craft, V-6);
+    coulomb_smoothing [m/s, rad/s]: the Coulomb terms' sign taken as tanh(z / this) (0: the
+    sign itself)."""
 
     p: PositiveInt = 2
     q: PositiveInt = 3
@@ -98,6 +103,8 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     heading_bandwidth: Positive = 2.0
     observer_time: NonNegative = 0.3
     heading_feedback: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.3
+    feedforward: bool = False
+    coulomb_smoothing: NonNegative = 0.0
     command_delay: Delay = 0.0
     state_age: StateAge = msgspec.field(default_factory=StateAge)
     guidance: BearingGains = msgspec.field(default_factory=BearingGains)
@@ -118,9 +125,19 @@ class UnderactuatedFxTSMC(GuidedController):
     name = "underactuated_fxtsmc"
 
     def __init__(self, params: UnderactuatedParams | None = None, dt: float = 1e-3, model: VehicleModel | None = None,
-                 limits: ActuatorLimits | None = None) -> None:
+                 limits: ActuatorLimits | None = None, reference: Reference | None = None,
+                 duration: float | None = None) -> None:
         p = params or UnderactuatedParams()
         super().__init__(p, dt, model, limits or ActuatorLimits(enabled=True))
+        eps = p.coulomb_smoothing
+        self._sign = sign if eps == 0.0 else (lambda z: math.tanh(z / eps))
+        self.virtual = None
+        if p.feedforward:
+            if reference is None or duration is None:
+                raise ValueError("feedforward flies a virtual craft along the reference: it needs the reference "
+                                 "and the run's duration")
+            self.virtual = virtual_craft(reference, self.model, self.limits, dt, duration)
+        self._vref = [0.0] * 6
         self.law = FixedTimeLaw(p.alpha, p.beta, p.m, p.n, p.p, p.q)
         self.heading_law = FixedTimeLaw(p.alpha_psi, p.beta_psi, p.m, p.n, p.p, p.q)
         self._g1, self._g2 = p.m / p.n, p.p / p.q
@@ -153,17 +170,27 @@ class UnderactuatedFxTSMC(GuidedController):
     def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
         x, y, theta, u, v, r = self.predictor.predict(state)  # as measured when nothing is delayed
         p, md, law = self.params, self.model, self.law
-        self.guidance.update(x, y, theta, u, v, r, ref)  # (V-1)
+        track = ref
+        if self.virtual is not None:  # (V-6): the translation follows the virtual craft
+            heading_v, r_v, r_v_dot = self.virtual.reference(t, self._vref)
+            track = self._vref
+        self.guidance.update(x, y, theta, u, v, r, track)  # (V-1)
         c, s = math.cos(theta), math.sin(theta)
         du, dv, dr = self.observe(u, v, r)
-        fx, fy, hx, hy = self.translation(c, s, u, v, du, dv)  # (V-2)
-        psi_d, psi_dot, psi_ddot = self.command_filter(self.heading_target(hx, hy))  # (V-3)
+        fx, fy, ffx, ffy = self.translation(c, s, u, v, du, dv)  # (V-2)
+        w = p.heading_feedback
+        hx, hy = ffx + w * (fx - ffx), ffy + w * (fy - ffy)  # F_h
+        if self.virtual is None:
+            psi_d, psi_dot, psi_ddot = self.command_filter(self.heading_target(hx, hy))  # (V-3)
+        else:  # (V-6): the virtual craft's heading, turned as far as the feedback turns F_h from F_ff
+            corr, corr_dot, corr_ddot = self.command_filter(wrap(math.atan2(hy, hx) - math.atan2(ffy, ffx)))
+            psi_d, psi_dot, psi_ddot = heading_v + corr, r_v + corr_dot, r_v_dot + corr_ddot
         e_psi = wrap(theta - psi_d)
         r_d, rd_dot = self.yaw_rate_reference(e_psi, r, psi_dot)
         e_r = r - r_d
         s2 = e_r + self.i2
         ge_r = law.integrand(e_r)
-        mz = (md.d_rs * sign(r) + md.d_r * r - dr + md.J * (rd_dot + psi_ddot) - md.J * (ge_r + law.reaching(s2))
+        mz = (md.d_rs * self._sign(r) + md.d_r * r - dr + md.J * (rd_dot + psi_ddot) - md.J * (ge_r + law.reaching(s2))
               - p.k_M * sgm(s2, p.gamma, p.sigma))
         want_x, want_y = (c * fx + s * fy) / md.b_f, -mz / (md.a * md.b_f)  # T cos(delta), T sin(delta)
         thrust, delta = self.allocate(want_x, want_y)  # (V-4)
@@ -172,12 +199,14 @@ class UnderactuatedFxTSMC(GuidedController):
         d = self.record(ref, self._e, e_r, self._s, s2, want_x, math.atan2(want_y, max(want_x, 1e-12)),
                         int(thrust * math.cos(delta) < want_x - 1e-9), int(abs(delta) >= self.limits.delta_max))
         d.heading_d, d.e_heading = psi_d, e_psi
+        if self.virtual is not None:  # the errors logged are to the reference, not to the virtual craft
+            d.x_d, d.y_d, d.x_e, d.y_e = ref[0], ref[1], x - ref[0], y - ref[1]
         self.predictor.push(thrust, delta)
         return thrust, delta, d
 
     def translation(self, c: float, s: float, u: float, v: float, du: float,
                     dv: float) -> tuple[float, float, float, float]:
-        """(V-2): the world force F the translation needs, and F_h that the nose turns toward."""
+        """(V-2): the world force F the translation needs, and F_ff, what holding v_d takes."""
         p, md, g, law = self.params, self.model, self.guidance, self.law
         e_u, e_v = u - g.u_d, v - g.v_d
         e_mag = math.hypot(e_u, e_v)
@@ -186,17 +215,16 @@ class UnderactuatedFxTSMC(GuidedController):
         ge = law.integrand(e_mag) / e_mag if e_mag > 0.0 else 0.0  # g(e) = ge e
         gs = (law.reaching(s_mag) + p.k_T / md.m * sgm(s_mag, p.gamma, p.sigma)) / s_mag if s_mag > 0.0 else 0.0
         bu, bv = ge * e_u + gs * s1, ge * e_v + gs * s2v  # g(e) + g(S) + reaching, body frame
-        drag_u = md.d_us * sign(u) + md.d_u * u - du  # the drag less what the disturbance gives
-        drag_v = md.d_vs * sign(v) + md.d_v * v - dv
+        drag_u = md.d_us * self._sign(u) + md.d_u * u - du  # the drag less what the disturbance gives
+        drag_v = md.d_vs * self._sign(v) + md.d_v * v - dv
         fx = md.m * g.ax_d - md.m * (c * bu - s * bv) + c * drag_u - s * drag_v
         fy = md.m * g.ay_d - md.m * (s * bu + c * bv) + s * drag_u + c * drag_v
-        hold_u = md.d_us * sign(g.u_d) + md.d_u * g.u_d - du  # F_ff: what holding v_d takes
-        hold_v = md.d_vs * sign(g.v_d) + md.d_v * g.v_d - dv
+        hold_u = md.d_us * self._sign(g.u_d) + md.d_u * g.u_d - du  # F_ff: what holding v_d takes
+        hold_v = md.d_vs * self._sign(g.v_d) + md.d_v * g.v_d - dv
         hx = md.m * g.ax_d + c * hold_u - s * hold_v
         hy = md.m * g.ay_d + s * hold_u + c * hold_v
-        w = p.heading_feedback
         self._e, self._s, self._gu, self._gv = e_mag, s_mag, ge * e_u, ge * e_v
-        return fx, fy, hx + w * (fx - hx), hy + w * (fy - hy)
+        return fx, fy, hx, hy
 
     def observe(self, u: float, v: float, r: float) -> tuple[float, float, float]:
         """(F_wu, F_wv, M_wr) estimated: eq. (3) solved for the disturbance with the last step's
@@ -207,9 +235,9 @@ class UnderactuatedFxTSMC(GuidedController):
             return self.dist
         u0, v0, r0, fx, fy = self.last
         dt = self.dt
-        raw = (md.m * ((u - u0) / dt - v0 * r0) + md.d_us * sign(u0) + md.d_u * u0 - fx,
-               md.m * ((v - v0) / dt + u0 * r0) + md.d_vs * sign(v0) + md.d_v * v0 - fy,
-               md.J * (r - r0) / dt + md.d_rs * sign(r0) + md.d_r * r0 + md.a * fy)
+        raw = (md.m * ((u - u0) / dt - v0 * r0) + md.d_us * self._sign(u0) + md.d_u * u0 - fx,
+               md.m * ((v - v0) / dt + u0 * r0) + md.d_vs * self._sign(v0) + md.d_v * v0 - fy,
+               md.J * (r - r0) / dt + md.d_rs * self._sign(r0) + md.d_r * r0 + md.a * fy)
         k = dt / (tau + dt)
         self.dist = tuple(d + k * (x - d) for d, x in zip(self.dist, raw, strict=True))
         return self.dist

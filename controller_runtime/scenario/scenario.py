@@ -95,7 +95,7 @@ class Scenario:
 
     def build_controller(self) -> Controller:
         return make_controller(self.config.controller, 1.0 / self.rate, self.vehicle, self.limits,
-                               reference=self.build_reference())
+                               reference=self.build_reference(), duration=self.duration)
 
     def build_reference(self) -> Reference:
         return make_reference(self.config.reference)

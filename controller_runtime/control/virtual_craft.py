@@ -1,0 +1,103 @@
+"""The reference as the craft can fly it (docs/vehicle_controller.md, V-6): a virtual craft on
+eq. (3) of the nominal model, without disturbance, flown along the reference by the NMPC
+(control.nmpc) from the reference's own start (its position, its course as the heading, its
+speed), sampled at the control period. What the underactuated FxTSMC feeds forward comes from
+it: the heading, yaw rate and yaw acceleration a turn needs, and the position, velocity and
+acceleration that go with them.
+
+Why a planner: with the centre of mass as the output, eq. (3)'s sway-yaw dynamics are unstable
+(on a straight leg at speed V, J theta'' ~ a d_v V theta: a time constant sqrt(J / (a d_v V)),
+1.1 s at 0.3 m/s), so the heading a path needs cannot be integrated forward from the path; it has
+to be solved with preview, which is what the NMPC's 8 s horizon does.
+
+Computed once per process for each (reference, model, limits, period, duration) and kept, so a
+sweep's runs of one scenario pay for it once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller_runtime.control.eq3_casadi import eq3, rk4_interval
+from controller_runtime.control.nmpc import NMPC, NMPCParams, import_casadi
+from controller_runtime.control.references import REF_SIZE, Reference
+from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
+
+SIGN_SMOOTHING = 0.002  # the virtual craft's Coulomb friction: close to the plant's sign
+MARGIN_S = 1.0  # flown past the run's end, so its last tick has a sample
+_KEPT: dict[str, VirtualCraft] = {}
+MAX_KEPT = 16
+
+
+@dataclass(frozen=True)
+class VirtualCraft:
+    """states[k] = (x, y, theta, u, v, r) at t = k * period, derivatives[k] their rates (eq. 3)."""
+
+    period: float
+    states: np.ndarray
+    derivatives: np.ndarray
+
+    def reference(self, t: float, out: list[float]) -> tuple[float, float, float]:
+        """Fill `out` as a Reference sample (position, velocity, acceleration in the world frame)
+        at t; return the heading, yaw rate and yaw acceleration there."""
+        k = min(max(round(t / self.period), 0), len(self.states) - 1)
+        _, _, th, u, v, r = self.states[k]
+        du, dv, dr = self.derivatives[k, 3:]
+        c, s = math.cos(th), math.sin(th)
+        au, av = du - v * r, dv + u * r  # the body-frame acceleration of eq. (3)'s kinematics
+        out[0], out[1] = self.states[k, 0], self.states[k, 1]
+        out[2], out[3] = c * u - s * v, s * u + c * v
+        out[4], out[5] = c * au - s * av, s * au + c * av
+        return float(th), float(r), float(dr)
+
+
+def _key(reference: Reference, model: VehicleModel, limits: ActuatorLimits, period: float, duration: float) -> str:
+    """The reference by its values (sampled every 0.1 s), not by its object."""
+    h, out = hashlib.sha256(), [0.0] * REF_SIZE
+    for k in range(round(duration * 10) + 1):
+        reference.sample(k * 0.1, out)
+        h.update(np.array(out).tobytes())
+    h.update(repr((model, limits, period, duration)).encode())
+    return h.hexdigest()
+
+
+def virtual_craft(reference: Reference, model: VehicleModel, limits: ActuatorLimits, period: float,
+                  duration: float) -> VirtualCraft:
+    """The virtual craft over [0, duration + MARGIN_S], computed or kept from before."""
+    key = _key(reference, model, limits, period, duration)
+    if key not in _KEPT:
+        if len(_KEPT) >= MAX_KEPT:
+            _KEPT.pop(next(iter(_KEPT)))
+        _KEPT[key] = _fly(reference, model, limits, period, duration + MARGIN_S)
+    return _KEPT[key]
+
+
+def _fly(reference: Reference, model: VehicleModel, limits: ActuatorLimits, period: float,
+         duration: float) -> VirtualCraft:
+    ca = import_casadi()
+    planner = NMPC(NMPCParams(sign_smoothing=SIGN_SMOOTHING), dt=period, model=model, limits=limits,
+                   reference=reference)
+    per_plan = round(planner.plan_period / period)
+    plans = math.ceil(duration / planner.plan_period)
+    walk = rk4_interval(ca, model, period, 1, SIGN_SMOOTHING).mapaccum(per_plan)
+    xs, us = ca.SX.sym("x", 6), ca.SX.sym("u", 2)
+    rates = ca.Function("rates", [xs, us], [eq3(ca, model, xs, us, ca.DM.zeros(3), SIGN_SMOOTHING)]).map(per_plan)
+    out = [0.0] * REF_SIZE
+    reference.sample(0.0, out)
+    x = np.array([out[0], out[1], math.atan2(out[3], out[2]), math.hypot(out[2], out[3]), 0.0, 0.0])
+    states = np.zeros((plans * per_plan, 6))
+    derivatives = np.zeros_like(states)
+    for k in range(plans):
+        planner.plan(k * planner.plan_period, x)
+        u = np.tile(np.array(planner.command)[:, None], (1, per_plan))
+        after = np.array(walk(x, u, np.zeros((3, per_plan))))  # 6 x per_plan: the state after each period
+        before = np.hstack([x[:, None], after[:, :-1]])
+        rows = slice(k * per_plan, (k + 1) * per_plan)
+        states[rows] = before.T
+        derivatives[rows] = np.array(rates(before, u)).T
+        x = after[:, -1]
+    return VirtualCraft(period, states, derivatives)

@@ -1,0 +1,45 @@
+"""The virtual craft the FxTSMC feeds forward (control/virtual_craft.py, V-6): its samples are
+eq. (3)'s own kinematics (velocity the derivative of position, checked by finite differences),
+it flies the reference within millimetres, and a reference
+equal by value is flown once per process."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller_runtime.control import virtual_craft as vc
+from controller_runtime.scenario import load_scenario
+
+
+def test_the_virtual_craft_flies_the_figure_eight_and_is_consistent():
+    scenario = load_scenario("vehicle_figure_eight")
+    ref, limits = scenario.build_reference(), scenario.limits
+    craft = vc.virtual_craft(ref, scenario.vehicle, limits, 1e-3, 20.0)
+    assert craft is vc.virtual_craft(scenario.build_reference(), scenario.vehicle, limits, 1e-3, 20.0)
+    assert len(craft.states) >= 21_000 and np.isfinite(craft.states).all()
+    out, want, errors = [0.0] * 6, [0.0] * 6, []
+    for t in np.arange(10.0, 20.0, 0.1):
+        craft.reference(t, out)
+        ref.sample(t, want)
+        errors.append(math.hypot(out[0] - want[0], out[1] - want[1]))
+    assert max(errors) < 0.01, f"the virtual craft is {max(errors):.4f} m off the figure eight"
+    # its world velocity is its position's rate, its yaw rate its heading's (central differences)
+    h, before, after = 1e-3, [0.0] * 6, [0.0] * 6
+    for t in (5.0, 12.3, 17.9):
+        heading, rate, _ = craft.reference(t, out)
+        h0 = craft.reference(t - h, before)[0]
+        h1 = craft.reference(t + h, after)[0]
+        assert abs((after[0] - before[0]) / (2 * h) - out[2]) < 2e-4
+        assert abs((after[1] - before[1]) / (2 * h) - out[3]) < 2e-4
+        assert abs((h1 - h0) / (2 * h) - rate) < 2e-3
+        assert math.isfinite(heading)
+
+
+def test_a_different_reference_is_flown_anew():
+    a = load_scenario("vehicle_figure_eight")
+    b = load_scenario("vehicle_figure_eight", overrides={"reference.omega": 0.09})
+    one = vc.virtual_craft(a.build_reference(), a.vehicle, a.limits, 1e-3, 3.0)
+    other = vc.virtual_craft(b.build_reference(), b.vehicle, b.limits, 1e-3, 3.0)
+    assert one is not other and not np.allclose(one.states[-1, :2], other.states[-1, :2])
