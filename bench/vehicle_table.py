@@ -4,6 +4,10 @@ RMS position error over the second half, the rudder's share of that half at its 
 command checked within the limits; for the NMPC its solve time per plan.
 
     python bench/vehicle_table.py [--scenarios vehicle,vehicle_figure_eight] [--controllers underactuated_fxtsmc,nmpc]
+                                  [--set controller.feedforward=true ...]
+
+--set KEY=VALUE (a JSON value: true, 0.02, "text") changes a key of every run, as the tables of
+docs/vehicle_controller.md (V-6) and docs/nmpc.md were measured.
 
 The optimum of each scenario is `bench/optimal_bound.py`'s (minutes a scenario: run it apart).
 """
@@ -11,6 +15,7 @@ The optimum of each scenario is `bench/optimal_bound.py`'s (minutes a scenario: 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import tempfile
@@ -26,8 +31,8 @@ SCENARIOS = ("vehicle", "vehicle_figure_eight", "vehicle_waypoints", "vehicle_gu
 CONTROLLERS = ("underactuated_fxtsmc", "nmpc")
 
 
-def fly(name: str, controller: str, folder: Path) -> dict:
-    scenario = load_scenario(name, overrides={"controller.type": controller})
+def fly(name: str, controller: str, folder: Path, overrides: dict) -> dict:
+    scenario = load_scenario(name, overrides={"controller.type": controller, **overrides})
     run = run_cosim(scenario, folder / f"{name}-{controller}.mcap")
     ticks = read_run(run.log_path).ticks
     half = ticks["t"] >= scenario.duration / 2
@@ -46,17 +51,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", default=",".join(SCENARIOS))
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
+    overrides = {}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        overrides[key] = json.loads(value)
     bad = False
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenarios.split(","):
             for controller in args.controllers.split(","):
-                r = fly(name, controller, Path(tmp))
+                r = fly(name, controller, Path(tmp), overrides)
                 bad |= r["status"] != "completed" or not r["within"]
                 extra = ""
                 if r["solves"]:
                     extra = (f", {r['solves']} solves, {r['solve_mean_ms']:.0f} ms mean / "
-                             f"{r['solve_max_ms']:.0f} ms max, {r['overruns']} past the 200 ms budget")
+                             f"{r['solve_max_ms']:.0f} ms max, {r['overruns']} past their budget (one interval)")
                 print(f"{name:22s} {controller:22s} RMS 2nd half {r['rms']:.4f} m, rudder at its limit "
                       f"{r['rudder_at_limit']:.0%}, {r['status']}, commands within the limits: {r['within']}, "
                       f"{r['wall_s']:.1f} s{extra}", flush=True)

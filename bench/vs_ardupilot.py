@@ -1,18 +1,25 @@
-"""The same plant, the same circle, two controllers, both on real ArduPilot Rover SITL
-(../shared/ardupilot-sitl or --ardupilot / ACV_ARDUPILOT) driving the plant FMU through
+"""The same plant, the same circle, ours and ArduPilot's at its best, all on real ArduPilot Rover
+SITL (../shared/ardupilot-sitl or --ardupilot / ACV_ARDUPILOT) driving the plant FMU through
 `acv sitl-physics`:
 
 (a) ours: `acv sitl` (scenario vehicle_sitl: `vehicle` with the link's delays predicted over), the
     underactuated FxTSMC flying through `acv hil` in MANUAL (RC_CHANNELS_OVERRIDE at --rate);
-(b) ArduPilot's: Rover in GUIDED following the reference point, streamed at 10 Hz as
-    SET_POSITION_TARGET_LOCAL_NED (position only: Rover takes the position and navigates to it
-    with its own waypoint, speed and steering-rate controllers), with Rover tuned for this craft
-    by bench/ardupilot_guided.parm (every name read back; one this ArduPilot lacks is an error).
+(b) Rover GUIDED following the reference point, streamed at 10 Hz as SET_POSITION_TARGET_LOCAL_NED
+    (position only: Rover navigates to it with its waypoint, speed and steering-rate controllers);
+(c) Rover GUIDED following velocity targets at 10 Hz: the reference's velocity plus a position
+    loop of this ground station's. Rover's handler (Rover/GCS_MAVLink_Rover.cpp) takes either a
+    position or a velocity, never both (a position wins), and drops a message whose acceleration
+    is not masked out, so position + velocity + acceleration feed-forward cannot be sent;
+(d) Rover's own CIRCLE mode (CIRC_RADIUS 3, CIRC_SPEED 0.3, CIRC_DIR 1), the plant started at the
+    circle's centre (the mode circles where it was entered). The mode keeps no time along the
+    circle, so its measure is the radial error.
+(b)-(d) with Rover tuned for this craft by bench/ardupilot_guided.parm (every name read back; one
+this ArduPilot lacks is an error), (d) also bench/ardupilot_circle.parm.
 
-Both errors are measured the same way, from the vehicle's own LOCAL_POSITION_NED against the
-reference at the time it is used (for (a) the bridge's ticks, for (b) this ground station's
-samples at --rate), RMS over the second half of the run; printed side by side with their ratio
-(goal: ours <= 0.5 x ArduPilot's).
+All errors come from the vehicle's own LOCAL_POSITION_NED (for (a) the bridge's ticks, else this
+ground station's samples at --rate), RMS over the second half of the run: against the reference
+at the time, and as the radial error |p| - 3 m; printed with ours over ArduPilot's best (goal
+<= 0.25). A dense-waypoint AUTO mission on the figure eight is not flown here yet.
 
 Runs itself inside a private network namespace (SITL listens on 0.0.0.0); needs root.
 usage: python bench/vs_ardupilot.py [--ardupilot PATH] [--duration 60] [--rate 50]
@@ -40,11 +47,19 @@ from hil.sitl_launcher import default_parm_files, read_parm_file, run_in_private
 
 ROOT = Path(__file__).resolve().parent.parent
 GUIDED = Path(__file__).resolve().parent / "ardupilot_guided.parm"
+CIRCLE = Path(__file__).resolve().parent / "ardupilot_circle.parm"
 TARGET_HZ = 10.0
+RADIUS = 3.0  # the `vehicle` circle's, centred on the origin
+GAIN, CORRECTION = 0.5, 0.15  # the ground station's position loop of (c) [1/s, m/s]
 POSITION_ONLY = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
                  | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
                  | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
                  | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+VELOCITY_ONLY = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                 | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+                 | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+                 | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+                 | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
 
 
 def _acv(*args: str) -> list[str]:
@@ -56,8 +71,8 @@ def _second_half(t: np.ndarray, ex: np.ndarray, ey: np.ndarray, duration: float)
     return float(np.sqrt(np.mean(ex[keep] ** 2 + ey[keep] ** 2)))
 
 
-def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float, float]:
-    """(RMS second half, peak thrust) of `acv sitl --scenario vehicle_sitl`."""
+def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float, float, float]:
+    """(RMS second half, the same of the radial error, peak thrust) of `acv sitl --scenario vehicle_sitl`."""
     log = work / "ours.mcap"
     cmd = _acv("sitl", "--ardupilot", str(binary), "--scenario", "vehicle_sitl", "--duration", f"{duration:g}",
                "--rate", f"{rate:g}", "--out", str(log))
@@ -68,23 +83,24 @@ def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float,
     fresh = ticks["lateness_us"] >= 0  # a stale tick (no new telemetry) repeats the previous sample
     ticks = ticks[fresh]
     # the measured position against the reference (x_e, y_e are of the state the controller predicted)
+    late = ticks["t"] >= duration / 2
+    radial = np.hypot(ticks["x"][late], ticks["y"][late]) - RADIUS
     return (_second_half(ticks["t"], ticks["x"] - ticks["x_d"], ticks["y"] - ticks["y_d"], duration),
-            float(ticks["thrust"].max()))
+            float(np.sqrt(np.mean(radial ** 2))), float(ticks["thrust"].max()))
 
 
-def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
-                     tuning: Path = GUIDED) -> tuple[float, float]:
-    """(RMS second half, mean speed) of Rover GUIDED following the streamed reference point."""
-    scenario = load_scenario("vehicle")
-    x0, y0 = scenario.config.initial.x, scenario.config.initial.y
-    physics = subprocess.Popen(_acv("sitl-physics", "--scenario", "vehicle", "--duration", f"{duration + 400:g}",
-                                    "--out", str(work / "guided-physics.mcap")), cwd=ROOT,
+def _fly_rover(binary: Path, duration: float, rate: float, work: Path, tuning: list[Path], mode: str,
+               physics_args: list[str], send=None, name: str = "rover") -> np.ndarray:
+    """Boot SITL on `acv sitl-physics`, enter `mode`, arm, call send(t, link) at TARGET_HZ, sample
+    LOCAL_POSITION_NED at `rate`; rows (t, north, east, v_north, v_east)."""
+    physics = subprocess.Popen(_acv("sitl-physics", *physics_args, "--duration", f"{duration + 400:g}",
+                                    "--out", str(work / f"{name}-physics.mcap")), cwd=ROOT,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(2.0)
-    console = open(work / "guided-sitl.txt", "wb")  # noqa: SIM115 - closed below
-    sitl = subprocess.Popen(sitl_command(binary, 10, default_parm_files(binary, [tuning])), cwd=work, stdout=console,
+    console = open(work / f"{name}-sitl.txt", "wb")  # noqa: SIM115 - closed below
+    sitl = subprocess.Popen(sitl_command(binary, 10, default_parm_files(binary, tuning)), cwd=work, stdout=console,
                             stderr=subprocess.STDOUT)
-    link = None
+    link, samples = None, []
     try:
         for _ in range(100):
             try:
@@ -96,33 +112,24 @@ def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
         link.wait_for_vehicle(60)
         pre = Preflight(link, "ardupilot", say=lambda text: None)
         pre.request_telemetry(rate)
-        wanted = read_parm_file(tuning)
-        got = {name: link.read_param(name) for name in wanted}
-        unknown = sorted(n for n, v in got.items() if v is None)
-        if unknown:
-            raise SystemExit(f"this ArduPilot does not know {unknown} ({tuning})")
+        for path in tuning:
+            unknown = sorted(n for n in read_parm_file(path) if link.read_param(n) is None)
+            if unknown:
+                raise SystemExit(f"this ArduPilot does not know {unknown} ({path})")
         pre.wait_ready(180, 0.5)
         if link.set_param("SIM_SPEEDUP", 1.0) != 1.0:
             raise SystemExit("SITL did not take SIM_SPEEDUP = 1")
-        pre.enter_mode("GUIDED", ARDUPILOT_MODES["GUIDED"])
+        pre.enter_mode(mode, ARDUPILOT_MODES[mode])
         pre.arm()
-        reference = scenario.build_reference()
-        ref = [0.0] * 6
-        samples = []
         t0 = time.monotonic()
         next_target = next_sample = 0.0
         while (t := time.monotonic() - t0) < duration:
             link.receive()
-            if t >= next_target:
-                reference.sample(t, ref)
-                link.mav.set_position_target_local_ned_send(int(t * 1e3), link.target_system, link.target_component,
-                                                            mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY,
-                                                            ref[1] - y0, ref[0] - x0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0)
+            if send is not None and t >= next_target:
+                send(t, link)
                 next_target += 1.0 / TARGET_HZ
             if t >= next_sample and link.tel.position is not None:
-                reference.sample(t, ref)
-                north, east, vn, ve = link.tel.position
-                samples.append((t, x0 + east - ref[0], y0 + north - ref[1], math.hypot(vn, ve)))
+                samples.append((t, *link.tel.position))
                 next_sample += 1.0 / rate
             if not link.tel.armed:
                 raise SystemExit(f"Rover disarmed at t = {t:.1f} s")
@@ -137,8 +144,72 @@ def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
         physics.terminate()
         physics.wait(timeout=20)
     s = np.array(samples)
-    np.save(work / "guided-samples.npy", s)  # t, error x, error y, speed
-    return _second_half(s[:, 0], s[:, 1], s[:, 2], duration), float(s[s[:, 0] >= duration / 2, 3].mean())
+    np.save(work / f"{name}-samples.npy", s)
+    return s
+
+
+def _tracking(samples: np.ndarray, duration: float, origin: tuple[float, float]) -> tuple[float, float, float]:
+    """(RMS second half against the reference, the same of the radial error, mean speed)."""
+    reference, ref = load_scenario("vehicle").build_reference(), [0.0] * 6
+    ex, ey = [], []
+    for t, north, east, *_ in samples:
+        reference.sample(float(t), ref)
+        ex.append(origin[0] + east - ref[0])
+        ey.append(origin[1] + north - ref[1])
+    t = samples[:, 0]
+    x, y = origin[0] + samples[:, 2], origin[1] + samples[:, 1]
+    radial = np.hypot(x, y) - RADIUS
+    late = t >= duration / 2
+    speed = np.hypot(samples[late, 3], samples[late, 4]).mean()
+    return (_second_half(t, np.array(ex), np.array(ey), duration), float(np.sqrt(np.mean(radial[late] ** 2))),
+            float(speed))
+
+
+def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
+                     tuning: Path = GUIDED, velocity: bool = False) -> tuple[float, float, float]:
+    """Rover GUIDED following the reference streamed at TARGET_HZ: its point (position only), or
+    with `velocity` its velocity plus a position loop of ours (GAIN, at most CORRECTION), sent as
+    a velocity-only target. Rover takes no more than one of them: its handler of
+    SET_POSITION_TARGET_LOCAL_NED (Rover/GCS_MAVLink_Rover.cpp) uses the position alone when one
+    is given, and drops any message whose acceleration is not masked out."""
+    x0, y0 = load_scenario("vehicle").initial[:2]
+    reference, ref = load_scenario("vehicle").build_reference(), [0.0] * 6
+
+    def send(t: float, link: VehicleLink) -> None:
+        reference.sample(t, ref)
+        if not velocity:
+            link.mav.set_position_target_local_ned_send(int(t * 1e3), link.target_system, link.target_component,
+                                                        mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY,
+                                                        ref[1] - y0, ref[0] - x0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0)
+            return
+        vn, ve = ref[3], ref[2]
+        if link.tel.position is not None:
+            north, east = link.tel.position[:2]
+            cn, ce = GAIN * (ref[1] - y0 - north), GAIN * (ref[0] - x0 - east)
+            size = math.hypot(cn, ce)
+            if size > CORRECTION:
+                cn, ce = cn * CORRECTION / size, ce * CORRECTION / size
+            vn, ve = vn + cn, ve + ce
+        link.mav.set_position_target_local_ned_send(int(t * 1e3), link.target_system, link.target_component,
+                                                    mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY,
+                                                    0, 0, 0, vn, ve, 0, 0, 0, 0, 0, 0)
+
+    samples = _fly_rover(binary, duration, rate, work, [tuning], "GUIDED", ["--scenario", "vehicle"], send,
+                         name="guided-velocity" if velocity else "guided")
+    return _tracking(samples, duration, (x0, y0))
+
+
+def ardupilot_circle(binary: Path, duration: float, rate: float, work: Path) -> tuple[float, float, float]:
+    """Rover's own CIRCLE mode (Rover/mode_circle.cpp): the centre is where the craft is when the
+    mode starts, so the plant starts at the circle's centre, facing the reference's start; the
+    mode drives out to CIRC_RADIUS and goes round at CIRC_SPEED (bench/ardupilot_circle.parm). Its
+    radial error is its measure (the mode keeps no time along the circle)."""
+    start = work / "circle-start.toml"
+    start.write_text('extends = "vehicle"\nname = "vehicle_circle_centre"\n[initial]\nx = 0.0\ny = 0.0\n'
+                     f"theta = {-math.pi / 2!r}\n")
+    samples = _fly_rover(binary, duration, rate, work, [GUIDED, CIRCLE], "CIRCLE", ["--config", str(start)],
+                         name="circle")
+    return _tracking(samples, duration, (0.0, 0.0))
 
 
 def inner(args: argparse.Namespace) -> None:
@@ -149,16 +220,24 @@ def inner(args: argparse.Namespace) -> None:
         print(f"bench/vs_ardupilot.py: the `vehicle` circle (3 m, 0.3 m/s, 0.3 m off at the start), "
               f"{args.duration:g} s, on {binary}", flush=True)
         if args.only != "ardupilot":
-            rms_a, peak = ours(binary, args.duration, args.rate, work)
-            print(f"(a) acv hil, underactuated FxTSMC, MANUAL at {args.rate:g} Hz: RMS {rms_a:.3f} m "
-                  f"(peak thrust {peak:.2f} N)", flush=True)
+            rms_a, radial_a, peak = ours(binary, args.duration, args.rate, work)
+            print(f"(a) acv hil, underactuated FxTSMC, MANUAL at {args.rate:g} Hz: RMS {rms_a:.3f} m, radial "
+                  f"{radial_a:.3f} m (peak thrust {peak:.2f} N)", flush=True)
         if args.only != "ours":
             tuning = Path(args.tuning).resolve()
-            rms_b, speed = ardupilot_guided(binary, args.duration, args.rate, work, tuning)
-            print(f"(b) Rover GUIDED, SET_POSITION_TARGET_LOCAL_NED at {TARGET_HZ:g} Hz, {tuning.name}: "
-                  f"RMS {rms_b:.3f} m (mean speed {speed:.2f} m/s)", flush=True)
+            rms_b, radial_b, speed = ardupilot_guided(binary, args.duration, args.rate, work, tuning)
+            print(f"(b) Rover GUIDED, position targets at {TARGET_HZ:g} Hz, {tuning.name}: RMS {rms_b:.3f} m, "
+                  f"radial {radial_b:.3f} m (mean speed {speed:.2f} m/s)", flush=True)
+            rms_c, radial_c, speed = ardupilot_guided(binary, args.duration, args.rate, work, tuning, velocity=True)
+            print(f"(c) Rover GUIDED, velocity targets at {TARGET_HZ:g} Hz (the reference's velocity plus "
+                  f"{GAIN:g}/s of its position error, at most {CORRECTION:g} m/s): RMS {rms_c:.3f} m, radial "
+                  f"{radial_c:.3f} m (mean speed {speed:.2f} m/s)", flush=True)
+            rms_d, radial_d, speed = ardupilot_circle(binary, args.duration, args.rate, work)
+            print(f"(d) Rover CIRCLE, {CIRCLE.name}: radial {radial_d:.3f} m (RMS against the timed reference "
+                  f"{rms_d:.3f} m, which the mode does not follow; mean speed {speed:.2f} m/s)", flush=True)
     if args.only is None:
-        print(f"ours / ArduPilot's: {rms_a / rms_b:.2f} (goal <= 0.50)")
+        print(f"ours / ArduPilot's best: {rms_a / min(rms_b, rms_c):.2f} against GUIDED's best on the timed "
+              f"reference, {radial_a / min(radial_b, radial_c, radial_d):.2f} on the radial error (goal <= 0.25)")
 
 
 def main() -> None:
@@ -169,7 +248,7 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=50.0)
     parser.add_argument("--only", choices=("ours", "ardupilot"), help="fly one of the two")
     parser.add_argument("--keep", help="keep the logs and SITL's output in this folder")
-    parser.add_argument("--tuning", default=str(GUIDED), help="Rover's parameters for (b)")
+    parser.add_argument("--tuning", default=str(GUIDED), help="Rover's parameters for (b) and (c)")
     parser.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.inner:
