@@ -68,6 +68,7 @@ class BridgeConfig:
     min_telemetry_rate: float = 10.0
     origin: str = "initial"  # where LOCAL_POSITION_NED's origin is: the scenario's initial (x, y), or "world"
     calibration: ActuatorCalibration | None = None
+    live: tuple[str, int] | None = None  # (host, port): the log served live over Foxglove's protocol
 
     def check(self) -> None:
         if self.autopilot not in METHODS:
@@ -162,7 +163,8 @@ class HilBridge:
                                      self.scenario.source.encode()), (fmu.name, "application/zip", fmu.read_bytes())],
                        extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
                                        ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF)],
-                       reference_path=reference_path(self.scenario, cfg.duration), writer_cpus=control_cpu_split()[1])
+                       reference_path=reference_path(self.scenario, cfg.duration), writer_cpus=control_cpu_split()[1],
+                       live=cfg.live)
 
     def run(self, log: RunLog | None = None, after_ready=None) -> BridgeResult:
         """Fly the run. `log`: an open log to write into (its owner closes it with

@@ -89,9 +89,11 @@ def _hil(args: argparse.Namespace) -> int:
                           disarm_on_exit=not args.keep_armed, dry_run=args.dry_run, sysid=args.sysid,
                           duration=args.duration if args.duration is not None else scenario.duration,
                           ready_timeout=args.ready_timeout, min_telemetry_rate=args.min_telemetry_rate,
-                          origin=args.origin,
+                          origin=args.origin, live=None if args.foxglove is None else ("127.0.0.1", args.foxglove),
                           signing_key=load_signing_key(args.signing_key) if args.signing_key else None)
     bridge = HilBridge(scenario, config, Path(args.out) if args.out else None, say=_say)
+    if args.foxglove is not None:
+        _say(f"foxglove: the run live on ws://127.0.0.1:{args.foxglove} (Foxglove: Open connection)")
     _say(f"acv hil: {args.autopilot} on {args.connect}, {config.method} at {config.rate:g} Hz"
          f"{' (dry run: nothing is sent)' if args.dry_run else ''}")
     return report_bridge(bridge.run())
@@ -234,4 +236,6 @@ def add(sub) -> None:
     hil.add_argument("--min-telemetry-rate", type=opt.number(0.0, 1e4, low_inclusive=True), default=10.0,
                      help="refuse to start when position/attitude come slower than this [Hz] (default 10)")
     hil.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
+    hil.add_argument("--foxglove", nargs="?", type=opt.PORT, const=8765, metavar="PORT",
+                     help="serve the run live over the Foxglove WebSocket protocol (default port 8765)")
     hil.set_defaults(func=_hil)

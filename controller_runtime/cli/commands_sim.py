@@ -48,8 +48,12 @@ def _sim(args: argparse.Namespace) -> int:
         from controller_runtime.log.destinations import check_output_dir
 
         check_output_dir(Path(args.plot), "--plot")
+    live = None
+    if args.foxglove is not None:
+        live = ("127.0.0.1", args.foxglove)
+        print(f"foxglove: the run live on ws://127.0.0.1:{args.foxglove} (Foxglove: Open connection)", flush=True)
     result = run_cosim(scenario, Path(args.out) if args.out else None, realtime=args.realtime,
-                       progress=sys.stderr.isatty())
+                       progress=sys.stderr.isatty(), live=live)
     clock = f"wall clock, {result.scheduler}" if args.realtime else "simulated clock"
     print(f"acv sim: scenario {scenario.name} ({scenario.description}); {scenario.controller_type} at "
           f"{scenario.rate:g} Hz, {clock}")
@@ -191,6 +195,8 @@ def add(sub) -> None:
     sim.add_argument("--realtime", action="store_true", help="pace the loop on the wall clock")
     sim.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>.mcap)")
     sim.add_argument("--plot", metavar="DIR", help="write the paper's figures 3-7, the path and the commands")
+    sim.add_argument("--foxglove", nargs="?", type=opt.PORT, const=8765, metavar="PORT",
+                     help="serve the run live over the Foxglove WebSocket protocol (default port 8765)")
     sim.set_defaults(func=_sim)
 
     rep = sub.add_parser("replay", help="summarize, verify, plot, export or re-stream an MCAP log")

@@ -49,6 +49,7 @@ class LogSpec:
     extra_channels: list[tuple[str, str, str, str]] = field(default_factory=list)  # topic, schema, encoding, def
     progress_total: int = 0  # > 0: draw a progress bar on a terminal's stderr, from the writer
     writer_cpus: set[int] = field(default_factory=set)  # CPUs for the writer process (empty: any)
+    live: tuple[str, int] | None = None  # (host, port): served live over Foxglove's protocol (log.live)
 
 
 def open_log_file(path: Path) -> int:

@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from controller_runtime.errors import UserError
+from controller_runtime.log.live import LiveTee
 from controller_runtime.log.messages import (
     FLOWN_COLOR,
     FOXGLOVE_TOPICS,
@@ -97,6 +99,9 @@ class _Writer:
 
         self.spec, self.stream = spec, stream
         self.mcap = Writer(stream, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
+        self.live = None
+        if spec.live is not None:  # every message also to a Foxglove server's channel of its topic
+            self.live = self.mcap = LiveTee(self.mcap, *spec.live, name=f"acv {spec.path.name}")
         self.mcap.start(profile="", library="acv-cosim")
         self.ch = _Channels(self.mcap, spec)
         self.mcap.add_metadata("acv.run", json_metadata({**spec.metadata, "git_revision": git_revision()}))
@@ -149,6 +154,8 @@ class _Writer:
         result = {**result, **self.metrics.result(), "log_ticks": self.ticks}
         self.mcap.add_metadata("acv.result", json_metadata(result))
         self.mcap.finish()
+        if self.live is not None:
+            self.live.close()
         return result
 
 
@@ -166,6 +173,10 @@ def writer_main(spec, fd: int, ring_name: str, width: int, capacity: int, events
     stream = os.fdopen(fd, "wb", buffering=1 << 16)
     try:
         w = _Writer(spec, stream)
+    except UserError as exc:  # --foxglove's address cannot be served
+        done.put({"error": str(exc)})
+        ring.release()
+        return
     except (OSError, ValueError) as exc:
         done.put({"error": f"cannot write the log {spec.path}: {getattr(exc, 'strerror', None) or exc}"})
         ring.release()

@@ -44,7 +44,7 @@ class RunResult:
 
 
 def _spec(scenario: Scenario, fmu_path: Path, log_path: Path, realtime: bool, progress: bool,
-          writer_cpus: set[int]) -> LogSpec:
+          writer_cpus: set[int], live: tuple[str, int] | None = None) -> LogSpec:
     return LogSpec(path=log_path, start_ns=time.time_ns(),
                    metadata=run_metadata(scenario, "wall" if realtime else "simulated",
                                          "wall clock" if realtime else "simulated clock: no pacing"),
@@ -52,19 +52,20 @@ def _spec(scenario: Scenario, fmu_path: Path, log_path: Path, realtime: bool, pr
                                  scenario.source.encode()),
                                 (fmu_path.name, "application/zip", fmu_path.read_bytes())],
                    reference_path=reference_path(scenario), progress_total=scenario.ticks if progress else 0,
-                   writer_cpus=writer_cpus)
+                   writer_cpus=writer_cpus, live=live)
 
 
 def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = False, progress: bool = False,
-              fmu_path: Path | None = None, log: bool = True) -> RunResult:
-    """Run the closed loop. With log=False nothing is written: the metrics are kept in memory."""
+              fmu_path: Path | None = None, log: bool = True, live: tuple[str, int] | None = None) -> RunResult:
+    """Run the closed loop. With log=False nothing is written: the metrics are kept in memory.
+    With live = (host, port) the log's writer also serves it over Foxglove's protocol (log.live)."""
     from fmu_plant.build import ensure_fmu
 
     fmu_path = fmu_path or ensure_fmu(scenario.fmu.fmi)
     log_path = Path(out) if out else default_log_path(scenario.name)
     plant = PlantFMU(fmu_path, scenario.plant_parameters())
     try:
-        sink = RunLog(_spec(scenario, fmu_path, log_path, realtime, progress, control_cpu_split()[1]),
+        sink = RunLog(_spec(scenario, fmu_path, log_path, realtime, progress, control_cpu_split()[1], live),
                       realtime=realtime) if log else MetricsSink()
     except BaseException:
         plant.close()
