@@ -1,0 +1,63 @@
+"""A random search over the underactuated FxTSMC's gains on one vehicle scenario: `draws` draws
+(the first the scenario as it is), each gain drawn independently from its list below, each run
+60 s in `acv sim`; prints the second-half RMS of each draw and, last, the best.
+
+    python bench/gain_search.py [--scenario vehicle_gusts] [--draws 60] [--seed 1]
+
+How the README's "no draw better than the gusts' 0.083 m" was found (seeds 1 and 2, 60 each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from controller_runtime.log.reader import read_run
+from controller_runtime.runtime import run_cosim
+from controller_runtime.scenario import load_scenario
+
+SPACE = {"controller.observer_time": [0.05, 0.1, 0.2, 0.3, 0.5, 1.0],
+         "controller.heading_feedback": [0.1, 0.2, 0.3, 0.45, 0.6],
+         "controller.heading_bandwidth": [1.0, 1.5, 2.0, 3.0], "controller.alpha": [0.2, 0.3, 0.5, 0.8],
+         "controller.beta": [0.05, 0.1, 0.2], "controller.k_T": [0.0, 0.02, 0.05, 0.1],
+         "controller.k_M": [0.0005, 0.001, 0.002, 0.004], "controller.steerage_thrust": [0.03, 0.05, 0.08],
+         "controller.guidance.approach_distance": [0.2, 0.3, 0.5, 0.8],
+         "controller.guidance.approach_speed": [0.05, 0.1, 0.2], "controller.coulomb_smoothing": [0.01, 0.02, 0.05],
+         "controller.alpha_psi": [0.3, 0.5, 1.0], "controller.beta_psi": [0.8, 1.5, 3.0]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default="vehicle_gusts")
+    parser.add_argument("--draws", type=int, default=60)
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args(argv)
+    rng = random.Random(args.seed)
+    best = (math.inf, {})
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.draws):
+            gains = {k: rng.choice(v) for k, v in SPACE.items()} if i else {}
+            scenario = load_scenario(args.scenario, overrides=gains)
+            run = run_cosim(scenario, Path(tmp) / "run.mcap")
+            rms = math.nan
+            if run.status == "completed":
+                ticks = read_run(run.log_path).ticks
+                half = ticks["t"] >= scenario.duration / 2
+                rms = math.sqrt(float(np.mean(ticks["x_e"][half] ** 2 + ticks["y_e"][half] ** 2)))
+            print(f"{rms:.4f} m  {run.status}  {json.dumps(gains)}", flush=True)
+            if rms < best[0]:
+                best = (rms, gains)
+    print(f"best of {args.draws} draws on {args.scenario}: {best[0]:.4f} m with "
+          f"{json.dumps(best[1]) if best[1] else 'its own gains'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
