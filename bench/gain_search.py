@@ -4,7 +4,7 @@
 
     python bench/gain_search.py [--scenario vehicle_gusts] [--draws 60] [--seed 1]
 
-How the README's "no draw better than the gusts' 0.083 m" was found (seeds 1 and 2, 60 each).
+How the README's "nothing better than 0.0785 m" on the gusts was found (seeds 1 and 2, 60 each).
 """
 
 from __future__ import annotations
