@@ -31,6 +31,7 @@ from hil.actuator_messages import METHODS, ActuatorSender
 from hil.calibration import ActuatorCalibration, calibration_of
 from hil.frames import NedState, ned_to_spec
 from hil.link import VehicleLink
+from hil.link_budget import LinkPlan
 from hil.mavlink import ARDUPILOT_MODES, FRAME_MSGDEF, FRAME_SCHEMA, encode_frame, mavlink, px4_custom_mode
 from hil.preflight import Preflight, Refused
 from hil.safe_stop import SafeStop, StopReport
@@ -69,6 +70,7 @@ class BridgeConfig:
     origin: str = "initial"  # where LOCAL_POSITION_NED's origin is: the scenario's initial (x, y), or "world"
     calibration: ActuatorCalibration | None = None
     live: tuple[str, int] | None = None  # (host, port): the log served live over Foxglove's protocol
+    link_plan: LinkPlan | None = None  # a serial link's budget (hil.link_budget): rates that fit the wire
 
     def check(self) -> None:
         if self.autopilot not in METHODS:
@@ -235,7 +237,10 @@ class HilBridge:
                                             cfg.rate, cfg.method in ("rc_override", "manual_control"),
                                             cfg.telemetry_timeout):
             self.warn(warning)
-        pre.request_telemetry(cfg.rate)
+        if cfg.link_plan is not None:
+            off = pre.quiet_other_streams()
+            self.say(f"link: switched off on this link: {', '.join(off) or 'nothing'}")
+        pre.request_telemetry(cfg.rate, cfg.link_plan.servo_hz if cfg.link_plan is not None else 0.0)
         pre.wait_ready(cfg.ready_timeout, cfg.telemetry_timeout)
         if self.after_ready is not None:
             self.after_ready(link)

@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 from controller_runtime.errors import UserError
 from hil.link import VehicleLink
+from hil.link_budget import KEEP, STATUS_HZ
 from hil.mavlink import ARDUPILOT_MODES, PX4_MODES, mavlink
 
 EKF_NEEDED = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_POS_HORIZ_ABS)
@@ -37,9 +38,24 @@ class Preflight:
         self.params: dict[str, float | None] = {}
 
     # -- telemetry ---------------------------------------------------------------------------
-    def request_telemetry(self, rate: float) -> float:
+    def quiet_other_streams(self, listen_s: float = 1.5) -> list[str]:
+        """On a link with a budget (hil.link_budget): every message the vehicle streams that the
+        bridge does not use is switched off on this link (SET_MESSAGE_INTERVAL -1). Returns their
+        names."""
+        self.link.pump(listen_s)
+        off = []
+        for kind in sorted(self.link.tel.counts):
+            cls = getattr(mavlink, f"MAVLink_{kind.lower()}_message", None)
+            if cls is None or kind in KEEP:
+                continue
+            if self.link.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, cls.id, -1) == mavlink.MAV_RESULT_ACCEPTED:
+                off.append(kind)
+        return off
+
+    def request_telemetry(self, rate: float, servo_hz: float = 0.0) -> float:
         """Ask for LOCAL_POSITION_NED and ATTITUDE at `rate` Hz; when refused, at the fastest the
-        autopilot allows. Returns the rate granted."""
+        autopilot allows. Returns the rate granted. SERVO_OUTPUT_RAW at `servo_hz` (default
+        SERVO_TELEMETRY_HZ); on a budgeted link SYS_STATUS and EKF_STATUS_REPORT at 1 Hz too."""
         granted = rate
         for msg_id in TELEMETRY:
             result = self.link.request_interval(msg_id, rate)
@@ -48,7 +64,11 @@ class Preflight:
                               "is the link signed (--signing-key), or is --sysid not its ground station?")
             if result != mavlink.MAV_RESULT_ACCEPTED:
                 granted = min(granted, self._fallback(msg_id, rate, result))
-        self.link.request_interval(mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, SERVO_TELEMETRY_HZ)  # best effort
+        servo = servo_hz or SERVO_TELEMETRY_HZ
+        self.link.request_interval(mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, servo)  # best effort
+        if servo_hz:
+            for msg_id in (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT):
+                self.link.request_interval(msg_id, STATUS_HZ)
         self.granted = (rate, granted)
         return granted
 

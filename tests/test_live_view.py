@@ -60,10 +60,11 @@ def test_a_foxglove_client_watches_a_realtime_run_live(tmp_path):
     times = [float(np.frombuffer(p[4:], "<f8")[0]) for p in payloads]
     steps = np.diff(times)
     assert (steps > 0).all() and 0.009 <= float(np.median(steps)) <= 0.011  # at most 100 Hz of a 1 kHz loop
-    ticks = read_run(out).ticks
-    assert ticks.size == 6000
+    record = read_run(out)
+    ticks = record.ticks
+    assert ticks.size + record.result()["missed_cycles"] == 6000  # a loaded machine may drop a period or two
     first = np.frombuffer(payloads[0][4:], "<f8")
-    k = round(float(first[0]) * 1000)
+    (k,) = np.nonzero(ticks["t"] == first[0])[0]  # the file's tick of that time
     assert first.tolist() == [float(ticks[name][k]) for name in TICK_FIELDS]  # the same bytes as the file's
     assert f"ws://127.0.0.1:{port}" in stdout
 

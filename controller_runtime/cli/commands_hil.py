@@ -78,13 +78,42 @@ def _vehicle(args: argparse.Namespace) -> int:
     return 0
 
 
+def _serial_link(url: str, baud: int | None, autopilot: str, method: str | None, rate: float, signed: bool):
+    """(the pymavlink URL, the link's budget): a serial device with a baud rate (`--baud` or
+    MAVProxy's `DEVICE,BAUD`) gets rates that fit its wire (hil.link_budget); other links none."""
+    from controller_runtime.cli import options as opt
+    from hil.actuator_messages import METHODS
+    from hil.link_budget import plan_link
+
+    device, _, given = url.partition(",")
+    serial = url.split(":", 1)[0] not in opt.URL_SCHEMES
+    if baud is not None and not serial:
+        raise UserError(f"--baud is for a serial device, not {url!r}")
+    if not serial:
+        return url, None
+    baud = baud or (int(given) if given else None)
+    if baud is None:
+        return url, None
+    try:
+        plan = plan_link(baud, rate, method or METHODS[autopilot][0], signed)
+    except ValueError as exc:
+        raise UserError(f"--baud {baud}: {exc}") from None
+    return f"{device},{baud}", plan
+
+
 def _hil(args: argparse.Namespace) -> int:
     from controller_runtime.scenario import load_scenario, with_overrides
     from hil.bridge import BridgeConfig, HilBridge
     from hil.signing import load_signing_key
 
     scenario = with_overrides(load_scenario(args.scenario, args.config), None, args.rate)
-    config = BridgeConfig(url=args.connect, autopilot=args.autopilot, method=args.method, rate=scenario.rate,
+    url, plan = _serial_link(args.connect, args.baud, args.autopilot, args.method, scenario.rate,
+                             signed=args.signing_key is not None)
+    if plan is not None:
+        _say(plan.describe())
+        if plan.rate_hz != scenario.rate:
+            scenario = with_overrides(scenario, None, plan.rate_hz)
+    config = BridgeConfig(url=url, autopilot=args.autopilot, method=args.method, rate=scenario.rate, link_plan=plan,
                           telemetry_timeout=args.telemetry_timeout, arm=not args.no_arm,
                           disarm_on_exit=not args.keep_armed, dry_run=args.dry_run, sysid=args.sysid,
                           duration=args.duration if args.duration is not None else scenario.duration,
@@ -210,11 +239,16 @@ def add(sub) -> None:
     veh.add_argument("--duration", type=opt.DURATION, help="stop after this many seconds (default: Ctrl-C)")
     veh.add_argument("--signing-key", help="MAVLink 2 signing key file: sign, and refuse unsigned frames")
     veh.set_defaults(func=_vehicle)
+    _add_hil(sub, opt)
 
+
+def _add_hil(sub, opt) -> None:
     hil = sub.add_parser("hil", help="fly the controller on a vehicle or SITL over MAVLink")
     hil.add_argument("--connect", type=opt.mavlink_url, required=True,
                      help="pymavlink URL: udpout:HOST:PORT, udpin:..., tcp:HOST:PORT")
     hil.add_argument("--autopilot", choices=("ardupilot", "px4"), required=True)
+    hil.add_argument("--baud", type=opt.integer(300, 4_000_000),
+                     help="a serial device's baud rate (also DEVICE,BAUD): telemetry and commands are sized to fit it")
     hil.add_argument("--method", help="ardupilot: rc_override (default) or manual_control; px4: manual_control "
                                       "(default), set_actuator or actuator_control_target")
     hil.add_argument("--scenario", default="vehicle", help="controller, reference and calibration (T_max, delta_max)")
