@@ -14,7 +14,7 @@ import pytest
 from pty_relay import PtyRelay
 from sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
 
-from controller_runtime.log.reader import LogStream, Other, read_run
+from controller_runtime.log.reader import read_run
 from hil.link_budget import frame_bytes, plan_link
 from hil.mavlink import decode_frame, mavlink
 
@@ -79,14 +79,16 @@ def test_acv_hil_flies_real_ardupilot_over_a_57600_baud_serial_link(tmp_path):
     assert hil.returncode == 0, out
     assert f"link: {BAUD} baud, 5760 B/s each way; LOCAL_POSITION_NED and ATTITUDE at 50 Hz" in out, out
     assert "link: switched off on this link:" in out and "armed" in out
-    frames = {"/mavlink/rx": [], "/mavlink/tx": []}
-    for item in LogStream(log):
-        if isinstance(item, Other) and item.topic in frames:
-            frames[item.topic].append((item.log_ns, len(decode_frame(item.data)[1])))
+    print("\n".join(line for line in out.splitlines() if line.startswith("link:")))
+    record = read_run(log)
+    first, last = record.tick_log_ns[0], record.tick_log_ns[-1]  # the flight (before it, the vehicle's
+    frames = {"/mavlink/rx": [], "/mavlink/tx": []}  # default streams fill the wire until switched off)
+    for topic, got in frames.items():
+        got += [(ns, len(decode_frame(data)[1])) for ns, data in record.messages.get(topic, []) if first <= ns <= last]
     for topic, got in frames.items():
         rates = _per_second(got)
+        print(f"{topic}: {rates.mean():.0f} B/s on average, {rates.max():.0f} at most over {len(rates)} s")
         assert len(rates) >= DURATION - 2 and rates.max() <= BAUD / 10, f"{topic}: {rates.max():.0f} B/s at most"
-    record = read_run(log)
     result = record.result()
     assert result["stale_ticks"] <= 0.05 * record.ticks.size
     assert result["rms_position_error_m"] <= 0.5  # the circle flown from 0.3 m off, over 20 s
