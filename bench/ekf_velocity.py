@@ -1,0 +1,60 @@
+"""How an `acv sitl` log's autopilot estimate compares with the plant's truth (`/sitl/plant`),
+over the second half of the run: the true speed, the speed of the estimate's own positions
+(LOCAL_POSITION_NED x, y differenced), the velocity it reports (vx, vy), and the angle between
+those two, and GPS_RAW_INT's speed where it was streamed.
+
+    python bench/ekf_velocity.py LOG.mcap
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from controller_runtime.log.reader import read_run
+from hil.mavlink import decode_frame
+
+
+def main(path: str) -> int:
+    record = read_run(path)
+    plant = np.array([np.frombuffer(data[4:], "<f8")[:6] for _, data in record.messages.get("/sitl/plant", [])])
+    if not len(plant):
+        print(f"{path} has no /sitl/plant: an `acv sitl` log is needed", file=sys.stderr)
+        return 2
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    lpn, gps = [], []
+    for _, data in record.messages.get("/mavlink/rx", []):
+        for m in parser.parse_buffer(decode_frame(data)[1]) or []:
+            if m.get_type() == "LOCAL_POSITION_NED":
+                lpn.append((m.time_boot_ms / 1e3, m.x, m.y, m.vx, m.vy))
+            elif m.get_type() == "GPS_RAW_INT":
+                gps.append(m.vel / 100.0)
+    lpn = np.array(lpn)
+    dt = np.diff(lpn[:, 0])
+    ok = dt > 0
+    v_pos = (np.diff(lpn[:, 1])[ok] + 1j * np.diff(lpn[:, 2])[ok]) / dt[ok]
+    v_rep = lpn[1:, 3][ok] + 1j * lpn[1:, 4][ok]
+    moving = np.abs(v_pos) > 0  # two reports of one position (a repeated sample) give no direction
+    v_pos, v_rep = v_pos[moving], v_rep[moving]
+    late = slice(len(v_pos) // 2, None)
+    true = np.hypot(plant[len(plant) // 2:, 4], plant[len(plant) // 2:, 5])
+    print(f"second half of {path}:")
+    print(f"  the plant's true speed                  {np.median(true):.4f} m/s")
+    print(f"  the estimate's positions, differenced   {np.median(np.abs(v_pos[late])):.4f} m/s")
+    print(f"  the velocity it reports (vx, vy)        {np.median(np.abs(v_rep[late])):.4f} m/s, "
+          f"{np.median(np.abs(v_rep[late]) / np.abs(v_pos[late])):.4f} of its positions' and turned "
+          f"{np.degrees(np.median(np.angle(v_rep[late] / v_pos[late]))):+.1f} deg from them")
+    if gps:
+        print(f"  GPS_RAW_INT's speed                     {np.median(gps[len(gps) // 2:]):.4f} m/s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1]) if len(sys.argv) == 2 else 2)
