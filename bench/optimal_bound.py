@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         import casadi  # noqa: F401
     except ImportError:
-        print("bench/optimal_bound.py needs CasADi: pip install -e '.[test]'", file=sys.stderr)
+        print("bench/optimal_bound.py needs CasADi, a dependency of acv-cosim: pip install -e .", file=sys.stderr)
         return 2
     scenario = load_scenario(args.scenario)
     if args.duration:

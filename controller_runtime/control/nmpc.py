@@ -75,7 +75,8 @@ def import_casadi():
     try:
         import casadi
     except ImportError:
-        raise ConfigError('controller.type = "nmpc" needs CasADi: pip install "acv-cosim[nmpc]"') from None
+        raise ConfigError('controller.type = "nmpc" and the FxTSMC\'s feedforward need CasADi, a dependency of '
+                          'acv-cosim: pip install "casadi>=3.6"') from None
     return casadi
 
 
