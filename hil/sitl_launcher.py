@@ -33,6 +33,7 @@ from controller_runtime.runtime.realtime import control_cpu_split
 from controller_runtime.scenario import Scenario
 from hil.bridge import BridgeConfig, BridgeResult, HilBridge
 from hil.calibration import ActuatorCalibration
+from hil.link_emulator import Impairment, LinkEmulator
 from hil.mavlink import FRAME_MSGDEF, FRAME_SCHEMA
 from hil.preflight import Refused
 from hil.sitl_physics import SERVO_MSGDEF, SitlPhysics, encode_servo_cdr, serve
@@ -40,6 +41,7 @@ from hil.sitl_physics import SERVO_MSGDEF, SitlPhysics, encode_servo_cdr, serve
 NETNS_ENV = "ACV_SITL_NETNS"
 PHYSICS_PORT = 9002
 MAVLINK_PORT = 5760
+EMULATED_PORT = 5770  # --emulate-link: the bridge connects here, the emulator to MAVLINK_PORT
 PLANT_MSGDEF = "".join(f"float64 {name}\n" for name in ("t", "x", "y", "theta", "u", "v", "r", "thrust", "delta"))
 HOVERCRAFT_PARM = Path(__file__).resolve().parent / "ardupilot" / "hovercraft.parm"
 SITL_STOP_S = 10.0
@@ -154,7 +156,7 @@ def _normal_speed(link, boot_speedup: float, say) -> None:
 
 
 def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, boot_speedup: float = 10.0,
-             extra_parms: tuple[Path, ...] = (), say=print) -> BridgeResult:
+             extra_parms: tuple[Path, ...] = (), say=print, emulate: Impairment | None = None) -> BridgeResult:
     """Inside a private network namespace: physics, SITL and the bridge, stopped in order."""
     from fmu_plant.build import ensure_fmu
     from hil.calibration import calibration_of
@@ -164,7 +166,7 @@ def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, 
         raise UserError(f"--ardupilot {binary} is not an executable ArduPilot SITL binary (ardurover)")
     if not 1 <= boot_speedup <= 100:
         raise UserError(f"--speedup must be in [1, 100], got {boot_speedup}")
-    config.url = f"tcp:127.0.0.1:{MAVLINK_PORT}"
+    config.url = f"tcp:127.0.0.1:{EMULATED_PORT if emulate else MAVLINK_PORT}"
     bridge = HilBridge(scenario, config, out, say)
     fmu = ensure_fmu(scenario.fmu.fmi)
     parms = default_parm_files(binary, list(extra_parms))
@@ -172,7 +174,8 @@ def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, 
                    metadata=run_metadata(scenario, "wall", "wall clock", link=config.url, autopilot="ardupilot",
                                          method=config.method, dry_run=False, calibration=bridge.cal.describe(),
                                          command_bound=[bridge.cal.T_max, bridge.cal.delta_max], sitl=str(binary),
-                                         sitl_parameters=[p.name for p in parms]),
+                                         sitl_parameters=[p.name for p in parms],
+                                         emulate_link=emulate.text if emulate else ""),
                    attachments=[(scenario.source_name or "scenario.toml", "application/toml", scenario.source.encode()),
                                 (fmu.name, "application/zip", fmu.read_bytes()),
                                 (HOVERCRAFT_PARM.name, "text/plain", HOVERCRAFT_PARM.read_bytes())],
@@ -190,6 +193,7 @@ def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, 
     console = bridge.out.with_name(bridge.out.stem + ".sitl.txt")
     sitl: subprocess.Popen | None = None
     result: BridgeResult | None = None
+    emulator: LinkEmulator | None = None
     try:
         physics.start()
         if not ready.wait(30):
@@ -199,8 +203,14 @@ def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, 
             sitl = subprocess.Popen(sitl_command(binary, boot_speedup, parms), cwd=workdir, stdout=sink,
                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         _wait_for_port(MAVLINK_PORT, sitl)
+        if emulate:
+            emulator = LinkEmulator(emulate, EMULATED_PORT, MAVLINK_PORT)
+            say(f"link: SITL <-> acv hil through an emulated link: {emulate.text}")
         result = bridge.run(log=log, after_ready=lambda link: _normal_speed(link, boot_speedup, say))
     finally:
+        if emulator is not None:
+            emulator.close()
+            bridge.control_result = {**getattr(bridge, "control_result", {}), **emulator.report()}
         _stop_sitl(sitl)
         stop.set()
         if physics.pid is not None:

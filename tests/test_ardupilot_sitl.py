@@ -20,7 +20,7 @@ import pytest
 from conftest import acv, acv_run, log_messages, mavlink_frames
 from sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
 
-from controller_runtime.log.reader import read_run
+from controller_runtime.log.reader import as_table, read_run
 from controller_runtime.runtime import run_cosim
 from controller_runtime.scenario import load_scenario, with_overrides
 from hil.sitl_launcher import HOVERCRAFT_PARM, read_parm_file
@@ -181,6 +181,31 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     assert (tmp_path / "sitl.sitl.txt").read_text().count("Starting sketch 'Rover'") == 1
     left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
     assert not left, "acv sitl left processes behind"
+
+
+@pytest.mark.parametrize(("link", "loss"), [("delay 40ms 10ms loss 3%", 0.03), ("delay 80ms 20ms loss 10%", 0.10)],
+                         ids=["40ms-3pct", "80ms-10pct"])
+def test_acv_sitl_flies_through_an_emulated_degraded_link(tmp_path, link, loss):
+    """`acv sitl --emulate-link` (hil/link_emulator.py): 40 s on the circle through netem's words,
+    the delay added to what the controller predicts over; the emulator's own counts in the result
+    match what was asked, and the bridge still tracks."""
+    log, duration = tmp_path / "link.mcap", 40
+    result = acv_run("sitl", "--ardupilot", str(ARDUPILOT), "--duration", str(duration), "--emulate-link", link,
+                     "--out", str(log), timeout=duration + 150)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert f"through an emulated link: {link}" in result.stdout
+    record = read_run(log)
+    run, res = as_table(record.metadata.get("acv.run")), record.result()
+    assert run["emulate_link"] == link
+    for way in ("up", "down"):  # binomial: within 4 standard deviations of the loss asked for
+        n, lost = res[f"link_{way}_frames"], res[f"link_{way}_dropped"]
+        assert n > 1000 and abs(lost - n * loss) < 4 * math.sqrt(n * loss * (1 - loss)) + 1, (way, n, lost)
+    assert 30 <= res["link_down_delay_mean_ms"] <= 130
+    late = record.ticks[(record.ticks["t"] >= duration / 2) & (record.ticks["lateness_us"] >= 0)]
+    rms = math.sqrt(float(np.mean((late["x"] - late["x_d"]) ** 2 + (late["y"] - late["y_d"]) ** 2)))
+    print(f"{link}: RMS {rms:.3f} m over the second half, stale ticks {res['stale_ticks']}")
+    assert rms <= 0.25, f"{link}: RMS {rms:.3f} m over the second half"
+    assert res["stale_ticks"] <= 0.2 * record.ticks.size
 
 
 @pytest.mark.parametrize(("signum", "group"), [(signal.SIGTERM, False), (signal.SIGHUP, True)],

@@ -128,13 +128,32 @@ def _hil(args: argparse.Namespace) -> int:
     return report_bridge(bridge.run())
 
 
+def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
+    """An emulated link's delay added to what the vehicle controller predicts over (V-5): the
+    telemetry is that much older, each command that much later, as a user measures on a link."""
+    from controller_runtime.scenario import load_scenario
+
+    if emulate is None or not emulate.delay_s:
+        return {}
+    ctrl = load_scenario(args.scenario, args.config).config.controller
+    if not hasattr(ctrl, "state_age"):
+        return {}
+    d, age = emulate.delay_s, ctrl.state_age
+    return {"controller.command_delay": ctrl.command_delay + d, "controller.state_age.position": age.position + d,
+            "controller.state_age.heading": age.heading + d, "controller.state_age.velocity": age.velocity + d,
+            "controller.state_age.yaw_rate": age.yaw_rate + d}
+
+
 def _sitl(args: argparse.Namespace) -> int:
     from controller_runtime.scenario import load_scenario, with_overrides
     from hil.bridge import BridgeConfig
+    from hil.link_emulator import Impairment
     from hil.preflight import Refused
     from hil.sitl_launcher import in_private_netns, rerun_in_private_netns, run_sitl
 
-    scenario = with_overrides(load_scenario(args.scenario, args.config), None, args.rate)
+    emulate = Impairment.parse(args.emulate_link) if args.emulate_link else None
+    scenario = with_overrides(load_scenario(args.scenario, args.config, _with_link_delay(args, emulate)), None,
+                              args.rate)
     config = BridgeConfig(url="tcp:127.0.0.1:5760", autopilot="ardupilot", method=args.method, rate=scenario.rate,
                           duration=args.duration if args.duration is not None else scenario.duration,
                           ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout)
@@ -145,7 +164,7 @@ def _sitl(args: argparse.Namespace) -> int:
         binary = Path(args.ardupilot) if args.ardupilot else _default_ardupilot()
         out = Path(args.out) if args.out else None
         result = run_sitl(scenario, binary, config, out, boot_speedup=args.speedup,
-                          extra_parms=tuple(Path(p) for p in args.param_file), say=_say)
+                          extra_parms=tuple(Path(p) for p in args.param_file), say=_say, emulate=emulate)
     except Refused as exc:
         print(f"acv sitl: {exc}", file=sys.stderr)
         return 5
@@ -202,6 +221,9 @@ def add(sub) -> None:
     sitl_cmd.add_argument("--speedup", type=opt.number(0.0, 100.0), default=10.0,
                           help="SITL speedup while it boots (default 10); the run itself is at 1")
     sitl_cmd.add_argument("--method", choices=("rc_override", "manual_control"), default="rc_override")
+    sitl_cmd.add_argument("--emulate-link", metavar="'delay 40ms 10ms loss 3%'",
+                          help="SITL and the bridge through a degraded link, in netem's words (delay D [J], loss P%%, "
+                               "reorder P%%, rate Rbit); its delay is added to what the controller predicts over")
     sitl_cmd.add_argument("--param-file", action="append", default=[], help="more ArduPilot parameter files")
     sitl_cmd.add_argument("--ready-timeout", type=opt.TIMEOUT, default=120.0, help="wait for EKF and prearm [s]")
     sitl_cmd.add_argument("--telemetry-timeout", type=opt.STALE_AFTER, default=0.5,
