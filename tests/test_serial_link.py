@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import acv, acv_run
 from pty_relay import PtyRelay
 from sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
 
@@ -39,6 +40,32 @@ def test_the_plan_fits_the_wire_and_counts_frames_as_pymavlink_encodes_them():
     assert plan_link(19200, 50.0, "rc_override").rate_hz < 50.0
     with pytest.raises(ValueError, match="1200 baud cannot carry"):
         plan_link(1200, 50.0, "rc_override")
+
+
+def test_acv_vehicle_and_acv_hil_over_a_19200_baud_wire_lower_the_rate_to_fit(tmp_path):
+    """At 19200 baud (1920 B/s) 50 Hz does not fit: the bridge says so, flies at the rate that
+    does, and every second of the flight stays within the wire."""
+    wire = PtyRelay(19200)
+    log = tmp_path / "slow.mcap"
+    vehicle = acv("vehicle", "--listen", f"{wire.paths[0]},19200", "--duration", "90")
+    try:
+        time.sleep(1.5)
+        hil = acv_run("hil", "--connect", wire.paths[1], "--baud", "19200", "--autopilot", "ardupilot",
+                      "--duration", "12", "--out", str(log), timeout=120)
+    finally:
+        vehicle.terminate()
+        vehicle.communicate(timeout=20)
+        wire.close()
+    plan = plan_link(19200, 50.0, "rc_override")
+    assert hil.returncode == 0, hil.stdout + hil.stderr
+    assert f"at {plan.rate_hz:g} Hz (asked 50 Hz: it does not fit)" in hil.stdout
+    record = read_run(log)
+    assert record.scenario()["rate"] == plan.rate_hz
+    first, last = record.tick_log_ns[0], record.tick_log_ns[-1]
+    for topic in ("/mavlink/rx", "/mavlink/tx"):
+        got = [(ns, len(decode_frame(data)[1])) for ns, data in record.messages.get(topic, []) if first <= ns <= last]
+        assert _per_second(got).max() <= 1920, topic
+    assert record.result()["stale_ticks"] <= 0.05 * record.ticks.size
 
 
 def _per_second(frames: list[tuple[int, int]]) -> np.ndarray:
