@@ -183,7 +183,8 @@ def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, 
                                    ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
                                    ("/sitl/servo", "acv_msgs/msg/SitlServo", "cdr", SERVO_MSGDEF),
                                    ("/sitl/plant", "acv_msgs/msg/SitlPlant", "cdr", PLANT_MSGDEF)],
-                   reference_path=reference_path(scenario, config.duration), writer_cpus=control_cpu_split()[1])
+                   reference_path=reference_path(scenario, config.duration), writer_cpus=control_cpu_split()[1],
+                   live=config.live)
     log = RunLog(spec, realtime=True)
     ctx = mp.get_context("fork")
     stop, ready = ctx.Event(), ctx.Event()

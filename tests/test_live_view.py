@@ -11,11 +11,45 @@ import socket
 import struct
 
 import numpy as np
+import pytest
 import websockets
 from conftest import acv, free_port
+from sitl_harness import ardupilot_binary, netns_problem
 
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.reader import read_run
+
+
+async def _client(port: int, proc, n: int) -> tuple[dict, list[bytes], list[bool]]:
+    """Subscribe to /acv/tick on ws://127.0.0.1:port; (channels, n payloads, whether `proc` still
+    ran when each came)."""
+    for _ in range(2400):
+        try:
+            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
+            break
+        except (OSError, EOFError, websockets.exceptions.WebSocketException):  # not up yet (or not inside)
+            await asyncio.sleep(0.05)
+    channels: dict = {}
+    while "/acv/tick" not in channels:
+        msg = json.loads(await ws.recv())
+        if msg["op"] == "advertise":
+            channels.update({c["topic"]: c for c in msg["channels"]})
+    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId":
+                                                                    channels["/acv/tick"]["id"]}]}))
+    payloads, running = [], []
+    while len(payloads) < n:
+        msg = await asyncio.wait_for(ws.recv(), 60)
+        if isinstance(msg, bytes) and msg[0] == 1:  # message data: op, subscription, log time, payload
+            sub, _ = struct.unpack_from("<IQ", msg, 1)
+            assert sub == 7
+            payloads.append(msg[13:])
+            running.append(proc.poll() is None)
+    await ws.close()
+    return channels, payloads, running
+
+
+def _watch(port: int, proc, n: int, timeout: float = 60) -> tuple[dict, list[bytes], list[bool]]:
+    return asyncio.run(asyncio.wait_for(_client(port, proc, n), timeout))
 
 
 def test_a_foxglove_client_watches_a_realtime_run_live(tmp_path):
@@ -24,33 +58,8 @@ def test_a_foxglove_client_watches_a_realtime_run_live(tmp_path):
     proc = acv("sim", "--scenario", "vehicle", "--realtime", "--duration", "6", "--foxglove", str(port),
                "--out", str(out))
 
-    async def client() -> tuple[dict, list[bytes], list[bool]]:
-        for _ in range(300):
-            try:
-                ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
-                break
-            except OSError:
-                await asyncio.sleep(0.05)
-        channels: dict = {}
-        while "/acv/tick" not in channels:
-            msg = json.loads(await ws.recv())
-            if msg["op"] == "advertise":
-                channels.update({c["topic"]: c for c in msg["channels"]})
-        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId":
-                                                                        channels["/acv/tick"]["id"]}]}))
-        payloads, running = [], []
-        while len(payloads) < 150:
-            msg = await asyncio.wait_for(ws.recv(), 10)
-            if isinstance(msg, bytes) and msg[0] == 1:  # message data: op, subscription, log time, payload
-                sub, _ = struct.unpack_from("<IQ", msg, 1)
-                assert sub == 7
-                payloads.append(msg[13:])
-                running.append(proc.poll() is None)
-        await ws.close()
-        return channels, payloads, running
-
     try:
-        channels, payloads, running = asyncio.run(asyncio.wait_for(client(), 60))
+        channels, payloads, running = _watch(port, proc, 150)
     finally:
         stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 0, stderr
@@ -79,3 +88,24 @@ def test_a_taken_port_is_refused_before_the_run(tmp_path):
         _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 2 and "Traceback" not in stderr
     assert f"--foxglove cannot serve on 127.0.0.1:{port}" in stderr
+
+
+SITL_REASON = ("no ArduPilot SITL (set ACV_ARDUPILOT or provide ../shared/ardupilot-sitl)"
+               if ardupilot_binary() is None else netns_problem())
+
+
+@pytest.mark.skipif(SITL_REASON is not None, reason=SITL_REASON or "")
+def test_a_foxglove_client_outside_watches_acv_sitl_inside_its_namespace(tmp_path):
+    """acv sitl runs in a private network namespace; --foxglove carries the port out of it
+    (hil/netns_forward.py), so a client in ours receives its ticks while it flies."""
+    port = free_port(socket.SOCK_STREAM)
+    proc = acv("sitl", "--ardupilot", str(ardupilot_binary()), "--duration", "15", "--foxglove", str(port),
+               "--out", str(tmp_path / "sitl.mcap"))
+    try:
+        channels, payloads, running = _watch(port, proc, 100, timeout=150)
+    finally:
+        stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stdout + stderr
+    assert all(running) and "/mavlink/rx" in channels and "/sitl/plant" in channels
+    times = [float(np.frombuffer(p[4:], "<f8")[0]) for p in payloads]
+    assert (np.diff(times) > 0).all()

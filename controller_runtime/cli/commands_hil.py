@@ -144,8 +144,30 @@ def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
             "controller.state_age.yaw_rate": age.yaw_rate + d}
 
 
+def _live_into_netns(port: int | None) -> None:
+    """--foxglove on acv sitl: the outer namespace's 127.0.0.1:port joined to the writer's server
+    inside the private one (hil.netns_forward), through a Unix socket the child learns by name."""
+    if port is None:
+        return
+    import os
+    import tempfile
+
+    from hil import netns_forward
+
+    path = os.path.join(tempfile.mkdtemp(prefix="acv-foxglove-"), "live.sock")
+    os.environ[netns_forward.ENV] = path
+    try:
+        netns_forward.outer(port, path)
+    except OSError as exc:
+        raise UserError(f"--foxglove cannot serve on 127.0.0.1:{port}: {exc.strerror or exc}") from None
+    _say(f"foxglove: the run live on ws://127.0.0.1:{port} (Foxglove: Open connection)")
+
+
 def _sitl(args: argparse.Namespace) -> int:
+    import os
+
     from controller_runtime.scenario import load_scenario, with_overrides
+    from hil import netns_forward
     from hil.bridge import BridgeConfig
     from hil.link_emulator import Impairment
     from hil.preflight import Refused
@@ -160,7 +182,11 @@ def _sitl(args: argparse.Namespace) -> int:
     config.check()  # every option is refused here, before a namespace or SITL is made
     try:
         if not in_private_netns():
+            _live_into_netns(args.foxglove)
             return rerun_in_private_netns(sys.argv[1:] if args.argv is None else args.argv)
+        if args.foxglove is not None and os.environ.get(netns_forward.ENV):
+            netns_forward.inner(os.environ[netns_forward.ENV])
+            config.live = ("127.0.0.1", netns_forward.INNER_PORT)
         binary = Path(args.ardupilot) if args.ardupilot else _default_ardupilot()
         out = Path(args.out) if args.out else None
         result = run_sitl(scenario, binary, config, out, boot_speedup=args.speedup,
@@ -221,6 +247,8 @@ def add(sub) -> None:
     sitl_cmd.add_argument("--speedup", type=opt.number(0.0, 100.0), default=10.0,
                           help="SITL speedup while it boots (default 10); the run itself is at 1")
     sitl_cmd.add_argument("--method", choices=("rc_override", "manual_control"), default="rc_override")
+    sitl_cmd.add_argument("--foxglove", nargs="?", type=opt.PORT, const=8765, metavar="PORT",
+                          help="serve the run live over the Foxglove WebSocket protocol (default port 8765)")
     sitl_cmd.add_argument("--emulate-link", metavar="'delay 40ms 10ms loss 3%'",
                           help="SITL and the bridge through a degraded link, in netem's words (delay D [J], loss P%%, "
                                "reorder P%%, rate Rbit); its delay is added to what the controller predicts over")
