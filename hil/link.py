@@ -223,17 +223,22 @@ class VehicleLink:
                 return value
         return None
 
-    def set_param(self, name: str, value: float, timeout: float = 2.0) -> float | None:
+    def set_param(self, name: str, value: float, timeout: float = 2.0, tries: int = 3) -> float | None:
         """PARAM_SET, in the parameter's own type (PX4: read first, integers sent bytewise); the
-        value the vehicle reports back (None: no answer)."""
+        value the vehicle reports back (None: no answer after `tries`, each sent again when a
+        lossy link lost it or its PARAM_VALUE)."""
         if self._bytewise() and name not in self.param_types:
             self.read_param(name)
         kind = self.param_types.get(name, mavlink.MAV_PARAM_TYPE_REAL32)
         wire = float(value)
         if self._bytewise() and kind in INT_PARAM_TYPES:
             wire = struct.unpack("<f", struct.pack(INT_PARAM_TYPES[kind], int(value)))[0]
-        self.mav.param_set_send(self.target_system, self.target_component, name.encode(), wire, kind)
-        return self._param_value(name, timeout)
+        for _ in range(tries):
+            self.mav.param_set_send(self.target_system, self.target_component, name.encode(), wire, kind)
+            got = self._param_value(name, timeout / tries)
+            if got is not None:
+                return got
+        return None
 
     def _bytewise(self) -> bool:
         return self.autopilot == mavlink.MAV_AUTOPILOT_PX4
@@ -253,7 +258,17 @@ class VehicleLink:
         return None
 
     def request_interval(self, msg_id: int, hz: float) -> int | None:
-        return self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
+        return self.set_interval(msg_id, 1e6 / hz)
+
+    def set_interval(self, msg_id: int, interval_us: float, tries: int = 5, timeout: float = 1.0) -> int | None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL (-1: off), sent again while no COMMAND_ACK comes: on a lossy
+        link (a radio, `acv sitl --emulate-link`) a command or its ACK is lost now and then, and
+        asking twice for the same interval does no harm. The ACK's result, or None."""
+        for _ in range(tries):
+            result = self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us, timeout=timeout)
+            if result is not None:
+                return result
+        return None
 
     def close(self) -> None:
         with contextlib.suppress(Exception):  # pymavlink's TCP link has no port left once the peer is gone

@@ -48,7 +48,7 @@ class Preflight:
             cls = getattr(mavlink, f"MAVLink_{kind.lower()}_message", None)
             if cls is None or kind in KEEP:
                 continue
-            if self.link.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, cls.id, -1) == mavlink.MAV_RESULT_ACCEPTED:
+            if self.link.set_interval(cls.id, -1) == mavlink.MAV_RESULT_ACCEPTED:
                 off.append(kind)
         return off
 

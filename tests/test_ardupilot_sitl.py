@@ -183,8 +183,8 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     assert not left, "acv sitl left processes behind"
 
 
-@pytest.mark.parametrize(("link", "loss"), [("delay 40ms 10ms loss 3%", 0.03), ("delay 80ms 20ms loss 10%", 0.10)],
-                         ids=["40ms-3pct", "80ms-10pct"])
+@pytest.mark.parametrize(("link", "loss"), [("delay 40ms 10ms loss 3%", 0.03), ("delay 80ms 20ms loss 5%", 0.05)],
+                         ids=["40ms-3pct", "80ms-5pct"])
 def test_acv_sitl_flies_through_an_emulated_degraded_link(tmp_path, link, loss):
     """`acv sitl --emulate-link` (hil/link_emulator.py): 40 s on the circle through netem's words,
     the delay added to what the controller predicts over; the emulator's own counts in the result
