@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from controller_runtime.cli import options as opt
 from controller_runtime.errors import UserError
 
 
@@ -81,7 +82,6 @@ def _vehicle(args: argparse.Namespace) -> int:
 def _serial_link(url: str, baud: int | None, autopilot: str, method: str | None, rate: float, signed: bool):
     """(the pymavlink URL, the link's budget): a serial device with a baud rate (`--baud` or
     MAVProxy's `DEVICE,BAUD`) gets rates that fit its wire (hil.link_budget); other links none."""
-    from controller_runtime.cli import options as opt
     from hil.actuator_messages import METHODS
     from hil.link_budget import plan_link
 
@@ -118,11 +118,11 @@ def _hil(args: argparse.Namespace) -> int:
                           disarm_on_exit=not args.keep_armed, dry_run=args.dry_run, sysid=args.sysid,
                           duration=args.duration if args.duration is not None else scenario.duration,
                           ready_timeout=args.ready_timeout, min_telemetry_rate=args.min_telemetry_rate,
-                          origin=args.origin, live=None if args.foxglove is None else ("127.0.0.1", args.foxglove),
+                          origin=args.origin, live=None if args.foxglove is None else (opt.LIVE_HOST, args.foxglove),
                           signing_key=load_signing_key(args.signing_key) if args.signing_key else None)
     bridge = HilBridge(scenario, config, Path(args.out) if args.out else None, say=_say)
     if args.foxglove is not None:
-        _say(f"foxglove: the run live on ws://127.0.0.1:{args.foxglove} (Foxglove: Open connection)")
+        _say(opt.live_view_line(args.foxglove))
     _say(f"acv hil: {args.autopilot} on {args.connect}, {config.method} at {config.rate:g} Hz"
          f"{' (dry run: nothing is sent)' if args.dry_run else ''}")
     return report_bridge(bridge.run())
@@ -159,8 +159,8 @@ def _live_into_netns(port: int | None) -> None:
     try:
         netns_forward.outer(port, path)
     except OSError as exc:
-        raise UserError(f"--foxglove cannot serve on 127.0.0.1:{port}: {exc.strerror or exc}") from None
-    _say(f"foxglove: the run live on ws://127.0.0.1:{port} (Foxglove: Open connection)")
+        raise UserError(f"--foxglove cannot serve on {opt.LIVE_HOST}:{port}: {exc.strerror or exc}") from None
+    _say(opt.live_view_line(port))
 
 
 def _sitl(args: argparse.Namespace) -> int:
@@ -233,7 +233,6 @@ def report_bridge(result) -> int:
 
 
 def add(sub) -> None:
-    from controller_runtime.cli import options as opt
 
     sitl_cmd = sub.add_parser("sitl", help="ArduPilot SITL flying the plant FMU under the controller, in one command")
     sitl_cmd.add_argument("--ardupilot", help="ArduPilot Rover SITL binary (default: $ACV_ARDUPILOT, "
@@ -247,8 +246,7 @@ def add(sub) -> None:
     sitl_cmd.add_argument("--speedup", type=opt.number(0.0, 100.0), default=10.0,
                           help="SITL speedup while it boots (default 10); the run itself is at 1")
     sitl_cmd.add_argument("--method", choices=("rc_override", "manual_control"), default="rc_override")
-    sitl_cmd.add_argument("--foxglove", nargs="?", type=opt.PORT, const=8765, metavar="PORT",
-                          help="serve the run live over the Foxglove WebSocket protocol (default port 8765)")
+    opt.add_live_view(sitl_cmd)
     sitl_cmd.add_argument("--emulate-link", metavar="'delay 40ms 10ms loss 3%'",
                           help="SITL and the bridge through a degraded link, in netem's words (delay D [J], loss P%%, "
                                "reorder P%%, rate Rbit); its delay is added to what the controller predicts over")
@@ -320,6 +318,5 @@ def _add_hil(sub, opt) -> None:
     hil.add_argument("--min-telemetry-rate", type=opt.number(0.0, 1e4, low_inclusive=True), default=10.0,
                      help="refuse to start when position/attitude come slower than this [Hz] (default 10)")
     hil.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
-    hil.add_argument("--foxglove", nargs="?", type=opt.PORT, const=8765, metavar="PORT",
-                     help="serve the run live over the Foxglove WebSocket protocol (default port 8765)")
+    opt.add_live_view(hil)
     hil.set_defaults(func=_hil)

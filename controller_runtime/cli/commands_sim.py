@@ -7,6 +7,7 @@ import math
 import sys
 from pathlib import Path
 
+from controller_runtime.cli import options as opt
 from controller_runtime.errors import UserError
 
 
@@ -50,8 +51,8 @@ def _sim(args: argparse.Namespace) -> int:
         check_output_dir(Path(args.plot), "--plot")
     live = None
     if args.foxglove is not None:
-        live = ("127.0.0.1", args.foxglove)
-        print(f"foxglove: the run live on ws://127.0.0.1:{args.foxglove} (Foxglove: Open connection)", flush=True)
+        live = (opt.LIVE_HOST, args.foxglove)
+        print(opt.live_view_line(args.foxglove), flush=True)
     result = run_cosim(scenario, Path(args.out) if args.out else None, realtime=args.realtime,
                        progress=sys.stderr.isatty(), live=live)
     clock = f"wall clock, {result.scheduler}" if args.realtime else "simulated clock"
@@ -177,7 +178,6 @@ def _check_destinations(args: argparse.Namespace) -> None:
 
 
 def add(sub) -> None:
-    from controller_runtime.cli import options as opt
 
     fmu = sub.add_parser("fmu", help="the hovercraft plant FMU")
     fmu_sub = fmu.add_subparsers(dest="fmu_command", required=True)
@@ -195,8 +195,7 @@ def add(sub) -> None:
     sim.add_argument("--realtime", action="store_true", help="pace the loop on the wall clock")
     sim.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>.mcap)")
     sim.add_argument("--plot", metavar="DIR", help="write the paper's figures 3-7, the path and the commands")
-    sim.add_argument("--foxglove", nargs="?", type=opt.PORT, const=8765, metavar="PORT",
-                     help="serve the run live over the Foxglove WebSocket protocol (default port 8765)")
+    opt.add_live_view(sim)
     sim.set_defaults(func=_sim)
 
     rep = sub.add_parser("replay", help="summarize, verify, plot, export or re-stream an MCAP log")

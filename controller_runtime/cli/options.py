@@ -73,3 +73,16 @@ CHANNEL = integer(1, 16)
 LATITUDE = number(-90.0, 90.0, low_inclusive=True)
 LONGITUDE = number(-180.0, 180.0, low_inclusive=True)
 SPEED = number(0.0, 1e3)
+
+LIVE_HOST = "127.0.0.1"
+
+
+def add_live_view(parser) -> None:
+    """--foxglove [PORT] of acv sim, hil and sitl: the run served live (log.live)."""
+    parser.add_argument("--foxglove", nargs="?", type=PORT, const=8765, metavar="PORT",
+                        help="serve the run live over the Foxglove WebSocket protocol (default port 8765)")
+
+
+def live_view_line(port: int) -> str:
+    """What a live run says at its start."""
+    return f"foxglove: the run live on ws://{LIVE_HOST}:{port} (Foxglove: Open connection)"
