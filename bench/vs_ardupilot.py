@@ -172,8 +172,9 @@ def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
     a velocity-only target. Rover takes no more than one of them: its handler of
     SET_POSITION_TARGET_LOCAL_NED (Rover/GCS_MAVLink_Rover.cpp) uses the position alone when one
     is given, and drops any message whose acceleration is not masked out."""
-    x0, y0 = load_scenario("vehicle").initial[:2]
-    reference, ref = load_scenario("vehicle").build_reference(), [0.0] * 6
+    scenario = load_scenario("vehicle")
+    x0, y0 = scenario.initial[:2]
+    reference, ref = scenario.build_reference(), [0.0] * 6
 
     def send(t: float, link: VehicleLink) -> None:
         reference.sample(t, ref)

@@ -65,7 +65,7 @@ class Impairment:
 
 def _duration(word: str, text: str) -> float:
     m = re.fullmatch(r"([\d.]+)(s|ms|us)", word)
-    if not m or float(m[1]) > 10.0 / _UNITS[m[2]] * 1.0:
+    if not m or float(m[1]) * _UNITS[m[2]] > 10.0:
         raise UserError(f"--emulate-link {text!r}: {word!r} is not a duration up to 10 s (e.g. 40ms)")
     return float(m[1]) * _UNITS[m[2]]
 
