@@ -4,8 +4,11 @@ print, so every test reads them the same way."""
 
 from __future__ import annotations
 
+import asyncio
+import json
 import re
 import socket
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -100,3 +103,39 @@ def mavlink_frames(record, topic: str) -> list:
         n = int.from_bytes(payload[12:16], "little")
         out += parser.parse_buffer(payload[16:16 + n]) or []
     return out
+
+
+async def _foxglove_client(port: int, proc, n: int) -> tuple[dict, list[bytes], list[bool]]:
+    """Subscribe to /acv/tick on ws://127.0.0.1:port; (channels, n payloads, whether `proc` still
+    ran when each came)."""
+    import websockets
+
+    for _ in range(2400):
+        try:
+            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
+            break
+        except (OSError, EOFError, websockets.exceptions.WebSocketException):  # not up yet (or not inside)
+            await asyncio.sleep(0.05)
+    channels: dict = {}
+    while "/acv/tick" not in channels:
+        msg = json.loads(await ws.recv())
+        if msg["op"] == "advertise":
+            channels.update({c["topic"]: c for c in msg["channels"]})
+    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId":
+                                                                    channels["/acv/tick"]["id"]}]}))
+    payloads, running = [], []
+    while len(payloads) < n:
+        msg = await asyncio.wait_for(ws.recv(), 60)
+        if isinstance(msg, bytes) and msg[0] == 1:  # message data: op, subscription, log time, payload
+            sub, _ = struct.unpack_from("<IQ", msg, 1)
+            assert sub == 7
+            payloads.append(msg[13:])
+            running.append(proc.poll() is None)
+    await ws.close()
+    return channels, payloads, running
+
+
+def foxglove_ticks(port: int, proc, n: int, timeout: float = 60) -> tuple[dict, list[bytes], list[bool]]:
+    """A Foxglove WebSocket client (the `websockets` package speaking foxglove.sdk.v1, not our
+    code) on ws://127.0.0.1:port: subscribe to /acv/tick and take n of its payloads."""
+    return asyncio.run(asyncio.wait_for(_foxglove_client(port, proc, n), timeout))

@@ -5,51 +5,15 @@ port that is taken is refused by name before the run starts."""
 
 from __future__ import annotations
 
-import asyncio
-import json
 import socket
-import struct
 
 import numpy as np
 import pytest
-import websockets
-from conftest import acv, free_port
+from conftest import acv, foxglove_ticks, free_port
 from sitl_harness import ardupilot_binary, netns_problem
 
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.reader import read_run
-
-
-async def _client(port: int, proc, n: int) -> tuple[dict, list[bytes], list[bool]]:
-    """Subscribe to /acv/tick on ws://127.0.0.1:port; (channels, n payloads, whether `proc` still
-    ran when each came)."""
-    for _ in range(2400):
-        try:
-            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
-            break
-        except (OSError, EOFError, websockets.exceptions.WebSocketException):  # not up yet (or not inside)
-            await asyncio.sleep(0.05)
-    channels: dict = {}
-    while "/acv/tick" not in channels:
-        msg = json.loads(await ws.recv())
-        if msg["op"] == "advertise":
-            channels.update({c["topic"]: c for c in msg["channels"]})
-    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId":
-                                                                    channels["/acv/tick"]["id"]}]}))
-    payloads, running = [], []
-    while len(payloads) < n:
-        msg = await asyncio.wait_for(ws.recv(), 60)
-        if isinstance(msg, bytes) and msg[0] == 1:  # message data: op, subscription, log time, payload
-            sub, _ = struct.unpack_from("<IQ", msg, 1)
-            assert sub == 7
-            payloads.append(msg[13:])
-            running.append(proc.poll() is None)
-    await ws.close()
-    return channels, payloads, running
-
-
-def _watch(port: int, proc, n: int, timeout: float = 60) -> tuple[dict, list[bytes], list[bool]]:
-    return asyncio.run(asyncio.wait_for(_client(port, proc, n), timeout))
 
 
 def test_a_foxglove_client_watches_a_realtime_run_live(tmp_path):
@@ -59,7 +23,7 @@ def test_a_foxglove_client_watches_a_realtime_run_live(tmp_path):
                "--out", str(out))
 
     try:
-        channels, payloads, running = _watch(port, proc, 150)
+        channels, payloads, running = foxglove_ticks(port, proc, 150)
     finally:
         stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 0, stderr
@@ -102,7 +66,7 @@ def test_a_foxglove_client_outside_watches_acv_sitl_inside_its_namespace(tmp_pat
     proc = acv("sitl", "--ardupilot", str(ardupilot_binary()), "--duration", "15", "--foxglove", str(port),
                "--out", str(tmp_path / "sitl.mcap"))
     try:
-        channels, payloads, running = _watch(port, proc, 100, timeout=150)
+        channels, payloads, running = foxglove_ticks(port, proc, 100, timeout=150)
     finally:
         stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 0, stdout + stderr

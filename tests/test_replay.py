@@ -10,13 +10,12 @@ import json
 import os
 import signal
 import socket
-import struct
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import acv, free_port
+from conftest import acv, foxglove_ticks, free_port
 from conftest import acv_run as _acv
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -146,36 +145,11 @@ def test_csv_export_holds_every_tick(sim_log, tmp_path):
 
 
 def test_foxglove_websocket_client_subscribes_and_receives_ticks(sim_log):
-    websockets = pytest.importorskip("websockets")
     port = free_port(socket.SOCK_STREAM)
     proc = acv("replay", str(sim_log), "--foxglove", "--port", str(port), "--speed", "10")
 
-    async def client() -> tuple[dict, list[bytes]]:
-        for _ in range(200):
-            try:
-                ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
-                break
-            except OSError:
-                await asyncio.sleep(0.1)
-        channels = {}
-        while "/acv/tick" not in channels:
-            msg = json.loads(await ws.recv())
-            if msg["op"] == "advertise":
-                channels.update({c["topic"]: c for c in msg["channels"]})
-        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 3, "channelId":
-                                                                        channels["/acv/tick"]["id"]}]}))
-        payloads = []
-        while len(payloads) < 300:
-            msg = await asyncio.wait_for(ws.recv(), 10)
-            if isinstance(msg, bytes) and msg[0] == 1:  # message data: op, subscription, log time, payload
-                sub, _ = struct.unpack_from("<IQ", msg, 1)
-                assert sub == 3
-                payloads.append(msg[13:])
-        await ws.close()
-        return channels, payloads
-
     try:
-        channels, payloads = asyncio.run(asyncio.wait_for(client(), 60))
+        channels, payloads, _ = foxglove_ticks(port, proc, 300)
     finally:
         proc.send_signal(signal.SIGINT)
         proc.communicate(timeout=30)
