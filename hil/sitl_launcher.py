@@ -36,6 +36,7 @@ from hil.calibration import ActuatorCalibration
 from hil.link_emulator import Impairment, LinkEmulator
 from hil.mavlink import FRAME_MSGDEF, FRAME_SCHEMA
 from hil.preflight import Refused
+from hil.shared_flag import SharedFlag
 from hil.sitl_physics import SERVO_MSGDEF, SitlPhysics, encode_servo_cdr, serve
 
 NETNS_ENV = "ACV_SITL_NETNS"
@@ -79,7 +80,7 @@ def run_in_private_netns(command: list[str]) -> int:
             continue
 
 
-def _encode_plant(t: float, out, thrust: float, delta: float) -> bytes:
+def encode_plant(t: float, out, thrust: float, delta: float) -> bytes:
     return struct.pack("<4s9d", b"\x00\x01\x00\x00", t, *out[0:6], thrust, delta)
 
 
@@ -88,18 +89,19 @@ def _physics_main(fmu: Path, scenario: Scenario, calibration: ActuatorCalibratio
     """The physics backend's process: SITL's frames answered, each logged with the wall clock."""
     stop_signals.ignore_in_helper()  # the launcher stops us, after SITL
     physics = SitlPhysics(fmu, scenario, calibration)
+    frames = log.helper(0)  # a channel of its own: a crash here cannot break the log
 
     def on_step(frame, t: float, thrust: float, delta: float, out) -> None:
         ns = time.time_ns()
-        log.frame("/sitl/servo", ns, encode_servo_cdr(frame))
-        log.frame("/sitl/plant", ns, _encode_plant(t, out, thrust, delta))
+        frames.frame("/sitl/servo", ns, encode_servo_cdr(frame))
+        frames.frame("/sitl/plant", ns, encode_plant(t, out, thrust, delta))
 
     physics.on_step = on_step
     try:
         serve(physics, "127.0.0.1", PHYSICS_PORT, stop=stop.is_set, ready=lambda address: ready.set())
     finally:
         physics.close()
-        log.flush_frames()  # this process's batch, before it exits
+        frames.close()  # this process's last batch, before it exits
 
 
 def _wait_for_port(port: int, proc: subprocess.Popen, timeout: float = 30.0) -> None:
@@ -155,6 +157,27 @@ def _normal_speed(link, boot_speedup: float, say) -> None:
     say("SITL: speedup 1 for the run")
 
 
+def open_sitl_log(scenario: Scenario, config: BridgeConfig, bridge: HilBridge, fmu: Path, autopilot: str, sitl: str,
+                  attachment: Path, channels: list, **metadata) -> RunLog:
+    """The one MCAP of an `acv sitl` run: the bridge's ticks, /mavlink/rx|tx, /sitl/plant (the
+    plant's true state) and the autopilot's own `channels`; the scenario, the FMU and the
+    autopilot's configuration file (`attachment`) attached."""
+    spec = LogSpec(path=bridge.out, start_ns=time.time_ns(),
+                   metadata=run_metadata(scenario, "wall", "wall clock", link=config.url, autopilot=autopilot,
+                                         method=config.method, dry_run=False, calibration=bridge.cal.describe(),
+                                         command_bound=[bridge.cal.T_max, bridge.cal.delta_max], sitl=sitl,
+                                         **metadata),
+                   attachments=[(scenario.source_name or "scenario.toml", "application/toml", scenario.source.encode()),
+                                (fmu.name, "application/zip", fmu.read_bytes()),
+                                (attachment.name, "text/plain", attachment.read_bytes())],
+                   extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
+                                   ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
+                                   ("/sitl/plant", "acv_msgs/msg/SitlPlant", "cdr", PLANT_MSGDEF), *channels],
+                   reference_path=reference_path(scenario, config.duration), writer_cpus=control_cpu_split()[1],
+                   live=config.live, helpers=1)
+    return RunLog(spec, realtime=True)
+
+
 def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, boot_speedup: float = 10.0,
              extra_parms: tuple[Path, ...] = (), say=print, emulate: Impairment | None = None) -> BridgeResult:
     """Inside a private network namespace: physics, SITL and the bridge, stopped in order."""
@@ -170,24 +193,12 @@ def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, 
     bridge = HilBridge(scenario, config, out, say)
     fmu = ensure_fmu(scenario.fmu.fmi)
     parms = default_parm_files(binary, list(extra_parms))
-    spec = LogSpec(path=bridge.out, start_ns=time.time_ns(),
-                   metadata=run_metadata(scenario, "wall", "wall clock", link=config.url, autopilot="ardupilot",
-                                         method=config.method, dry_run=False, calibration=bridge.cal.describe(),
-                                         command_bound=[bridge.cal.T_max, bridge.cal.delta_max], sitl=str(binary),
-                                         sitl_parameters=[p.name for p in parms],
-                                         emulate_link=emulate.text if emulate else ""),
-                   attachments=[(scenario.source_name or "scenario.toml", "application/toml", scenario.source.encode()),
-                                (fmu.name, "application/zip", fmu.read_bytes()),
-                                (HOVERCRAFT_PARM.name, "text/plain", HOVERCRAFT_PARM.read_bytes())],
-                   extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
-                                   ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
-                                   ("/sitl/servo", "acv_msgs/msg/SitlServo", "cdr", SERVO_MSGDEF),
-                                   ("/sitl/plant", "acv_msgs/msg/SitlPlant", "cdr", PLANT_MSGDEF)],
-                   reference_path=reference_path(scenario, config.duration), writer_cpus=control_cpu_split()[1],
-                   live=config.live)
-    log = RunLog(spec, realtime=True)
+    log = open_sitl_log(scenario, config, bridge, fmu, autopilot="ardupilot", sitl=str(binary),
+                        attachment=HOVERCRAFT_PARM, channels=[("/sitl/servo", "acv_msgs/msg/SitlServo", "cdr",
+                                                               SERVO_MSGDEF)],
+                        sitl_parameters=[p.name for p in parms], emulate_link=emulate.text if emulate else "")
     ctx = mp.get_context("fork")
-    stop, ready = ctx.Event(), ctx.Event()
+    stop, ready = SharedFlag(ctx), SharedFlag(ctx)  # no lock a killed physics process could keep
     physics = ctx.Process(target=_physics_main, name="acv-sitl-physics",
                           args=(fmu, scenario, calibration_of(scenario), log, stop, ready))
     workdir = Path(tempfile.mkdtemp(prefix="acv-sitl-"))
