@@ -241,6 +241,8 @@ class HilBridge:
             off = pre.quiet_other_streams()
             self.say(f"link: switched off on this link: {', '.join(off) or 'nothing'}")
         pre.request_telemetry(cfg.rate, cfg.link_plan.servo_hz if cfg.link_plan is not None else 0.0)
+        if cfg.autopilot == "px4":  # what PX4's SERVO_OUTPUT_RAW shows for no thrust, read while the link is up
+            self.px4_neutral = pre.px4_neutral_pwm(self.cal.throttle.channel)
         pre.wait_ready(cfg.ready_timeout, cfg.telemetry_timeout)
         if self.after_ready is not None:
             self.after_ready(link)
@@ -286,8 +288,8 @@ class HilBridge:
         it can be (hil.safe_stop): whatever ended the run."""
         if sender is None or self.link is None or self.cfg.dry_run:
             return
-        neutral = (self.cal.throttle.to_pwm(self.cal.thrust_to_norm(0.0)) if self.cfg.autopilot == "ardupilot"
-                   else None)
+        neutral = ((self.cal.throttle.to_pwm(self.cal.thrust_to_norm(0.0)),) if self.cfg.autopilot == "ardupilot"
+                   else getattr(self, "px4_neutral", None))
         disarm = self.armed_by_us and self.cfg.disarm_on_exit
         self.stop_report = SafeStop(self.link, sender, neutral, self.cal.throttle.channel).run(disarm)
         self.say(f"stop: {self.stop_report.describe()}")

@@ -26,6 +26,7 @@ CONFIRM_S = 3.0  # for the HEARTBEAT to show what was acknowledged
 SERVO_TELEMETRY_HZ = 10.0  # SERVO_OUTPUT_RAW, by which the shut-down confirms neutral (hil.safe_stop)
 STEERING_FUNCTIONS = {26: "GroundSteering"}
 THROTTLE_FUNCTIONS = {70: "Throttle", 73: "ThrottleLeft", 74: "ThrottleRight"}
+PX4_MOTOR1, PX4_MOTORS = 101, 12  # PX4's output functions Motor 1..12 (PWM_MAIN_FUNCn)
 
 
 class Refused(UserError):
@@ -148,6 +149,22 @@ class Preflight:
             warnings.append(f"MOT_SLEWRATE limits throttle to {slew:g} %/s: the craft will not see the controller's "
                             "thrust steps (0 turns the limit off)")
         return warnings
+
+    def px4_neutral_pwm(self, throttle: int) -> tuple[int, ...] | str:
+        """The PWMs PX4's SERVO_OUTPUT_RAW shows on output `throttle` for no thrust: a motor's
+        minimum (its centre when CA_R_REV makes it reversible) and its disarmed value, from
+        PWM_MAIN_MIN/MAX/DIS where this PX4 has them, else PX4's defaults (1000, 2000, 900 us, as
+        its simulated outputs use); the reason when the output carries no motor."""
+        function = self.link.read_param(f"PWM_MAIN_FUNC{throttle}", timeout=0.5, tries=2)
+        if function is None:
+            return f"PX4 does not answer PWM_MAIN_FUNC{throttle}: what output {throttle} carries is unknown"
+        motor = int(function) - PX4_MOTOR1
+        if not 0 <= motor < PX4_MOTORS:
+            return f"output {throttle} is no motor on this PX4 (PWM_MAIN_FUNC{throttle} = {int(function)})"
+        low, high, off = (self.link.read_param(f"PWM_MAIN_{name}{throttle}", timeout=0.3, tries=1) or default
+                          for name, default in (("MIN", 1000), ("MAX", 2000), ("DIS", 900)))
+        reversible = int(self.param("CA_R_REV") or 0) >> motor & 1
+        return round((low + high) / 2) if reversible else round(low), round(off)
 
     def _px4_warnings(self) -> list[str]:
         """PX4's parameters that stop a ground craft from flying (seen with its SIH rover)."""

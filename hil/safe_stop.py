@@ -59,7 +59,12 @@ def _quiet(step) -> bool:
 
 
 class SafeStop:
-    def __init__(self, link, sender, neutral_throttle_pwm: int | None, throttle_channel: int) -> None:
+    """`neutral_throttle_pwm`: the PWMs of the throttle output that mean no thrust in the vehicle's
+    SERVO_OUTPUT_RAW, or a string saying why none can be told (the neutral is then sent, not
+    confirmed)."""
+
+    def __init__(self, link, sender, neutral_throttle_pwm: tuple[int, ...] | str | None,
+                 throttle_channel: int) -> None:
         self.link, self.sender = link, sender
         self.neutral_pwm, self.channel = neutral_throttle_pwm, throttle_channel
 
@@ -76,16 +81,16 @@ class SafeStop:
         if t.servo is None or t.servo_time < since or len(t.servo) < self.channel:
             return False
         pwm = t.servo[self.channel - 1]
-        return pwm == 0 or abs(pwm - self.neutral_pwm) <= NEUTRAL_TOLERANCE_US  # 0: output off
+        return pwm == 0 or any(abs(pwm - n) <= NEUTRAL_TOLERANCE_US for n in self.neutral_pwm)  # 0: output off
 
     def _neutral(self) -> str:
         since = time.monotonic()
         if not _quiet(self.sender.neutral):
             return "unconfirmed (the link failed)"
-        if self.neutral_pwm is None:
+        if not isinstance(self.neutral_pwm, tuple):
             _quiet(self.sender.neutral)
             _quiet(self.sender.neutral)
-            return "sent (not confirmable: no servo telemetry from this autopilot)"
+            return f"sent (not confirmable: {self.neutral_pwm or 'no servo telemetry from this autopilot'})"
         deadline = since + NEUTRAL_CONFIRM_S
         while time.monotonic() < deadline and not self.link.lost:
             with contextlib.suppress(Exception):

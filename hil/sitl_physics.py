@@ -247,15 +247,30 @@ def serve(physics: SitlPhysics, host: str, port: int, duration: float | None = N
     return physics.counters
 
 
+def served(serve_call) -> str:
+    """How a logged physics server's run ended (acv sitl-physics, acv px4-physics): 'completed';
+    the stop's status on Ctrl-C, SIGTERM or SIGHUP (a server's normal end); 'log_failed' when the
+    log could not be written. The caller finishes the log whatever happens."""
+    from controller_runtime.log.writer import LogWriteError
+    from controller_runtime.runtime.stop_signals import stop_of
+
+    try:
+        serve_call()
+    except KeyboardInterrupt as exc:
+        return stop_of(exc).status
+    except LogWriteError:
+        return "log_failed"
+    return "completed"
+
+
 def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host: str, port: int,
                      out: Path, duration: float | None = None, stop=lambda: False, ready=None,
                      fmu_path: Path | None = None) -> Counters:
     """`acv sitl-physics`: serve SITL and log every frame (/acv/tick with the plant's state and
     the applied commands, /sitl/servo with the raw PWM); the log is finished however it ends."""
-    from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
+    from controller_runtime.log.writer import LogSpec, RunLog
     from controller_runtime.runtime import run_metadata
     from controller_runtime.runtime.realtime import control_cpu_split
-    from controller_runtime.runtime.stop_signals import stop_of
     from fmu_plant.build import ensure_fmu
 
     fmu = fmu_path or ensure_fmu(scenario.fmu.fmi)
@@ -283,11 +298,7 @@ def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host:
     physics.on_step = on_step
     status = "completed"
     try:
-        serve(physics, host, port, duration=duration, stop=stop, ready=ready)
-    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: a server's normal end
-        status = stop_of(exc).status
-    except LogWriteError:
-        status = "log_failed"
+        status = served(lambda: serve(physics, host, port, duration=duration, stop=stop, ready=ready))
     finally:
         physics.close()
         c = physics.counters

@@ -100,8 +100,5 @@ def px4_rootfs(work: Path) -> dict[str, str]:
     for entry in (shared / "bin").iterdir():
         target = entry if entry.name.endswith(".sh") else shared / "bin" / "px4"  # scripts as they are, commands -> px4
         (bin_dir / entry.name).symlink_to(target)
-    stale = Path("/tmp/px4-sock-0")  # PX4's server socket lives in /tmp, whatever the network namespace
-    if stale.exists() and subprocess.run(["pgrep", "-f", "bin/px4 -d"], capture_output=True).returncode != 0:
-        stale.unlink()
     return {**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}", "PX4_SIMULATOR": "sihsim",
             "PX4_SIM_MODEL": "sihsim_rover_ackermann"}

@@ -37,6 +37,10 @@ def test_wheel_carries_the_fmu_sources_scenarios_and_parameters(wheel):
     for source in {*SOURCES[2], *SOURCES[3], *HEADERS}:
         assert f"fmu_plant/src/{source}" in names
     assert "controller_runtime/scenario/builtin/paper.toml" in names
+    from controller_runtime.runtime.native_build import HEADERS as C_HEADERS
+    from controller_runtime.runtime.native_build import SOURCES as C_SOURCES
+
+    assert {f"controller_runtime/native/{name}" for name in (*C_SOURCES, *C_HEADERS)} <= names  # the C tick loop
     assert "hil/ardupilot/hovercraft.parm" in names
     assert not any(name.startswith(("tests/", "bench/", "logs/")) for name in names)
 
@@ -47,7 +51,9 @@ def test_installed_wheel_rebuilds_the_fmu_outside_the_checkout(wheel, tmp_path):
     zipfile.ZipFile(path).extractall(site)
     env = {**os.environ, "PYTHONPATH": str(site), "ACV_FMU_DIR": str(tmp_path / "fmu")}
     code = ("import fmu_plant.build as b, fmpy; p, built = b.build_fmu(2); assert built;"
-            f"assert str(p).startswith({str(tmp_path)!r}); print(fmpy.simulate_fmu(str(p), stop_time=1.0)['x'][-1])")
+            f"assert str(p).startswith({str(tmp_path)!r}); print(fmpy.simulate_fmu(str(p), stop_time=1.0)['x'][-1]);"
+            "from controller_runtime.runtime.native_build import ensure_native; lib, why = ensure_native();"
+            f"assert lib is not None and str(lib).startswith({str(tmp_path)!r}), why")
     run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                          timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]

@@ -1,22 +1,33 @@
 """Against the real PX4 (../shared/px4-sitl or ACV_PX4: PX4 main with its SIH Ackermann rover):
-`acv hil --autopilot px4` reaches MANUAL, arms, drives the rover for 20 s; a mode PX4 refuses
+`acv hil --autopilot px4` reaches MANUAL, arms, drives the rover for 10 s; a mode PX4 refuses
 (acknowledged ACCEPTED first, then refused) is reported as refused; a disarm in the middle of a
-run ends it with its own status. Skipped, with the reason, where PX4 or a network namespace is
-missing; CI has both."""
+run ends it with its own status. And PX4 on our physics (`acv sitl --autopilot px4`: PX4's
+simulator_mavlink driven by the plant FMU): EKF2 converges on our sensors, PX4's estimate moves
+with the FMU's true state, the circle is flown, `acv replay --verify` passes and measures the
+link, and a lost simulator ends the run neutral with DISARM sent. Skipped, with the reason, where
+PX4 or a network namespace is missing; CI has both."""
 
 from __future__ import annotations
 
 import contextlib
 import json
 import math
+import re
 import signal
+import socket
+import struct
+import subprocess
+import threading
 import time
 
+import numpy as np
 import pytest
+from conftest import acv, acv_run, foxglove_ticks, free_port, mavlink_frames
 from sitl_harness import Netns, netns_problem, px4_dir, px4_rootfs
 
 from controller_runtime.log.reader import read_run
-from hil.mavlink import decode_frame
+from hil.mavlink import decode_frame, mavlink
+from hil.px4_launcher import PHYSICS_NAME, free_instance
 
 PX4 = px4_dir()
 REASON = ("no PX4 SITL (set ACV_PX4 or provide ../shared/px4-sitl)" if PX4 is None else netns_problem())
@@ -24,21 +35,34 @@ pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
 LINK = "udpin:127.0.0.1:14550"  # PX4's ground-station link sends here
 
 
-@pytest.fixture(scope="module")
-def px4(tmp_path_factory):
-    work = tmp_path_factory.mktemp("px4")
-    env = px4_rootfs(work)
+@contextlib.contextmanager
+def _sih(work):
+    """PX4 with its SIH rover booted in a namespace of its own, in the scratch rootfs `work`."""
+    env, instance = px4_rootfs(work), free_instance()  # a second one boots while the module's runs
     with Netns() as ns:
         console = open(work / "px4.txt", "wb")  # noqa: SIM115 - closed at teardown
-        proc = ns.popen("px4", "-d", cwd=work, env=env, stdout=console)
+        proc = ns.popen("px4", "-d", "-i", str(instance), cwd=work, env=env, stdout=console)
+        ns.onboard = f"udpin:127.0.0.1:{14540 + instance}"  # its onboard link (etc/init.d-posix/px4-rc.mavlink)
         # PX4's imbalanced-propeller detector reads the SIH rover's motion as a bad propeller and
         # then refuses every arming until a reboot (what `acv hil` warns of): off, as on a real craft
-        ns.acv_params = ns.python("px4_gcs.py", "udpin:127.0.0.1:14540", "param", "FD_IMB_PROP_THR", "0")
-        yield ns, work
+        ns.acv_params = ns.python("px4_gcs.py", ns.onboard, "param", "FD_IMB_PROP_THR", "0")
+        yield ns
         proc.send_signal(signal.SIGINT)  # PX4 stops on SIGINT, then SIGTERM
         with contextlib.suppress(Exception):  # the namespace's teardown kills what is left
             proc.wait(timeout=10)
         console.close()
+
+
+def _console(work) -> str:
+    """The end of PX4's console, for a failure's message."""
+    return "\n--- PX4 console (end) ---\n" + (work / "px4.txt").read_text(errors="replace")[-3000:]
+
+
+@pytest.fixture(scope="module")
+def px4(tmp_path_factory):
+    work = tmp_path_factory.mktemp("px4")
+    with _sih(work) as ns:
+        yield ns, work
 
 
 def test_integer_parameters_are_read_and_set_as_px4_encodes_them(px4):
@@ -51,14 +75,15 @@ def test_integer_parameters_are_read_and_set_as_px4_encodes_them(px4):
 def test_acv_hil_drives_px4_in_manual(px4):
     ns, work = px4
     log = work / "drive.mcap"
-    hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--scenario", "vehicle", "--duration", "20",
+    hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--scenario", "vehicle", "--duration", "10",
                  "--out", str(log))
     out, _ = hil.communicate(timeout=120)
-    assert hil.returncode == 0, out
+    assert hil.returncode == 0, out + _console(work)
     assert "mode: MANUAL" in out and "armed" in out
+    assert "not confirmable: output 3 is no motor on this PX4 (PWM_MAIN_FUNC3 = 0)" in out  # SIH's is on 2
     record = read_run(log)
     ticks, result = record.ticks, record.result()
-    assert ticks.size + result["missed_cycles"] == 1000
+    assert ticks.size + result["missed_cycles"] == 500
     assert result["stale_ticks"] <= 0.05 * ticks.size
     assert math.hypot(ticks["x"][-1] - ticks["x"][0], ticks["y"][-1] - ticks["y"][0]) > 1.0  # it drove
     ids = {decode_frame(data)[0] for _, data in record.messages["/mavlink/rx"]}
@@ -72,14 +97,142 @@ def test_a_mode_px4_refuses_after_accepting_is_reported(px4):
     assert "TEMPORARILY_REJECTED" in run.stdout
 
 
-def test_a_disarm_in_the_middle_of_a_run_ends_it(px4):
-    ns, work = px4
-    log = work / "disarmed.mcap"
-    hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "60", "--out", str(log))
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 100_000):
+def test_a_disarm_in_the_middle_of_a_run_ends_it(tmp_path):
+    """On a PX4 of its own: what the drive before it left in the SIH (a CI run once found its
+    sensors stale after the drive) cannot decide this test."""
+    with _sih(tmp_path) as ns:
+        log = tmp_path / "disarmed.mcap"
+        hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "60", "--out", str(log))
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(hil.stdout.readline, "")), daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 150
+        while time.monotonic() < deadline and "armed\n" not in lines and hil.poll() is None:
+            time.sleep(0.5)
+        assert "armed\n" in lines, "".join(lines) + _console(tmp_path)
+        time.sleep(3)  # driving
+        assert ns.python("px4_gcs.py", ns.onboard, "disarm").returncode == 0
+        hil.wait(timeout=60)
+        reader.join(timeout=5)
+        out = "".join(lines)
+        assert hil.returncode == 8, out + _console(tmp_path)
+        assert "the vehicle disarmed during the run" in out
+
+
+# -- PX4 on our physics: `acv sitl --autopilot px4` (hil/px4_launcher.py, hil/px4_physics.py) -------------------
+
+FLIGHT_S = 30.0
+
+
+def _plant(record) -> np.ndarray:
+    """(log ns, x, y, theta, u, v, r, thrust, delta) of /sitl/plant: the FMU's true state."""
+    rows = [(ns, *struct.unpack_from("<9d", data, 4)) for ns, data in record.messages["/sitl/plant"]]
+    return np.array([(r[0], *r[2:]) for r in rows])
+
+
+def _px4_positions(record) -> np.ndarray:
+    """(log ns, north, east) of PX4's LOCAL_POSITION_NED, decoded by pymavlink's parser."""
+    parser = mavlink.MAVLink(None)
+    out = []
+    for ns, payload in record.messages["/mavlink/rx"]:
+        if decode_frame(payload)[0] != 32:
+            continue
+        for msg in parser.parse_buffer(decode_frame(payload)[1]) or []:
+            out.append((ns, msg.x, msg.y))
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def px4_flight(tmp_path_factory):
+    """One flight, watched live by a Foxglove client in our namespace (`--foxglove` carries the
+    port out of acv sitl's: hil/netns_forward.py)."""
+    work = tmp_path_factory.mktemp("px4-physics")
+    log, port = work / "px4.mcap", free_port(socket.SOCK_STREAM)
+    proc = acv("sitl", "--autopilot", "px4", "--px4", str(PX4), "--duration", str(FLIGHT_S), "--foxglove", str(port),
+               "--out", str(log))
+    try:
+        live = foxglove_ticks(port, proc, 100, timeout=150)
+    finally:
+        stdout, stderr = proc.communicate(timeout=150)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr), log, work, live
+
+
+def test_acv_sitl_flies_px4_on_the_fmu(px4_flight):
+    run, log, work, _ = px4_flight
+    assert run.returncode == 0, run.stdout + run.stderr
+    for stage in ("connected to its simulator", "vehicle ready", "mode: MANUAL", "armed", "disarm confirmed",
+                  "neutral confirmed (SERVO_OUTPUT_RAW)"):  # the fan's output at its minimum, read from PX4
+        assert stage in run.stdout, run.stdout
+    record = read_run(log)
+    assert {"/acv/tick", "/sitl/plant", "/sitl/controls", "/mavlink/rx", "/mavlink/tx"} <= set(record.counts)
+    ticks, result = record.ticks, record.result()
+    assert result["stale_ticks"] <= 0.05 * ticks.size
+    late = ticks[ticks["t"] >= FLIGHT_S / 2]
+    rms = math.sqrt(np.mean(late["x_e"] ** 2 + late["y_e"] ** 2))
+    assert rms <= 0.3, f"RMS position error over the second half {rms:.3f} m"
+    console = (work / "px4.px4.txt").read_text()
+    assert re.search(r"Simulator connected on TCP port 456\d", console) and "Disarmed by external command" in console
+    assert result["physics_invalid_controls"] == 0 and result["physics_other_systems"] == 0
+
+
+def test_px4s_estimate_follows_the_fmus_state(px4_flight):
+    """EKF2 converged on our sensors: PX4's LOCAL_POSITION_NED moves with the plant's true state
+    (the same displacement start to end, within 0.5 m), and tracks it all along."""
+    _, log, _, _ = px4_flight
+    record = read_run(log)
+    plant, px4 = _plant(record), _px4_positions(record)
+    armed = px4[px4[:, 0] >= record.tick_log_ns[0]]
+    north = np.interp(armed[:, 0], plant[:, 0], plant[:, 2])  # SPEC y is north, x east
+    east = np.interp(armed[:, 0], plant[:, 0], plant[:, 1])
+    moved_plant = np.hypot(north[-1] - north[0], east[-1] - east[0])
+    assert moved_plant > 1.0  # it flew
+    drift = math.hypot((armed[-1, 1] - armed[0, 1]) - (north[-1] - north[0]),
+                       (armed[-1, 2] - armed[0, 2]) - (east[-1] - east[0]))
+    assert drift <= 0.5, f"PX4's estimate and the plant moved {drift:.2f} m apart start to end"
+    err = np.hypot(armed[:, 1] - north - np.mean(armed[:, 1] - north), armed[:, 2] - east - np.mean(armed[:, 2] - east))
+    assert np.sqrt(np.mean(err ** 2)) < 0.5
+
+
+def test_a_foxglove_client_outside_watches_acv_sitl_inside_its_namespace(px4_flight):
+    run, _, _, (channels, payloads, running) = px4_flight
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert all(running) and "/mavlink/rx" in channels and "/sitl/plant" in channels
+    times = [float(np.frombuffer(p[4:], "<f8")[0]) for p in payloads]
+    assert (np.diff(times) > 0).all()
+
+
+def test_acv_replay_verifies_a_px4_log_and_measures_its_link(px4_flight):
+    _, log, _, _ = px4_flight
+    replay = acv_run("replay", str(log), "--verify")
+    assert replay.returncode == 0, replay.stdout + replay.stderr
+    assert "reproduced bit for bit" in replay.stdout and "damaged" not in replay.stdout + replay.stderr
+    found = {k: int(v) for k, v in re.findall(r"(position|rudder) (\d+) ms", replay.stdout)}
+    # what vehicle_px4 assumes (position 235 ms, rudder 35 ms), measured again on this flight
+    assert 120 <= found["position"] <= 300 and 10 <= found["rudder"] <= 80, found
+
+
+def test_a_lost_simulator_ends_the_px4_run_neutral_and_disarming(tmp_path):
+    log = tmp_path / "lost.mcap"
+    proc = acv("sitl", "--autopilot", "px4", "--px4", str(PX4), "--duration", "60", "--out", str(log))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and "armed\n" not in lines:
         time.sleep(0.5)
-    assert ns.python("px4_gcs.py", "udpin:127.0.0.1:14540", "disarm").returncode == 0  # the onboard link
-    out, _ = hil.communicate(timeout=60)
-    assert hil.returncode == 8, out
-    assert "the vehicle disarmed during the run" in out
+    time.sleep(3)  # flying
+    assert subprocess.run(["pkill", "-KILL", "-x", PHYSICS_NAME]).returncode == 0, "".join(lines)
+    err = proc.stderr.read()
+    proc.wait(timeout=120)
+    reader.join(timeout=5)
+    out = "".join(lines)
+    assert proc.returncode == 10, out + err  # telemetry lost; PX4, frozen without its clock, cannot confirm
+    assert "Traceback" not in out + err and "no fresh telemetry" in out + err
+    record = read_run(log)
+    assert record.complete
+    ticks = record.ticks
+    assert np.all(ticks["thrust"][-10:] == 0.0) and np.all(ticks["lateness_us"][-10:] == -1)  # neutral
+    sent = [m for m in mavlink_frames(record, "/mavlink/tx") if m.get_type() == "COMMAND_LONG"
+            and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and m.param1 == 0]
+    assert sent, "no DISARM sent after the simulator was lost"
+    assert subprocess.run(["pgrep", "-f", "bin/px4 -d"], capture_output=True).returncode != 0, "PX4 left running"

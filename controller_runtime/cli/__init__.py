@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 
 from controller_runtime.errors import UserError
@@ -19,12 +20,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from controller_runtime.cli import commands_hil, commands_sim, commands_sweep
+    from controller_runtime.cli import commands_hil, commands_sim, commands_sitl, commands_sweep
 
     parser = _Parser(prog="acv", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     commands_sim.add(sub)
     commands_hil.add(sub)
+    commands_sitl.add(sub)
     commands_sweep.add(sub)
     return parser
 
@@ -58,6 +60,10 @@ def run() -> int:
     every object the run left (gc.freeze: tens of milliseconds of a short run's wall time)."""
     import gc
 
-    status = main()
+    try:
+        status = main()
+    except BrokenPipeError:  # `acv sim | head`: the reader left; the run and its log are complete
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        return 141  # as a shell reports SIGPIPE
     gc.freeze()
     return status

@@ -23,36 +23,6 @@ def _host_port(text: str, default_port: int) -> tuple[str, int]:
     return host, number
 
 
-def _sitl_physics(args: argparse.Namespace) -> int:
-    from controller_runtime.runtime import default_log_path
-    from controller_runtime.scenario import load_scenario
-    from hil.calibration import calibration_of
-    from hil.sitl_physics import run_sitl_physics
-
-    scenario = load_scenario(args.scenario, args.config)
-    host, port = _host_port(args.listen, 9002)
-    calibration = calibration_of(scenario, args.steering_channel, args.throttle_channel)
-    out = Path(args.out) if args.out else default_log_path(scenario.name, "sitl")
-    print(f"acv sitl-physics: listening on {host}:{port} for ArduPilot SITL (--model JSON), steering channel "
-          f"{calibration.steering.channel}, throttle channel {calibration.throttle.channel}; Ctrl-C stops",
-          flush=True)
-    try:
-        c = run_sitl_physics(scenario, calibration, host, port, out, duration=args.duration)
-    except OSError as exc:
-        raise UserError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
-    refused = ", ".join(f"{k} {v}" for k, v in c.refused.items()) or "0"
-    print(f"frames {c.frames}, replies {c.replies}, resends {c.resends}, restarts {c.restarts}, rate changes "
-          f"{c.rate_changes}, lost {c.lost_frames}, late {c.late_frames}, refused {refused}")
-    if c.other_peers:
-        print(f"  warning: {c.other_peers} datagrams from addresses other than the SITL that drove the plant were "
-              "dropped: another process is sending to this port")
-    print(f"log: {out.resolve()}")
-    if c.log_error:
-        print(f"acv sitl-physics: {c.log_error}; stopped serving SITL, what reached the disk is kept", file=sys.stderr)
-        return 6
-    return 0
-
-
 def _vehicle(args: argparse.Namespace) -> int:
     from controller_runtime.scenario import load_scenario
     from fmu_plant.build import ensure_fmu
@@ -128,88 +98,6 @@ def _hil(args: argparse.Namespace) -> int:
     return report_bridge(bridge.run())
 
 
-def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
-    """An emulated link's delay added to what the vehicle controller predicts over (V-5): the
-    telemetry is that much older, each command that much later, as a user measures on a link."""
-    from controller_runtime.scenario import load_scenario
-
-    if emulate is None or not emulate.delay_s:
-        return {}
-    ctrl = load_scenario(args.scenario, args.config).config.controller
-    if not hasattr(ctrl, "state_age"):
-        return {}
-    d, age = emulate.delay_s, ctrl.state_age
-    return {"controller.command_delay": ctrl.command_delay + d, "controller.state_age.position": age.position + d,
-            "controller.state_age.heading": age.heading + d, "controller.state_age.velocity": age.velocity + d,
-            "controller.state_age.yaw_rate": age.yaw_rate + d}
-
-
-def _live_into_netns(port: int | None) -> None:
-    """--foxglove on acv sitl: the outer namespace's 127.0.0.1:port joined to the writer's server
-    inside the private one (hil.netns_forward), through a Unix socket the child learns by name."""
-    if port is None:
-        return
-    import os
-    import tempfile
-
-    from hil import netns_forward
-
-    path = os.path.join(tempfile.mkdtemp(prefix="acv-foxglove-"), "live.sock")
-    os.environ[netns_forward.ENV] = path
-    try:
-        netns_forward.outer(port, path)
-    except OSError as exc:
-        raise UserError(f"--foxglove cannot serve on {opt.LIVE_HOST}:{port}: {exc.strerror or exc}") from None
-    _say(opt.live_view_line(port))
-
-
-def _sitl(args: argparse.Namespace) -> int:
-    import os
-
-    from controller_runtime.scenario import load_scenario, with_overrides
-    from hil import netns_forward
-    from hil.bridge import BridgeConfig
-    from hil.link_emulator import Impairment
-    from hil.preflight import Refused
-    from hil.sitl_launcher import in_private_netns, rerun_in_private_netns, run_sitl
-
-    emulate = Impairment.parse(args.emulate_link) if args.emulate_link else None
-    scenario = with_overrides(load_scenario(args.scenario, args.config, _with_link_delay(args, emulate)), None,
-                              args.rate)
-    config = BridgeConfig(url="tcp:127.0.0.1:5760", autopilot="ardupilot", method=args.method, rate=scenario.rate,
-                          duration=args.duration if args.duration is not None else scenario.duration,
-                          ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout)
-    config.check()  # every option is refused here, before a namespace or SITL is made
-    try:
-        if not in_private_netns():
-            _live_into_netns(args.foxglove)
-            return rerun_in_private_netns(sys.argv[1:] if args.argv is None else args.argv)
-        if args.foxglove is not None and os.environ.get(netns_forward.ENV):
-            netns_forward.inner(os.environ[netns_forward.ENV])
-            config.live = ("127.0.0.1", netns_forward.INNER_PORT)
-        binary = Path(args.ardupilot) if args.ardupilot else _default_ardupilot()
-        out = Path(args.out) if args.out else None
-        result = run_sitl(scenario, binary, config, out, boot_speedup=args.speedup,
-                          extra_parms=tuple(Path(p) for p in args.param_file), say=_say, emulate=emulate)
-    except Refused as exc:
-        print(f"acv sitl: {exc}", file=sys.stderr)
-        return 5
-    return report_bridge(result)
-
-
-def _default_ardupilot() -> Path:
-    import os
-
-    from controller_runtime.errors import UserError
-
-    checkout = Path(__file__).resolve().parents[2]
-    for candidate in (os.environ.get("ACV_ARDUPILOT"), "../shared/ardupilot-sitl/ardurover",
-                      checkout.parent / "shared" / "ardupilot-sitl" / "ardurover"):
-        if candidate and Path(candidate).is_file():
-            return Path(candidate).resolve()
-    raise UserError("give --ardupilot PATH (ArduPilot's SITL binary, ardurover) or set ACV_ARDUPILOT")
-
-
 def _say(text: str) -> None:
     print(text, flush=True)
 
@@ -233,42 +121,6 @@ def report_bridge(result) -> int:
 
 
 def add(sub) -> None:
-
-    sitl_cmd = sub.add_parser("sitl", help="ArduPilot SITL flying the plant FMU under the controller, in one command")
-    sitl_cmd.add_argument("--ardupilot", help="ArduPilot Rover SITL binary (default: $ACV_ARDUPILOT, "
-                                              "../shared/ardupilot-sitl/ardurover)")
-    sitl_cmd.add_argument("--scenario", default="vehicle_sitl",
-                          help="scenario (plant, controller, reference, calibration; default vehicle_sitl: the vehicle "
-                               "scenario with SITL's link delays predicted over)")
-    sitl_cmd.add_argument("--config", help="scenario TOML file (instead of --scenario)")
-    sitl_cmd.add_argument("--duration", type=opt.DURATION, help="seconds to fly (default: the scenario's duration)")
-    sitl_cmd.add_argument("--rate", type=opt.RATE, default=50.0, help="control rate [Hz] (default 50)")
-    sitl_cmd.add_argument("--speedup", type=opt.number(0.0, 100.0), default=10.0,
-                          help="SITL speedup while it boots (default 10); the run itself is at 1")
-    sitl_cmd.add_argument("--method", choices=("rc_override", "manual_control"), default="rc_override")
-    opt.add_live_view(sitl_cmd)
-    sitl_cmd.add_argument("--emulate-link", metavar="'delay 40ms 10ms loss 3%'",
-                          help="SITL and the bridge through a degraded link, in netem's words (delay D [J], loss P%%, "
-                               "reorder P%%, rate Rbit); its delay is added to what the controller predicts over")
-    sitl_cmd.add_argument("--param-file", action="append", default=[], help="more ArduPilot parameter files")
-    sitl_cmd.add_argument("--ready-timeout", type=opt.TIMEOUT, default=120.0, help="wait for EKF and prearm [s]")
-    sitl_cmd.add_argument("--telemetry-timeout", type=opt.STALE_AFTER, default=0.5,
-                          help="state older than this is stale [s]")
-    sitl_cmd.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
-    sitl_cmd.set_defaults(func=_sitl, argv=None)
-
-    sitl = sub.add_parser("sitl-physics", help="answer ArduPilot SITL's JSON physics backend with the plant FMU")
-    sitl.add_argument("--listen", default="127.0.0.1:9002", help="UDP HOST:PORT (default 127.0.0.1:9002)")
-    sitl.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
-    sitl.add_argument("--config", help="scenario TOML file (instead of --scenario)")
-    sitl.add_argument("--steering-channel", type=opt.CHANNEL,
-                      help="servo channel of the steering (default: scenario, 1)")
-    sitl.add_argument("--throttle-channel", type=opt.CHANNEL,
-                      help="servo channel of the throttle (default: scenario, 3)")
-    sitl.add_argument("--duration", type=opt.DURATION, help="stop after this many seconds (default: Ctrl-C)")
-    sitl.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-sitl.mcap)")
-    sitl.set_defaults(func=_sitl_physics)
-
     veh = sub.add_parser("vehicle", help="a MAVLink vehicle backed by the plant FMU (ArduPilot or PX4 flavour)")
     veh.add_argument("--listen", type=opt.mavlink_url, default="udpin:127.0.0.1:14550",
                      help="pymavlink URL (default udpin:127.0.0.1:14550)")
