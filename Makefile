@@ -30,10 +30,10 @@ jsdeps:
 		> $(VENV)/npm-install.log 2>&1 || (tail -20 $(VENV)/npm-install.log; exit 1); fi
 
 # Two pytest workers, each module on one (a module's autopilot boots once): most of the suite
-# waits on wall-clock flights, so two halve its time even on two CPUs.
+# waits on wall-clock flights, so two halve its time even on two CPUs. The 20 slowest tests are listed.
 TEST_WORKERS ?= 2
 test: fmu lint jsdeps
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope --durations=20
 
 bench: fmu
 	$(BIN)/python bench/fmu_step.py

@@ -4,20 +4,23 @@ the same run.
 (1) Speed as a user sees it: `acv sim --scenario paper` (10 s at 1 kHz, full MCAP logging, the
     summary printed) as a whole process, beside a whole process of fmpy's own `simulate_fmu`
     driving the same FMU open loop with the same inputs (the commands the closed loop logged) and
-    start values (bench/fmpy_open_loop.py). Pairs run alternately; medians of N pairs and their
-    ratio (goal: acv / fmpy <= 0.8).
+    start values (bench/fmpy_open_loop.py), and beside both the same `acv sim` with its tick loop
+    in Python (ACV_NATIVE=0, what runtime/native_loop.py replaces). They run alternately; medians
+    of N rounds and their ratio (goal: acv / fmpy <= 1.1). (1b) the same for a long run, --long-seconds (300, one pair
+    by default; goal <= 0.35: the loop's own cost per tick, start-up no longer counting).
 (2) Wall-clock timing: a bare sleep-then-spin loop at 1 kHz doing nothing and the runtime's
     closed loop at 1 kHz with logging, alternately in rounds under the same real-time settings:
     missed periods per second and lateness p50 / p99 / max of both (medians of the rounds) (goals: the runtime's missed
     per second <= 2 x the bare loop's + 1, its p99 <= 1.5 x the bare loop's).
 
-usage: python bench/cosim.py [--pairs N] [--wall-seconds S] [--rounds R]
+usage: python bench/cosim.py [--pairs N] [--long-seconds S] [--long-pairs N] [--wall-seconds S] [--rounds R]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -37,38 +40,44 @@ from fmu_plant.build import ensure_fmu
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _timed(cmd: list[str]) -> float:
+def _timed(cmd: list[str], env: dict[str, str] | None = None) -> float:
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT, env=env)
     return time.perf_counter() - t0
 
 
-def speed(tmp: Path, fmu: Path, pairs: int) -> None:
-    scenario = load_scenario("paper")
-    first = tmp / "inputs.mcap"
-    subprocess.run([sys.executable, "-m", "controller_runtime.cli", "sim", "--scenario", "paper", "--out", str(first)],
-                   check=True, capture_output=True, cwd=ROOT)
+def speed(tmp: Path, fmu: Path, pairs: int, seconds: float, goal: float, label: str) -> None:
+    """acv sim and simulate_fmu as whole processes on the paper scenario run for `seconds`."""
+    scenario = with_overrides(load_scenario("paper"), duration=seconds)
+    first = tmp / f"inputs-{seconds:g}.mcap"
+    sim = [sys.executable, "-m", "controller_runtime.cli", "sim", "--scenario", "paper", "--duration", f"{seconds:g}"]
+    subprocess.run([*sim, "--out", str(first)], check=True, capture_output=True, cwd=ROOT)
     ticks = read_run(first).ticks
     table = np.zeros(ticks.size, dtype=[("time", float), ("T", float), ("delta", float)])
     table["time"], table["T"], table["delta"] = ticks["t"], ticks["thrust"], ticks["delta"]
     np.save(tmp / "inputs.npy", table)
     (tmp / "start.json").write_text(json.dumps(scenario.plant_parameters()))
     fmpy_cmd = [sys.executable, str(ROOT / "bench" / "fmpy_open_loop.py"), str(fmu), str(tmp / "inputs.npy"),
-                str(tmp / "start.json"), f"{scenario.duration:g}"]
-    acv_s, fmpy_s = [], []
+                str(tmp / "start.json"), f"{seconds:g}"]
+    acv_s, fmpy_s, py_s = [], [], []
+    python_loop = {**os.environ, "ACV_NATIVE": "0"}  # the same run with the tick loop in Python
     for i in range(pairs):
-        acv_cmd = [sys.executable, "-m", "controller_runtime.cli", "sim", "--scenario", "paper", "--out",
-                   str(tmp / f"run{i}.mcap")]
-        order = [(acv_cmd, acv_s), (fmpy_cmd, fmpy_s)]
-        for cmd, into in order if i % 2 == 0 else order[::-1]:
-            into.append(_timed(cmd))
+        order = [([*sim, "--out", str(tmp / f"run{i}.mcap")], acv_s, None), (fmpy_cmd, fmpy_s, None),
+                 ([*sim, "--out", str(tmp / f"py{i}.mcap")], py_s, python_loop)]
+        for cmd, into, env in order if i % 2 == 0 else order[::-1]:
+            into.append(_timed(cmd, env))
     a, f = statistics.median(acv_s), statistics.median(fmpy_s)
     wall = read_run(tmp / "run0.mcap").result()["wall_s"]
-    print(f"(1) paper scenario, 10 s at 1 kHz, whole processes (median of {pairs} pairs, run alternately)")
+    print(f"{label} paper scenario, {seconds:g} s at 1 kHz, whole processes (median of {pairs} pairs, run alternately)")
     print(f"    acv sim, full MCAP logging    {a:6.3f} s   (each: {', '.join(f'{x:.3f}' for x in acv_s)}; "
           f"control loop {wall:.3f} s, {wall / ticks.size * 1e6:.1f} us per tick)")
-    print(f"    fmpy simulate_fmu, open loop  {f:6.3f} s   (each: {', '.join(f'{x:.3f}' for x in fmpy_s)})")
-    print(f"    ratio acv / fmpy: {a / f:.2f}  (goal <= 0.8)")
+    print(f"    fmpy simulate_fmu, open loop  {f:6.3f} s   (each: {', '.join(f'{x:.3f}' for x in fmpy_s)}; "
+          f"{f / ticks.size * 1e6:.1f} us per tick)")
+    p_wall = read_run(tmp / "py0.mcap").result()["wall_s"]
+    print(f"    acv sim, tick loop in Python  {statistics.median(py_s):6.3f} s   (ACV_NATIVE=0; control loop "
+          f"{p_wall:.3f} s, {p_wall / ticks.size * 1e6:.1f} us per tick)")
+    print(f"    ratio acv / fmpy: {a / f:.2f}  (goal <= {goal:g}); with the loop in Python "
+          f"{statistics.median(py_s) / f:.2f}", flush=True)
 
 
 def bare_loop(seconds: float, rate: float = 1000.0, spin_us: float = 200.0) -> dict:
@@ -124,12 +133,16 @@ def wall_clock(tmp: Path, fmu: Path, seconds: float, rounds: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pairs", type=int, default=3)
+    parser.add_argument("--long-seconds", type=float, default=300.0, help="(1b)'s run; 0 skips it")
+    parser.add_argument("--long-pairs", type=int, default=1)
     parser.add_argument("--wall-seconds", type=float, default=60.0)
     parser.add_argument("--rounds", type=int, default=3, help="alternations of bare loop and runtime in (2)")
     args = parser.parse_args()
     fmu = ensure_fmu(3)
     with tempfile.TemporaryDirectory() as tmp_name:
-        speed(Path(tmp_name), fmu, args.pairs)
+        speed(Path(tmp_name), fmu, args.pairs, 10.0, 1.1, "(1)")
+        if args.long_seconds > 0:
+            speed(Path(tmp_name), fmu, args.long_pairs, args.long_seconds, 0.35, "(1b)")
         if args.wall_seconds > 0:
             wall_clock(Path(tmp_name), fmu, args.wall_seconds, args.rounds)
 

@@ -215,3 +215,79 @@ def test_the_flown_path_is_drawn_at_least_every_2_s_in_bounded_memory(tmp_path):
     for k in range(1_000_000):  # 14 hours at 20 Hz: still bounded, and spread over all of it
         path.add(k * 0.05, float(k), 0.0)
     assert len(path.points) <= FlownPath.MAX_POINTS and path.points[-1][0] > 0.99e6
+
+
+@pytest.mark.parametrize("kill_after", [0.05, 0.13, 0.31])
+def test_a_helper_killed_in_the_middle_of_a_send_loses_only_its_own_frames(tmp_path, kill_after):
+    """A SITL physics process sends its frames on a channel of its own (RunLog.helper): killed
+    while a 1 MB batch is half in its pipe, it leaves that channel broken, and the log the
+    control process goes on writing loses nothing of its own."""
+    import multiprocessing as mp
+
+    from controller_runtime.log.writer import LogSpec, RunLog
+
+    spec = LogSpec(path=tmp_path / "helper.mcap", start_ns=time.time_ns(), helpers=1,
+                   extra_channels=[("/helper", "acv_msgs/msg/Blob", "cdr", "uint8[] data\n")])
+    log = RunLog(spec, realtime=True)
+
+    def helper() -> None:
+        frames = log.helper(0)
+        while True:  # batches of 64 frames of 16 KB: each put is 1 MB through a 64 KB pipe
+            frames.frame("/helper", time.time_ns(), b"\x00\x01\x00\x00" + bytes(16384))
+
+    child = mp.get_context("fork").Process(target=helper)
+    child.start()
+    time.sleep(kill_after)
+    os.kill(child.pid, signal.SIGKILL)
+    child.join()
+    n = 2000
+    for k in range(n):
+        log.row[0] = k * 1e-3
+        log.push()
+        if k % 500 == 0:
+            log.event(k * 1e-3, "info", f"tick {k}")
+        time.sleep(0.0002)
+    result = log.close({"status": "completed"})
+    assert "error" not in result, result
+    record = read_run(spec.path)
+    assert record.complete and record.ticks.size == n and np.array_equal(record.ticks["t"], np.arange(n) * 1e-3)
+    assert [m for m in log_messages(record) if m.startswith("tick")] == [f"tick {k}" for k in range(0, n, 500)]
+    assert record.result()["status"] == "completed"
+
+
+def test_ticks_added_as_runs_make_the_same_file_as_one_by_one(paper_log, tmp_path):
+    """log.mcap_bulk against mcap's own add_message: the same ticks (the paper run's rows, their
+    times shifted so that half-nanoseconds round both ways) through the writer with and without
+    it, across several chunks, /tf and the flown path between the runs: the same bytes."""
+    import io
+
+    from controller_runtime.log.mcap_bulk import TickBulk
+    from controller_runtime.log.writer import LogSpec
+    from controller_runtime.log.writer_process import _Writer
+
+    ticks = read_run(paper_log[1]).ticks
+    one = np.column_stack([ticks[name] for name in TICK_FIELDS]).astype(float)
+    rows = np.vstack([one + np.eye(1, one.shape[1]) * 2.0 * k for k in range(6)])  # 12 s of ticks
+    rows[:, 0] += 0.5e-9
+    files = []
+    for bulk in (True, False):
+        stream = io.BytesIO()
+        w = _Writer(LogSpec(path=tmp_path / "x.mcap", start_ns=1_700_000_000_000_000_001, metadata={}), stream)
+        assert (w.bulk is not None) is True  # mcap's internals are as log.mcap_bulk reads them
+        if not bulk:
+            w.bulk = None
+        for i in range(0, rows.shape[0], 3000):
+            w.ticks_out(rows[i:i + 3000], epoch_ns=7)
+        w.mcap.finish()
+        files.append(stream.getvalue())
+    assert len(files[0]) > 4 * 256 * 1024 and files[0] == files[1]
+    assert TickBulk.of(object()) is None  # anything else: one message at a time
+
+    class Tee:  # as log.live.LiveTee wraps the writer: its live clients must see every tick
+        def __init__(self, inner) -> None:
+            self.inner = inner
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    assert TickBulk.of(Tee(w.mcap)) is None

@@ -55,7 +55,8 @@ def _sim(args: argparse.Namespace) -> int:
         print(opt.live_view_line(args.foxglove), flush=True)
     result = run_cosim(scenario, Path(args.out) if args.out else None, realtime=args.realtime,
                        progress=sys.stderr.isatty(), live=live)
-    clock = f"wall clock, {result.scheduler}" if args.realtime else "simulated clock"
+    loop = result.result.get("tick_loop", "")
+    clock = f"wall clock, {result.scheduler}" if args.realtime else f"simulated clock, tick loop in {loop}"
     print(f"acv sim: scenario {scenario.name} ({scenario.description}); {scenario.controller_type} at "
           f"{scenario.rate:g} Hz, {clock}")
     if result.status == "log_failed":  # the metrics are the writer's, and it stopped

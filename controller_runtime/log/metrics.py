@@ -8,6 +8,7 @@ telemetry (lateness_us = -1) are counted, not measured."""
 
 from __future__ import annotations
 
+import ctypes
 import math
 from typing import Any
 
@@ -141,19 +142,28 @@ class MetricsSink:
 
         self.row = [0.0] * len(TICK_FIELDS)
         self._buf = np.zeros((self.BATCH, len(TICK_FIELDS)))
-        self._n = 0
+        self._counts = (ctypes.c_int64 * 2)()  # rows in the batch, and 0: a ring that is never read from
         self.metrics = TickMetrics()
 
     def push(self) -> None:
-        self._buf[self._n] = self.row
-        self._n += 1
-        if self._n == self.BATCH:
+        n = self._counts[0]
+        self._buf[n] = self.row
+        self._counts[0] = n = n + 1
+        if n == self.BATCH:
             self._flush()
 
+    def native_target(self) -> tuple[int, int, int]:
+        """Where a producer in C writes rows (runtime.native_loop): the batch."""
+        return self._buf.ctypes.data, self.BATCH, ctypes.addressof(self._counts)
+
+    def native_full(self) -> None:
+        self._flush()
+
     def _flush(self) -> None:
-        if self._n:
-            self.metrics.update(self._buf[: self._n])
-            self._n = 0
+        n = self._counts[0]
+        if n:
+            self.metrics.update(self._buf[:n])
+            self._counts[0] = 0
 
     def event(self, t: float | None, level: str, message: str) -> None:
         pass

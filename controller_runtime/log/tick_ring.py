@@ -65,10 +65,16 @@ class TickRing:
         counts[0] = written + 1  # published after the row is in place
         return True
 
+    def native_target(self) -> tuple[int, int, int]:
+        """(address of the rows, capacity, address of [written, read]) for a producer in C."""
+        return ctypes.addressof(self._flat), self.capacity, ctypes.addressof(self._counts)
+
     # -- consumer -----------------------------------------------------------------------------
-    def pop_all(self) -> np.ndarray:
-        """Copy of every row written since the last call (possibly none), oldest first."""
+    def pop_all(self, limit: int | None = None) -> np.ndarray:
+        """Copy of the rows written since the last call (possibly none, at most `limit`), oldest first."""
         written, read = int(self.header[0]), int(self.header[1])
+        if limit is not None:
+            written = min(written, read + limit)
         out = self.rows[np.arange(read, written) % self.capacity]
         self.header[1] = written
         return out

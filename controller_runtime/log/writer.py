@@ -50,6 +50,7 @@ class LogSpec:
     progress_total: int = 0  # > 0: draw a progress bar on a terminal's stderr, from the writer
     writer_cpus: set[int] = field(default_factory=set)  # CPUs for the writer process (empty: any)
     live: tuple[str, int] | None = None  # (host, port): served live over Foxglove's protocol (log.live)
+    helpers: int = 0  # helper processes that send frames (RunLog.helper), each on a channel of its own
 
 
 def open_log_file(path: Path) -> int:
@@ -87,11 +88,11 @@ class RunLog:
         self.row = [0.0] * self.width  # filled by the control task, copied into the ring by push()
         ctx = mp.get_context("fork")
         self._events, self._done = ctx.Queue(), ctx.Queue()
+        self._helpers = [ctx.Queue() for _ in range(spec.helpers)]
         self.proc = ctx.Process(target=writer_main, name="acv-log-writer", daemon=False,
                                 args=(spec, fd, self.ring.name, self.width, self.ring.capacity, self._events,
-                                      self._done, os.getpid()))
-        self._frames: list[tuple[str, int, bytes]] = []
-        self._frames_since = time.monotonic()
+                                      self._done, os.getpid(), self._helpers))
+        self._frames = FrameBatch(lambda frames: self._events.put(("__frames__", frames)))
         self.stalls = 0  # pushes that waited for the writer (simulated clock)
         self.dropped = 0  # rows lost because the writer fell a whole ring behind (wall clock)
         self.result: dict | None = None
@@ -139,8 +140,18 @@ class RunLog:
             self.dropped += 1
             self.check()
             return
+        self.native_full()
+        ring.push(self.row)
+
+    def native_target(self) -> tuple[int, int, int]:
+        """Where a producer in C writes rows (runtime.native_loop): the ring itself."""
+        return self.ring.native_target()
+
+    def native_full(self) -> None:
+        """The ring is full (simulated clock): wait until the writer has made room."""
+        ring = self.ring
         self.stalls += 1
-        while not ring.push(self.row):
+        while ring.pending() >= ring.capacity:
             self.check()
             time.sleep(0.0005)
 
@@ -163,18 +174,17 @@ class RunLog:
         self._events.put(("/acv/log", ns, (level, message)))
 
     def frame(self, topic: str, ns: int, payload: bytes) -> None:
-        """A message of an extra channel (MAVLink frames, servo frames): batched, one queue put
-        per FRAME_BATCH frames or FRAME_BATCH_S seconds (a put costs tens of microseconds)."""
-        self._frames.append((topic, ns, payload))
-        now = time.monotonic()
-        if len(self._frames) >= FRAME_BATCH or now - self._frames_since >= FRAME_BATCH_S:
-            self.flush_frames(now)
+        """A message of an extra channel (MAVLink frames, servo frames), batched (FrameBatch)."""
+        self._frames.frame(topic, ns, payload)
 
-    def flush_frames(self, now: float | None = None) -> None:
-        if self._frames:
-            self._events.put(("__frames__", self._frames))
-            self._frames = []
-        self._frames_since = time.monotonic() if now is None else now
+    def flush_frames(self) -> None:
+        self._frames.flush()
+
+    def helper(self, index: int) -> HelperFrames:
+        """The frame channel of helper process `index` (< spec.helpers), for use in that process:
+        a helper killed in the middle of a send breaks its own channel, never the log's."""
+        return HelperFrames(self._helpers[index])
+
 
     def close(self, result: dict[str, Any] | None = None, timeout: float = 60.0) -> dict:
         """Send the run's result, tell the writer to finish, wait for it; its counts and metrics."""
@@ -198,3 +208,40 @@ class RunLog:
             self.proc.kill()
         self.ring.release()
         return self.result
+
+
+class FrameBatch:
+    """Frames batched into one `put` per FRAME_BATCH frames or FRAME_BATCH_S seconds (a queue put
+    costs tens of microseconds)."""
+
+    def __init__(self, put) -> None:
+        self.put = put
+        self._frames: list[tuple[str, int, bytes]] = []
+        self._since = time.monotonic()
+
+    def frame(self, topic: str, ns: int, payload: bytes) -> None:
+        self._frames.append((topic, ns, payload))
+        now = time.monotonic()
+        if len(self._frames) >= FRAME_BATCH or now - self._since >= FRAME_BATCH_S:
+            self.flush(now)
+
+    def flush(self, now: float | None = None) -> None:
+        if self._frames:
+            self.put(self._frames)
+            self._frames = []
+        self._since = time.monotonic() if now is None else now
+
+
+class HelperFrames(FrameBatch):
+    """`frame` and `close` for a helper process (a SITL physics backend), on its own channel."""
+
+    def __init__(self, channel) -> None:
+        super().__init__(channel.put)
+        self.channel = channel
+
+    def close(self) -> None:
+        """The rest, then the end of this channel (the writer waits for it, HELPER_GRACE_S at most)."""
+        self.flush()
+        self.channel.put(None)
+        self.channel.close()
+        self.channel.join_thread()

@@ -12,13 +12,18 @@ import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from controller_runtime.errors import UserError
 from controller_runtime.log.live import LiveTee
+from controller_runtime.log.mcap_bulk import TickBulk
 from controller_runtime.log.messages import (
+    CDR_LE,
     FLOWN_COLOR,
     FOXGLOVE_TOPICS,
     TICK_MSGDEF,
@@ -37,7 +42,9 @@ from controller_runtime.log.tick_ring import TICK_EPOCH, WRITER_FAILED, TickRing
 TF_MAX_HZ = 50.0
 FLOWN_PATH_EVERY_S = 1.5  # /acv/flown_path: the path so far every 1.5 s of run time, and at the end
 FLUSH_EVERY_S = 0.5
+HELPER_GRACE_S = 2.0  # at the end, how long a helper process's last frames are waited for
 CHUNK_SIZE = 256 * 1024
+BATCH_ROWS = 8192  # ticks taken from the ring at a time: a writer behind a C loop never copies the whole ring
 COMPRESSION = "zstd"  # bench/log_format.py: 14 % smaller than lz4 for 10 % more writer CPU
 
 
@@ -112,6 +119,7 @@ class _Writer:
                                   scene_line(spec.start_ns, spec.reference_path), spec.start_ns)
         self.mcap.flush()
         self.ticks = self.extra = 0
+        self.bulk = None if self.live else TickBulk.of(self.mcap)  # a live tee: one by one, each sent live too
         self.next_tf_ns = 0
         self.tf_every_ns = round(1e9 / TF_MAX_HZ)
         self.metrics = TickMetrics()
@@ -119,20 +127,37 @@ class _Writer:
 
     def ticks_out(self, rows, epoch_ns: int = 0) -> None:
         self.metrics.update(rows)
-        add, tick_ch, tf_ch = self.mcap.add_message, self.ch.tick, self.ch.topics["/tf"]
+        add, tf_ch = self.mcap.add_message, self.ch.topics["/tf"]
         start = self.spec.start_ns + epoch_ns
-        for row in rows:
-            ns = start + round(row[0] * 1e9)
-            add(tick_ch, ns, encode_tick(row), ns, sequence=self.ticks)
-            if ns >= self.next_tf_ns:  # /tf at most TF_MAX_HZ, whatever the tick rate
-                add(tf_ch, ns, frame_transform(ns, row[1], row[2], row[3]), ns, sequence=self.ticks)
+        # the batch's times at once (rint rounds half to even, as round() does); the ticks between
+        # two other messages go in as one run (log.mcap_bulk), in the order one by one would give
+        stamps = (start + np.rint(rows[:, 0] * 1e9).astype(np.int64)).tolist()
+        t, x, y = rows[:, 0].tolist(), rows[:, 1].tolist(), rows[:, 2].tolist()
+        flown, path_every, first, done = self.flown, round(FLOWN_PATH_EVERY_S * 1e9), self.ticks, 0
+        for i, ns in enumerate(stamps):
+            flown.add(t[i], x[i], y[i])
+            tf, path = ns >= self.next_tf_ns, ns >= self.next_path_ns
+            if tf or path:
+                self._ticks_run(stamps, rows, done, i + 1, first)
+                done = i + 1
+            if tf:  # /tf at most TF_MAX_HZ, whatever the tick rate
+                add(tf_ch, ns, frame_transform(ns, x[i], y[i], rows[i, 3]), ns, sequence=first + i)
                 self.next_tf_ns = ns + self.tf_every_ns
-            self.flown.add(row[0], row[1], row[2])
-            if ns >= self.next_path_ns:
+            if path:
                 self.path_out(ns)
-                self.next_path_ns = ns + round(FLOWN_PATH_EVERY_S * 1e9)
-            self.ticks += 1
-            self.last_ns = ns
+                self.next_path_ns = ns + path_every
+        self._ticks_run(stamps, rows, done, len(stamps), first)
+        self.ticks = first + len(stamps)
+        if stamps:
+            self.last_ns = stamps[-1]
+
+    def _ticks_run(self, stamps: list[int], rows, a: int, b: int, first: int) -> None:
+        """Rows a..b-1 as /acv/tick messages (encode_tick's bytes)."""
+        if self.bulk is not None:
+            self.bulk.add(self.ch.tick, stamps[a:b], rows[a:b], CDR_LE, first + a)
+            return
+        for i in range(a, b):
+            self.mcap.add_message(self.ch.tick, stamps[i], encode_tick(rows[i]), stamps[i], sequence=first + i)
 
     def path_out(self, ns: int) -> None:
         self.mcap.add_message(self.ch.topics["/acv/flown_path"], ns,
@@ -159,8 +184,39 @@ class _Writer:
         return result
 
 
+def _helper_reader(channel, into: queue.SimpleQueue) -> None:
+    """One helper's frames into the writer's own queue, until its end (None). A helper killed in
+    the middle of a put leaves a partial message that blocks this thread, never the writer."""
+    with contextlib.suppress(Exception):  # a broken channel ends its frames, not the log
+        for frames in iter(channel.get, None):
+            into.put(frames)
+    into.put(None)
+
+
+def _drain_helpers(w, frames: queue.SimpleQueue, still_open: int) -> int:
+    """The helpers' frames received so far, written; how many helpers have not ended."""
+    while True:
+        try:
+            batch = frames.get_nowait()
+        except queue.Empty:
+            return still_open
+        if batch is None:
+            still_open -= 1
+        else:
+            for frame in batch:
+                w.item_out(frame)
+
+
+def _finish_helpers(w, frames: queue.SimpleQueue, still_open: int) -> None:
+    """At the end: each helper's last frames, HELPER_GRACE_S at most (a killed one never ends)."""
+    deadline = time.monotonic() + HELPER_GRACE_S
+    while still_open and time.monotonic() < deadline:
+        still_open = _drain_helpers(w, frames, still_open)
+        time.sleep(0.01)
+
+
 def writer_main(spec, fd: int, ring_name: str, width: int, capacity: int, events: mp.Queue,
-                 done: mp.Queue, parent_pid: int) -> None:
+                done: mp.Queue, parent_pid: int, helpers: list | tuple = ()) -> None:
     """Body of the writer process: drain ticks and events into the MCAP file until told to stop."""
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the control process's to handle: it tells
         signal.signal(sig, signal.SIG_IGN)  # us to finish (or dies, and we finish what it published)
@@ -181,14 +237,19 @@ def writer_main(spec, fd: int, ring_name: str, width: int, capacity: int, events
         done.put({"error": f"cannot write the log {spec.path}: {getattr(exc, 'strerror', None) or exc}"})
         ring.release()
         return
+    helper_frames: queue.SimpleQueue = queue.SimpleQueue()
+    readers = [threading.Thread(target=_helper_reader, args=(c, helper_frames), daemon=True) for c in helpers]
+    for reader in readers:
+        reader.start()
     done.put("ready")  # the control loop starts only now, not while this process is starting
     result: dict[str, Any] = {}
     show_progress = spec.progress_total > 0 and sys.stderr.isatty()
     last_flush = time.monotonic()
     orphaned = stop_requested = False
+    helpers_open = len(helpers)
     try:
         while True:
-            rows = ring.pop_all()
+            rows = ring.pop_all(BATCH_ROWS)
             w.ticks_out(rows, int(ring.header[TICK_EPOCH]))
             while not stop_requested:
                 try:
@@ -204,6 +265,7 @@ def writer_main(spec, fd: int, ring_name: str, width: int, capacity: int, events
                         w.item_out(frame)
                 else:
                     w.item_out(item)
+            helpers_open = _drain_helpers(w, helper_frames, helpers_open)
             now = time.monotonic()
             if now - last_flush >= FLUSH_EVERY_S:
                 w.mcap.flush()
@@ -214,6 +276,7 @@ def writer_main(spec, fd: int, ring_name: str, width: int, capacity: int, events
             if os.getppid() != parent_pid:
                 orphaned = True  # the control process died: keep what it published, then finish
             if (stop_requested or orphaned) and not len(rows) and not ring.pending():
+                _finish_helpers(w, helper_frames, helpers_open)
                 break
             if not len(rows):
                 time.sleep(0.002)

@@ -18,6 +18,7 @@ from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
 from controller_runtime.runtime.closed_loop import ClosedLoop, check_state
 from controller_runtime.runtime.executive import Executive, SimulatedClock, Task, WallClock
 from controller_runtime.runtime.metadata import default_log_path, reference_path, run_metadata
+from controller_runtime.runtime.native_loop import native_cycles
 from controller_runtime.runtime.plant_fmu import FmuError, PlantFMU
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.runtime.stop_signals import EXIT_CODES as STOP_EXIT_CODES
@@ -102,6 +103,7 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
         sink.event(t_end, "error" if status == "diverged" else "warning", message)
     stats = executive.stats.report() if executive else {}
     control_result = {"status": status, "message": message, "ticks": ticks, "wall_s": wall, "scheduler": rt_note,
+                      "tick_loop": executive.tick_loop if executive else "",
                       **stats, "overruns": {t.name: t.overruns for t in executive.tasks} if executive else {}}
     if executive and hasattr(loop.controller, "report"):
         control_result.update(loop.controller.report())  # the NMPC's solves: count, failures, time
@@ -166,4 +168,8 @@ def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> tup
         tasks.insert(0, Task(loop.controller.name, planner, divider=round(plan_period * scenario.plant_rate),
                              budget_us=1e6 * plan_period))
     executive = Executive(base_dt, tasks, WallClock() if realtime else SimulatedClock(), on_skip=on_skip)
+    executive.tick_loop = "Python: the wall clock"
+    if not realtime:
+        executive.native, why = native_cycles(loop, plant, sink, tasks, scenario, executive.period_ns)
+        executive.tick_loop = "C (controller_runtime/native)" if executive.native else f"Python: {why}"
     return executive, loop

@@ -167,6 +167,7 @@ class Executive:
 
     def __init__(self, period_s: float, tasks: list[Task], clock: Clock,
                  on_skip: Callable[[int, int, int], None] | None = None) -> None:
+        """`native`, set by the caller, takes the simulated clock's cycles (runtime.native_loop)."""
         if not (period_s > 0 and math.isfinite(period_s)):
             raise ValueError(f"period must be > 0 s, got {period_s}")
         self.period_ns = max(1, round(period_s * 1e9))
@@ -176,6 +177,7 @@ class Executive:
         self.stats = CycleStats()
         self.cycle = 0  # the cycle running now (its time is cycle * period)
         self._stop = False
+        self.native = None
 
     def stop(self) -> None:
         self._stop = True
@@ -188,19 +190,21 @@ class Executive:
         gc.disable()  # no collector pauses inside the loop; what the loop allocates is freed by refcount
         self.clock.start(self.period_ns)
         try:
+            if self.native is not None and not self.clock.realtime:
+                return self.native.run(self, cycles)
             return self._loop(cycles)
         finally:
             if gc_was_enabled:
                 gc.enable()
             gc.unfreeze()
 
-    def _loop(self, cycles: int) -> int:
+    def _loop(self, cycles: int, k: int = 0) -> int:
+        """Cycles k .. cycles-1; a task is due at its divider's next multiple from k."""
         tasks, clock, stats, period = self.tasks, self.clock, self.stats, self.period_ns
         hist = stats.histogram
         realtime = clock.realtime
-        due = [0] * len(tasks)
+        due = [-(-k // t.divider) * t.divider for t in tasks]
         budgets = [t.budget_us * 1e3 for t in tasks]
-        k = 0
         while k < cycles and not self._stop:
             late = clock.wait(k * period)
             if late >= period:  # started a period or more late: drop the missed periods

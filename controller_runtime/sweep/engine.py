@@ -278,10 +278,17 @@ def _close(client, cluster, out_dir: Path, spec: SweepSpec, rows: dict[int, dict
             _finish(out_dir, spec, rows)
         except OSError as exc:
             failed = exc
+        if cluster is not None:  # our workers would log the scheduler closing first as an ERROR traceback
+            with contextlib.suppress(Exception):
+                client.run(_quiet_at_shutdown)
         client.close()
         if cluster is not None:
             cluster.close()
     return failed
+
+
+def _quiet_at_shutdown() -> None:  # in a worker of our own cluster, as the sweep closes it
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
 
 
 def _collect(client, todo, keep_logs, rows, out_dir, spec, report, progress, t0) -> None:
