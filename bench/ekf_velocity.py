@@ -1,7 +1,7 @@
 """How an `acv sitl` log's autopilot estimate compares with the plant's truth (`/sitl/plant`),
 over the second half of the run: the true speed, the speed of the estimate's own positions
 (LOCAL_POSITION_NED x, y differenced), the velocity it reports (vx, vy), and the angle between
-those two, and GPS_RAW_INT's speed where it was streamed.
+those two, and GPS_RAW_INT's speed where it was streamed (in whole cm/s, as ArduPilot sends it).
 
     python bench/ekf_velocity.py LOG.mcap
 """
@@ -52,7 +52,8 @@ def main(path: str) -> int:
           f"{np.median(np.abs(v_rep[late]) / np.abs(v_pos[late])):.4f} of its positions' and turned "
           f"{np.degrees(np.median(np.angle(v_rep[late] / v_pos[late]))):+.1f} deg from them")
     if gps:
-        print(f"  GPS_RAW_INT's speed                     {np.median(gps[len(gps) // 2:]):.4f} m/s")
+        print(f"  GPS_RAW_INT's speed                     {np.median(gps[len(gps) // 2:]):.4f} m/s (whole cm/s: "
+              "ArduPilot truncates, so up to 0.01 low)")
     return 0
 
 

@@ -19,7 +19,7 @@ this ArduPilot lacks is an error), (d) also bench/ardupilot_circle.parm.
 All errors come from the vehicle's own LOCAL_POSITION_NED (for (a) the bridge's ticks, else this
 ground station's samples at --rate), RMS over the second half of the run: against the reference
 at the time, and as the radial error |p| - 3 m; printed with ours over ArduPilot's best (goal
-<= 0.25). A dense-waypoint AUTO mission on the figure eight is not flown here yet.
+<= 0.25). The figure eight, ours against Rover AUTO on a dense mission: bench/vs_ardupilot_auto.py.
 
 Runs itself inside a private network namespace (SITL listens on 0.0.0.0); needs root.
 usage: python bench/vs_ardupilot.py [--ardupilot PATH] [--duration 60] [--rate 50]
@@ -28,12 +28,14 @@ usage: python bench/vs_ardupilot.py [--ardupilot PATH] [--duration 60] [--rate 5
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -89,10 +91,46 @@ def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float,
             float(np.sqrt(np.mean(radial ** 2))), float(ticks["thrust"].max()))
 
 
+def corrected_velocity(ref, target: tuple[float, float], position) -> tuple[float, float]:
+    """(v_north, v_east): the reference's velocity plus this ground station's position loop
+    toward `target` (north, east), GAIN per second and CORRECTION at most; the reference's alone
+    while no position has come (`position`: the vehicle's north, east, ...)."""
+    vn, ve = ref[3], ref[2]
+    if position is None:
+        return vn, ve
+    cn, ce = GAIN * (target[0] - position[0]), GAIN * (target[1] - position[1])
+    size = math.hypot(cn, ce)
+    if size > CORRECTION:
+        cn, ce = cn * CORRECTION / size, ce * CORRECTION / size
+    return vn + cn, ve + ce
+
+
+def fly_sampled(link: VehicleLink, duration: float, rate: float, send, who: str) -> list[tuple[float, ...]]:
+    """`duration` seconds of an armed vehicle: send(t) at TARGET_HZ (None: nothing to send),
+    LOCAL_POSITION_NED sampled at `rate`; rows (t, north, east, v_north, v_east). SystemExit
+    when `who` disarms on its own."""
+    samples = []
+    t0 = time.monotonic()
+    next_target = next_sample = 0.0
+    while (t := time.monotonic() - t0) < duration:
+        link.receive()
+        if send is not None and t >= next_target:
+            send(t)
+            next_target += 1.0 / TARGET_HZ
+        if t >= next_sample and link.tel.position is not None:
+            samples.append((t, *link.tel.position))
+            next_sample += 1.0 / rate
+        if not link.tel.armed:
+            raise SystemExit(f"{who} disarmed at t = {t:.1f} s ({link.tel.last_text!r})")
+        link.wait_step()
+    return samples
+
+
 def _fly_rover(binary: Path, duration: float, rate: float, work: Path, tuning: list[Path], mode: str,
-               physics_args: list[str], send=None, name: str = "rover") -> np.ndarray:
-    """Boot SITL on `acv sitl-physics`, enter `mode`, arm, call send(t, link) at TARGET_HZ, sample
-    LOCAL_POSITION_NED at `rate`; rows (t, north, east, v_north, v_east)."""
+               physics_args: list[str], send=None, name: str = "rover", before_mode=None) -> np.ndarray:
+    """Boot SITL on `acv sitl-physics`, call before_mode(link) (a mission's upload), enter `mode`,
+    arm, call send(t, link) at TARGET_HZ, sample LOCAL_POSITION_NED at `rate`; rows (t, north,
+    east, v_north, v_east)."""
     physics = subprocess.Popen(_acv("sitl-physics", *physics_args, "--duration", f"{duration + 400:g}",
                                     "--out", str(work / f"{name}-physics.mcap")), cwd=ROOT,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -119,21 +157,11 @@ def _fly_rover(binary: Path, duration: float, rate: float, work: Path, tuning: l
         pre.wait_ready(180, 0.5)
         if link.set_param("SIM_SPEEDUP", 1.0) != 1.0:
             raise SystemExit("SITL did not take SIM_SPEEDUP = 1")
+        if before_mode is not None:
+            before_mode(link)
         pre.enter_mode(mode, ARDUPILOT_MODES[mode])
         pre.arm()
-        t0 = time.monotonic()
-        next_target = next_sample = 0.0
-        while (t := time.monotonic() - t0) < duration:
-            link.receive()
-            if send is not None and t >= next_target:
-                send(t, link)
-                next_target += 1.0 / TARGET_HZ
-            if t >= next_sample and link.tel.position is not None:
-                samples.append((t, *link.tel.position))
-                next_sample += 1.0 / rate
-            if not link.tel.armed:
-                raise SystemExit(f"Rover disarmed at t = {t:.1f} s")
-            link.wait_step()
+        samples = fly_sampled(link, duration, rate, None if send is None else lambda t: send(t, link), "Rover")
         link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
     finally:
         if link is not None:
@@ -183,14 +211,7 @@ def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
                                                         mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY,
                                                         ref[1] - y0, ref[0] - x0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0)
             return
-        vn, ve = ref[3], ref[2]
-        if link.tel.position is not None:
-            north, east = link.tel.position[:2]
-            cn, ce = GAIN * (ref[1] - y0 - north), GAIN * (ref[0] - x0 - east)
-            size = math.hypot(cn, ce)
-            if size > CORRECTION:
-                cn, ce = cn * CORRECTION / size, ce * CORRECTION / size
-            vn, ve = vn + cn, ve + ce
+        vn, ve = corrected_velocity(ref, (ref[1] - y0, ref[0] - x0), link.tel.position)
         link.mav.set_position_target_local_ned_send(int(t * 1e3), link.target_system, link.target_component,
                                                     mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY,
                                                     0, 0, 0, vn, ve, 0, 0, 0, 0, 0, 0)
@@ -215,9 +236,7 @@ def ardupilot_circle(binary: Path, duration: float, rate: float, work: Path) -> 
 
 def inner(args: argparse.Namespace) -> None:
     binary = Path(args.ardupilot).resolve()
-    with tempfile.TemporaryDirectory(prefix="acv-bench-vs-") as tmp:
-        work = Path(args.keep or tmp)
-        work.mkdir(parents=True, exist_ok=True)
+    with work_dir(args, "acv-bench-vs-") as work:
         print(f"bench/vs_ardupilot.py: the `vehicle` circle (3 m, 0.3 m/s, 0.3 m off at the start), "
               f"{args.duration:g} s, on {binary}", flush=True)
         if args.only != "ardupilot":
@@ -241,25 +260,41 @@ def inner(args: argparse.Namespace) -> None:
               f"reference, {radial_a / min(radial_b, radial_c, radial_d):.2f} on the radial error (goal <= 0.25)")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def bench_parser(doc: str, tuning: Path, tuning_help: str) -> argparse.ArgumentParser:
+    """The options the Rover benches share (this one and bench/vs_ardupilot_auto.py)."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("--ardupilot", default=os.environ.get("ACV_ARDUPILOT",
                                                              str(ROOT.parent / "shared/ardupilot-sitl/ardurover")))
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--rate", type=float, default=50.0)
     parser.add_argument("--only", choices=("ours", "ardupilot"), help="fly one of the two")
     parser.add_argument("--keep", help="keep the logs and SITL's output in this folder")
-    parser.add_argument("--tuning", default=str(GUIDED), help="Rover's parameters for (b) and (c)")
+    parser.add_argument("--tuning", default=str(tuning), help=tuning_help)
     parser.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
+    return parser
+
+
+def run_bench(parser: argparse.ArgumentParser, inner) -> None:
+    """inner(args) inside a private network namespace: this script run again there with the same
+    arguments and --inner."""
     args = parser.parse_args()
     if args.inner:
         inner(args)
         return
-    cmd = [sys.executable, __file__, "--inner", "--ardupilot", args.ardupilot, "--duration", f"{args.duration:g}",
-           "--rate", f"{args.rate:g}",
-           *(["--only", args.only] if args.only else []), *(["--keep", args.keep] if args.keep else []),
-           "--tuning", args.tuning]
-    sys.exit(run_in_private_netns(cmd))
+    sys.exit(run_in_private_netns([sys.executable, os.path.abspath(sys.argv[0]), "--inner", *sys.argv[1:]]))
+
+
+@contextlib.contextmanager
+def work_dir(args: argparse.Namespace, prefix: str) -> Iterator[Path]:
+    """--keep's folder, else a temporary one removed at the end."""
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
+        work = Path(args.keep or tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        yield work
+
+
+def main() -> None:
+    run_bench(bench_parser(__doc__, GUIDED, "Rover's parameters for (b) and (c)"), inner)
 
 
 if __name__ == "__main__":

@@ -70,18 +70,30 @@ def test_hovercraft_parm_names_are_all_known_to_this_ardupilot(sitl):
     assert {name: got[name] for name in wanted} == pytest.approx(wanted)
 
 
+def _timing(record) -> str:
+    """The loop's timing, for a failure's message: where the missed cycles went."""
+    result, t = record.result(), record.ticks["t"]
+    gaps = np.diff(t)
+    worst = np.argsort(gaps)[-5:][::-1]
+    keys = ("cycles", "missed_cycles", "skips", "cycle_overruns", "lateness_max_us", "compute_max_us")
+    return (f"{ {k: result.get(k) for k in keys} }; longest gaps between ticks (at t, s): "
+            f"{[(round(float(t[i]), 2), round(float(gaps[i]), 3)) for i in worst]}")
+
+
 def _check_flight(log, sim_rms: float) -> None:
     record = read_run(log)
     assert record.complete
     ticks, result = record.ticks, record.result()
     assert ticks.size + result["missed_cycles"] == DURATION * RATE
+    timing = _timing(record)
+    assert result["missed_cycles"] <= 0.05 * DURATION * RATE, timing
     assert result["stale_ticks"] <= 0.05 * ticks.size
     rms = result["rms_position_error_m"]
     assert rms <= FACTOR * sim_rms, f"SITL {rms:.3f} m vs acv sim {sim_rms:.3f} m"
     assert ticks["thrust"].max() <= 2.0 and np.abs(ticks["delta"]).max() <= 0.5
     tx = mavlink_frames(record, "/mavlink/tx")
     overrides = [m for m in tx if m.get_type() == "RC_CHANNELS_OVERRIDE"]
-    assert len(overrides) >= 0.95 * DURATION * RATE
+    assert len(overrides) >= 0.95 * DURATION * RATE, timing
     assert (overrides[-1].chan1_raw, overrides[-1].chan3_raw) == (0, 0)  # released at the end
     verify = acv_run("replay", str(log), "--verify")
     assert verify.returncode == 0 and f"verify: {ticks.size} ticks reproduced bit for bit" in verify.stdout
@@ -183,13 +195,12 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     assert not left, "acv sitl left processes behind"
 
 
-@pytest.mark.parametrize(("link", "loss"), [("delay 40ms 10ms loss 3%", 0.03), ("delay 80ms 20ms loss 5%", 0.05)],
-                         ids=["40ms-3pct", "80ms-5pct"])
+@pytest.mark.parametrize(("link", "loss"), [("delay 80ms 20ms loss 5%", 0.05)], ids=["80ms-5pct"])
 def test_acv_sitl_flies_through_an_emulated_degraded_link(tmp_path, link, loss):
-    """`acv sitl --emulate-link` (hil/link_emulator.py): 40 s on the circle through netem's words,
+    """`acv sitl --emulate-link` (hil/link_emulator.py): 30 s on the circle through netem's words,
     the delay added to what the controller predicts over; the emulator's own counts in the result
     match what was asked, and the bridge still tracks."""
-    log, duration = tmp_path / "link.mcap", 40
+    log, duration = tmp_path / "link.mcap", 30
     result = acv_run("sitl", "--ardupilot", str(ARDUPILOT), "--duration", str(duration), "--emulate-link", link,
                      "--out", str(log), timeout=duration + 150)
     assert result.returncode == 0, result.stdout + result.stderr

@@ -1,16 +1,15 @@
 """`acv sim --realtime --foxglove PORT` (log/live.py): a Foxglove WebSocket client, not ours
 (the `websockets` package speaking foxglove.sdk.v1), subscribes to /acv/tick while the run goes
 and receives ticks whose times advance with the run's; the file still holds every tick; a
-port that is taken is refused by name before the run starts."""
+port that is taken is refused by name before the run starts. A client outside `acv sitl`'s
+private network namespace watching it fly is in test_px4_sitl.py (px4_flight)."""
 
 from __future__ import annotations
 
 import socket
 
 import numpy as np
-import pytest
 from conftest import acv, foxglove_ticks, free_port
-from sitl_harness import ardupilot_binary, netns_problem
 
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.reader import read_run
@@ -52,24 +51,3 @@ def test_a_taken_port_is_refused_before_the_run(tmp_path):
         _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 2 and "Traceback" not in stderr
     assert f"--foxglove cannot serve on 127.0.0.1:{port}" in stderr
-
-
-SITL_REASON = ("no ArduPilot SITL (set ACV_ARDUPILOT or provide ../shared/ardupilot-sitl)"
-               if ardupilot_binary() is None else netns_problem())
-
-
-@pytest.mark.skipif(SITL_REASON is not None, reason=SITL_REASON or "")
-def test_a_foxglove_client_outside_watches_acv_sitl_inside_its_namespace(tmp_path):
-    """acv sitl runs in a private network namespace; --foxglove carries the port out of it
-    (hil/netns_forward.py), so a client in ours receives its ticks while it flies."""
-    port = free_port(socket.SOCK_STREAM)
-    proc = acv("sitl", "--ardupilot", str(ardupilot_binary()), "--duration", "15", "--foxglove", str(port),
-               "--out", str(tmp_path / "sitl.mcap"))
-    try:
-        channels, payloads, running = foxglove_ticks(port, proc, 100, timeout=150)
-    finally:
-        stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 0, stdout + stderr
-    assert all(running) and "/mavlink/rx" in channels and "/sitl/plant" in channels
-    times = [float(np.frombuffer(p[4:], "<f8")[0]) for p in payloads]
-    assert (np.diff(times) > 0).all()

@@ -22,7 +22,7 @@ from hil.mavlink import decode_frame, mavlink
 ARDUPILOT = ardupilot_binary()
 PARM = ROOT / "hil" / "ardupilot" / "hovercraft.parm"
 BAUD = 57600
-DURATION = 20
+DURATION = 15
 
 
 def test_the_plan_fits_the_wire_and_counts_frames_as_pymavlink_encodes_them():

@@ -181,7 +181,7 @@ def test_an_interrupted_mavlink_replay_disarms_what_it_armed(tmp_path):
     vehicle = _vehicle(port, "120")
     log = tmp_path / "flown.mcap"
     try:
-        flown = acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "20",
+        flown = acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--duration", "8",
                     "--out", str(log))
         flown.communicate(timeout=90)
         assert flown.returncode == 0

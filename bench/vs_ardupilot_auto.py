@@ -1,0 +1,159 @@
+"""The figure eight (`vehicle_figure_eight`: 6 m x 2 m, 0.20-0.36 m/s), ours against ArduPilot
+Rover's AUTO mode on a dense waypoint mission, the same plant on real Rover SITL (../shared or
+--ardupilot / ACV_ARDUPILOT) through `acv sitl-physics`:
+
+(a) ours: `acv sitl` on the figure eight with the SITL link's delays predicted over (the
+    `vehicle_sitl` delays on `vehicle_figure_eight`), the underactuated FxTSMC flying MANUAL;
+(e) Rover AUTO: the path as a mission of NAV_WAYPOINTs, one every --spacing s of the reference
+    (two laps), uploaded with the MISSION protocol, flown with bench/ardupilot_guided.parm's speed
+    and steering tuning and bench/ardupilot_auto.parm's waypoint tuning.
+
+AUTO keeps no time along the path, so both are measured by their distance to the path (the
+nearest point of the curve sampled every 5 ms), RMS over the second half, from the vehicle's own
+LOCAL_POSITION_NED; ours also against the timed reference. Printed: ours over AUTO's (goal <= 0.25).
+Runs itself inside a private network namespace (SITL listens on 0.0.0.0); needs root.
+
+usage: python bench/vs_ardupilot_auto.py [--ardupilot PATH] [--duration 60] [--spacing 0.5]
+       [--only ours|ardupilot] [--tuning PARM]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+from vs_ardupilot import GUIDED, ROOT, _acv, _fly_rover, bench_parser, run_bench, work_dir
+
+from controller_runtime.log.reader import read_run
+from controller_runtime.scenario import load_scenario
+from hil.link import VehicleLink
+from hil.mavlink import mavlink
+
+AUTO = Path(__file__).resolve().parent / "ardupilot_auto.parm"
+EARTH_RADIUS = 6378137.0  # m: ArduPilot's Location offsets use the same sphere at these distances
+SCENARIO = "vehicle_figure_eight"
+
+
+def _path(step_s: float = 0.005) -> np.ndarray:
+    """(x, y) of the figure eight over one period, every step_s of its time."""
+    ref, out = load_scenario(SCENARIO).build_reference(), [0.0] * 6
+    period = 2 * math.pi / ref.omega
+    pts = []
+    for t in np.arange(0.0, period, step_s):
+        ref.sample(float(t), out)
+        pts.append((out[0], out[1]))
+    return np.array(pts)
+
+
+def path_error(x: np.ndarray, y: np.ndarray, curve: np.ndarray) -> np.ndarray:
+    """Distance of each (x, y) to the nearest sampled point of the curve."""
+    d = np.hypot(x[:, None] - curve[None, :, 0], y[:, None] - curve[None, :, 1])
+    return d.min(axis=1)
+
+
+def ours(binary: Path, duration: float, work: Path, curve: np.ndarray) -> tuple[float, float]:
+    """(path RMS, timed RMS) over the second half of `acv sitl` on the figure eight."""
+    config = work / "figure_eight_sitl.toml"
+    config.write_text(f'extends = "{SCENARIO}"\nname = "vehicle_figure_eight_sitl"\n'
+                      "[controller]\ncommand_delay = 0.045\n"
+                      "[controller.state_age]\nposition = 0.135\nyaw_rate = 0.05\n")  # vehicle_sitl's delays
+    log = work / "ours.mcap"
+    run = subprocess.run(_acv("sitl", "--ardupilot", str(binary), "--config", str(config), "--duration",
+                              f"{duration:g}", "--out", str(log)), cwd=ROOT, capture_output=True, text=True,
+                         timeout=duration + 200)
+    if run.returncode != 0:
+        raise SystemExit(f"acv sitl failed ({run.returncode}):\n{run.stdout}\n{run.stderr}")
+    ticks = read_run(log).ticks
+    ticks = ticks[(ticks["lateness_us"] >= 0) & (ticks["t"] >= duration / 2)]  # fresh, second half
+    err = path_error(ticks["x"], ticks["y"], curve)
+    timed = np.hypot(ticks["x"] - ticks["x_d"], ticks["y"] - ticks["y_d"])
+    return float(np.sqrt(np.mean(err ** 2))), float(np.sqrt(np.mean(timed ** 2)))
+
+
+def _home(link: VehicleLink, timeout: float = 30.0) -> tuple[float, float]:
+    """(lat, lon) in degrees where the craft is now (it has not moved: the mission's origin)."""
+    deadline = time.monotonic() + timeout
+    link.send_command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    while time.monotonic() < deadline:
+        for msg in link.receive():
+            if msg.get_type() == "GLOBAL_POSITION_INT" and msg.lat != 0:
+                return msg.lat / 1e7, msg.lon / 1e7
+        link.wait_step()
+    raise SystemExit("no GLOBAL_POSITION_INT from the vehicle")
+
+
+def upload(link: VehicleLink, points: list[tuple[float, float]], timeout: float = 60.0) -> None:
+    """The mission protocol (MISSION_COUNT, then one MISSION_ITEM_INT per MISSION_REQUEST(_INT),
+    until MISSION_ACK): item 0 is home (ArduPilot keeps its own), then a NAV_WAYPOINT per
+    (north, east) offset from home, relative altitude 0."""
+    lat0, lon0 = _home(link)
+    items = [(lat0, lon0)] + [(lat0 + math.degrees(n / EARTH_RADIUS),
+                               lon0 + math.degrees(e / (EARTH_RADIUS * math.cos(math.radians(lat0)))))
+                              for n, e in points]
+    link.mav.mission_count_send(link.target_system, link.target_component, len(items), 0)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for msg in link.receive():
+            kind = msg.get_type()
+            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                lat, lon = items[msg.seq]
+                link.mav.mission_item_int_send(link.target_system, link.target_component, msg.seq,
+                                               mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT,
+                                               0, 1, 0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 0.0, 0)
+            elif kind == "MISSION_ACK":
+                if msg.type != mavlink.MAV_MISSION_ACCEPTED:
+                    raise SystemExit(f"the vehicle refused the mission (MISSION_ACK type {msg.type})")
+                return
+        link.wait_step()
+    raise SystemExit("the mission upload did not finish (no MISSION_ACK)")
+
+
+def ardupilot_auto(binary: Path, duration: float, rate: float, work: Path, spacing: float,
+                   curve: np.ndarray, tuning: Path = AUTO) -> tuple[float, int]:
+    """(path RMS over the second half, waypoints) of Rover AUTO on the figure eight's mission."""
+    scenario = load_scenario(SCENARIO)
+    x0, y0 = scenario.initial[:2]
+    ref, out = scenario.build_reference(), [0.0] * 6
+    points = []
+    for t in np.arange(spacing, 2 * (2 * math.pi / ref.omega), spacing):  # two laps, from the path's start
+        ref.sample(float(t), out)
+        points.append((out[1] - y0, out[0] - x0))  # north, east of the craft's start (SITL's origin)
+    samples = _fly_rover(binary, duration, rate, work, [GUIDED, tuning], "AUTO", ["--scenario", SCENARIO],
+                         name="auto", before_mode=lambda link: upload(link, points))
+    late = samples[samples[:, 0] >= duration / 2]
+    err = path_error(x0 + late[:, 2], y0 + late[:, 1], curve)
+    return float(np.sqrt(np.mean(err ** 2))), len(points)
+
+
+def inner(args: argparse.Namespace) -> None:
+    binary = Path(args.ardupilot).resolve()
+    curve = _path()
+    speed = np.hypot(*np.diff(curve, axis=0).T) / 0.005
+    with work_dir(args, "acv-bench-auto-") as work:
+        print(f"bench/vs_ardupilot_auto.py: {SCENARIO} (speed {speed.min():.2f}-{speed.max():.2f} m/s, mean "
+              f"{speed.mean():.2f}), {args.duration:g} s, on {binary}", flush=True)
+        if args.only != "ardupilot":
+            path_a, timed_a = ours(binary, args.duration, work, curve)
+            print(f"(a) acv sitl, underactuated FxTSMC: path RMS {path_a:.3f} m (timed RMS {timed_a:.3f} m)",
+                  flush=True)
+        if args.only != "ours":
+            tuning = Path(args.tuning).resolve()
+            path_e, n = ardupilot_auto(binary, args.duration, args.rate, work, args.spacing, curve, tuning)
+            print(f"(e) Rover AUTO, {n} waypoints every {args.spacing:g} s of the path, {tuning.name}: path RMS "
+                  f"{path_e:.3f} m", flush=True)
+    if args.only is None:
+        print(f"ours / Rover AUTO on the path: {path_a / path_e:.2f} (goal <= 0.25)")
+
+
+def main() -> None:
+    parser = bench_parser(__doc__, AUTO, "Rover's waypoint parameters for (e)")
+    parser.add_argument("--spacing", type=float, default=0.5, help="seconds of the path between waypoints")
+    run_bench(parser, inner)
+
+
+if __name__ == "__main__":
+    main()
