@@ -11,6 +11,7 @@ import socket
 import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -139,3 +140,25 @@ def foxglove_ticks(port: int, proc, n: int, timeout: float = 60) -> tuple[dict, 
     """A Foxglove WebSocket client (the `websockets` package speaking foxglove.sdk.v1, not our
     code) on ws://127.0.0.1:port: subscribe to /acv/tick and take n of its payloads."""
     return asyncio.run(asyncio.wait_for(_foxglove_client(port, proc, n), timeout))
+
+
+def read_if_ready(path: Path):
+    """The log as read_run reads it, or None while it is not written far enough."""
+    from controller_runtime.errors import UserError
+    from controller_runtime.log.reader import read_run
+
+    try:
+        return read_run(path)
+    except UserError:  # not written far enough yet
+        return None
+
+
+def wait_for_ticks(path: Path, ticks: int = 200, timeout: float = 30.0) -> None:
+    """Until the log's flushed chunks hold `ticks` ticks (the loop is running)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        record = read_if_ready(path) if path.exists() else None
+        if record is not None and record.ticks.size >= ticks:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{path} never held {ticks} ticks")

@@ -48,7 +48,7 @@ def test_a_full_disk_ends_the_run_with_exit_6_and_keeps_what_was_written(tmp_pat
 
 def test_a_second_run_on_the_same_out_is_refused_while_the_first_writes(tmp_path):
     out = tmp_path / "same.mcap"
-    first = acv("sim", "--realtime", "--duration", "6", "--out", str(out))
+    first = acv("sim", "--scenario", "vehicle", "--realtime", "--duration", "6", "--out", str(out))
     deadline = time.monotonic() + 30
     while not out.exists() or out.stat().st_size == 0:
         assert time.monotonic() < deadline

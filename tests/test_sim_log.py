@@ -12,13 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import acv, acv_run, log_messages
+from conftest import acv, acv_run, log_messages, read_if_ready, wait_for_ticks
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory
 
 from controller_runtime.control import STATE_NAMES
-from controller_runtime.errors import UserError
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.reader import read_run
 from controller_runtime.runtime import PlantFMU, run_cosim
@@ -100,24 +99,6 @@ def test_metadata_and_attachments_describe_the_run(paper_log, fmu3):
     assert (tf.translation.x, tf.translation.y) == (row["x"], row["y"])
 
 
-def _read_if_ready(path: Path):
-    try:
-        return read_run(path)
-    except UserError:  # not written far enough yet
-        return None
-
-
-def _wait_for_ticks(path: Path, ticks: int = 200, timeout: float = 30.0) -> None:
-    """Until the log's flushed chunks hold `ticks` ticks (the loop is running)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        record = _read_if_ready(path) if path.exists() else None
-        if record is not None and record.ticks.size >= ticks:
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"{path} never held {ticks} ticks")
-
-
 def test_bad_scenario_file_names_its_key(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "bad"\n[initial]\nx = 1.0\nz = 2.0\n')
@@ -137,8 +118,8 @@ def test_bad_scenario_file_names_its_key(tmp_path):
 
 def test_ctrl_c_leaves_a_finished_log(tmp_path):
     path = tmp_path / "interrupted.mcap"
-    proc = acv("sim", "--realtime", "--duration", "30", "--out", str(path))
-    _wait_for_ticks(path)
+    proc = acv("sim", "--scenario", "vehicle", "--realtime", "--duration", "30", "--out", str(path))
+    wait_for_ticks(path)
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     _out, err = proc.communicate(timeout=60)
@@ -155,8 +136,9 @@ def test_ctrl_c_leaves_a_finished_log(tmp_path):
 
 def test_killed_run_loses_at_most_its_last_second(tmp_path):
     path = tmp_path / "killed.mcap"
-    proc = acv("sim", "--realtime", "--duration", "30", "--out", str(path), start_new_session=True)
-    _wait_for_ticks(path)
+    proc = acv("sim", "--scenario", "vehicle", "--realtime", "--duration", "30", "--out", str(path),
+               start_new_session=True)
+    wait_for_ticks(path)
     time.sleep(1.5)
     killed_ns = time.time_ns()
     os.killpg(proc.pid, signal.SIGKILL)  # the control process and its log writer, at once
@@ -177,13 +159,13 @@ def test_killed_run_loses_at_most_its_last_second(tmp_path):
 
 def test_writer_finishes_the_log_when_the_control_process_dies(tmp_path):
     path = tmp_path / "orphan.mcap"
-    proc = acv("sim", "--realtime", "--duration", "30", "--out", str(path))
-    _wait_for_ticks(path)
+    proc = acv("sim", "--scenario", "vehicle", "--realtime", "--duration", "30", "--out", str(path))
+    wait_for_ticks(path)
     os.kill(proc.pid, signal.SIGKILL)  # the control process alone
     proc.wait(timeout=30)
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline:
-        record = _read_if_ready(path)
+        record = read_if_ready(path)
         if record is not None and record.complete:
             break
         time.sleep(0.1)

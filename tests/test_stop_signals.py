@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import acv, free_port, log_messages, mavlink_frames, wait_until_armed
+from conftest import acv, free_port, log_messages, mavlink_frames, wait_for_ticks, wait_until_armed
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
@@ -125,10 +125,10 @@ def test_a_lost_disarm_is_sent_again_or_reported(tmp_path, drop):
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["sigterm", "sighup"])
 def test_sim_realtime_ends_on_a_group_signal_with_a_finished_log(tmp_path, signum):
     log = tmp_path / "rt.mcap"
-    proc = acv("sim", "--realtime", "--duration", "30", "--out", str(log), start_new_session=True)
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 100_000):
-        time.sleep(0.1)
+    proc = acv("sim", "--scenario", "vehicle", "--realtime", "--duration", "30", "--out", str(log),
+               start_new_session=True)
+    wait_for_ticks(log)
+    time.sleep(1.0)
     os.killpg(proc.pid, signum)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == EXIT[signum], err

@@ -88,7 +88,7 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
         stop = stop_of(exc)
         status, message = stop.status, f"{stop.description}; the log is finished"
     except DivergenceError as exc:
-        status, message = "diverged", f"diverged: {exc}"
+        status, message = "diverged", f"diverged: {exc}{_after_skips(executive)}"
     except FmuError as exc:
         tick = (executive.cycle // scenario.divider) if executive else 0
         status, message = "diverged", f"diverged: tick {tick}: the plant FMU stopped: {exc}"
@@ -113,6 +113,18 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
         message = f"{result['error']}; what reached the disk before is kept (acv replay {log_path} reads it)"
     return RunResult(log_path=log_path if log else None, status=status, message=message, ticks=ticks, wall_s=wall,
                      result=result, scheduler=rt_note)
+
+
+def _after_skips(executive: Executive | None) -> str:
+    """What a wall-clock run's dropped periods had to do with a divergence: the plant went on
+    under a held command over each missed deadline, which a stiff controller may not survive."""
+    stats = executive.stats if executive else None
+    if not stats or not stats.skips:
+        return ""
+    periods, starts = "s" if stats.missed > 1 else "", "s" if stats.skips > 1 else ""
+    return (f"; before it the wall clock dropped {stats.missed} period{periods} in {stats.skips} late start{starts} "
+            f"(the worst {stats.histogram.max_ns / 1e6:.1f} ms late), the command held over each: the machine did "
+            "not keep the loop's deadlines")
 
 
 def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> tuple[Executive, ClosedLoop]:
