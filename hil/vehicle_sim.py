@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass, field
 
 from controller_runtime.runtime import Executive, PlantFMU, Task, WallClock
+from controller_runtime.runtime.realtime import realtime_settings
 from controller_runtime.scenario import Scenario
 from hil.calibration import ActuatorCalibration, calibration_of
 from hil.frames import spec_to_ned
@@ -257,7 +258,9 @@ class SimulatedVehicle:
 
 
 def run_vehicle(vehicle: SimulatedVehicle, duration: float | None = None, stop=lambda: False) -> VehicleCounters:
-    """Wall-clock loop at the physics rate (sleep, then spin to the deadline)."""
+    """Wall-clock loop at the physics rate (sleep, then spin to the deadline), under the same
+    real-time settings as a control loop (SCHED_FIFO where allowed, one CPU), as a flight
+    controller's main loop runs: a busy machine delays neither the physics nor the telemetry."""
 
     def cycle(k: int) -> None:
         now = time.monotonic()
@@ -268,7 +271,7 @@ def run_vehicle(vehicle: SimulatedVehicle, duration: float | None = None, stop=l
 
     cycles = round(duration / vehicle.dt) if duration else 1 << 62
     executive = Executive(vehicle.dt, [Task("vehicle", cycle, budget_us=vehicle.dt * 1e6)], WallClock())
-    with contextlib.suppress(KeyboardInterrupt):
+    with contextlib.suppress(KeyboardInterrupt), realtime_settings(True):
         executive.run(cycles)
     return vehicle.counters
 
