@@ -259,8 +259,9 @@ class SimulatedVehicle:
 
 def run_vehicle(vehicle: SimulatedVehicle, duration: float | None = None, stop=lambda: False) -> VehicleCounters:
     """Wall-clock loop at the physics rate (sleep, then spin to the deadline), under the same
-    real-time settings as a control loop (SCHED_FIFO where allowed, one CPU), as a flight
-    controller's main loop runs: a busy machine delays neither the physics nor the telemetry."""
+    real-time priority as a control loop (SCHED_FIFO where allowed), as a flight controller's
+    main loop runs: a busy machine delays neither the physics nor the telemetry. It is not pinned:
+    the kernel keeps it off the CPU of a pinned control loop (acv hil) when it can."""
 
     def cycle(k: int) -> None:
         now = time.monotonic()
@@ -271,7 +272,7 @@ def run_vehicle(vehicle: SimulatedVehicle, duration: float | None = None, stop=l
 
     cycles = round(duration / vehicle.dt) if duration else 1 << 62
     executive = Executive(vehicle.dt, [Task("vehicle", cycle, budget_us=vehicle.dt * 1e6)], WallClock())
-    with contextlib.suppress(KeyboardInterrupt), realtime_settings(True):
+    with contextlib.suppress(KeyboardInterrupt), realtime_settings(True, pin=False):
         executive.run(cycles)
     return vehicle.counters
 

@@ -35,8 +35,9 @@ class RealtimeSettings:
 
 
 @contextlib.contextmanager
-def realtime_settings(enabled: bool, priority: int = FIFO_PRIORITY) -> Iterator[RealtimeSettings]:
-    """Apply the settings for a wall-clock loop (when `enabled`) and restore them afterwards."""
+def realtime_settings(enabled: bool, priority: int = FIFO_PRIORITY, pin: bool = True) -> Iterator[RealtimeSettings]:
+    """Apply the settings for a wall-clock loop (when `enabled`) and restore them afterwards;
+    pin=False leaves the CPU to the kernel (a second real-time loop beside a pinned one)."""
     if not enabled:
         yield RealtimeSettings()
         return
@@ -56,7 +57,7 @@ def realtime_settings(enabled: bool, priority: int = FIFO_PRIORITY) -> Iterator[
             except OSError as exc:
                 settings.description = (f"SCHED_FIFO {priority} refused ({exc.strerror or exc}): running under "
                                         "the normal scheduler")
-        settings.control_cpu, settings.helper_cpus = control_cpu_split()
+        settings.control_cpu, settings.helper_cpus = control_cpu_split() if pin else (None, set())
         if settings.control_cpu is not None:
             os.sched_setaffinity(0, {settings.control_cpu})
             settings.description += f", control loop on CPU {settings.control_cpu}"
