@@ -1,14 +1,30 @@
 """The fixed-rate loop of `acv hil`: one executive task that reads the link, watches the vehicle,
-runs the closed loop's control tick on fresh telemetry (neutral otherwise) and logs the tick."""
+runs the closed loop's control tick on fresh telemetry (neutral otherwise) and logs the tick.
+A watchdog (faulthandler's own thread, which needs no interpreter) prints where every thread is
+when the loop has not come round for WATCHDOG_S: a loop stuck in a call says which call."""
 
 from __future__ import annotations
 
+import faulthandler
+import sys
 import time
 
 from controller_runtime.errors import DivergenceError
 from controller_runtime.log.messages import COMPUTE, DELTA, LATENESS, STALE, THRUST
 from controller_runtime.runtime import Executive, Task, WallClock
 from hil.actuator_messages import ActuatorSender
+
+WATCHDOG_S = 3.0  # re-armed at every heartbeat (1 s): two missed beats and more
+
+
+def arm_watchdog(timeout_s: float = WATCHDOG_S) -> bool:
+    """Every thread's traceback to stderr unless re-armed or cancelled within timeout_s; False
+    where stderr is no file (nothing armed)."""
+    try:
+        faulthandler.dump_traceback_later(timeout_s, file=sys.__stderr__)
+    except (AttributeError, ValueError, OSError, RuntimeError):
+        return False
+    return True
 
 
 class BridgeLoop:
@@ -25,7 +41,10 @@ class BridgeLoop:
 
     def run(self) -> int:
         self.bridge.log.start_ticks_now()  # the ticks' t = 0 is the loop's start, after the preflight
-        return self.executive.run(self.cycles)
+        try:
+            return self.executive.run(self.cycles)
+        finally:
+            faulthandler.cancel_dump_traceback_later()
 
     def on_skip(self, k: int, missed: int, late_ns: int) -> None:
         if self.skips_logged < 1000:
@@ -39,6 +58,7 @@ class BridgeLoop:
         b, sender, row = self.bridge, self.sender, self.bridge.log.row
         b.link.receive()
         if k % self.beat_every == 0:
+            arm_watchdog()
             b.link.heartbeat()
             b.log.check()
         b.watch()

@@ -80,12 +80,13 @@ def _timing(record) -> str:
             f"{[(round(float(t[i]), 2), round(float(gaps[i]), 3)) for i in worst]}")
 
 
-def _check_flight(log, sim_rms: float) -> None:
+def _check_flight(log, sim_rms: float, output: str = "") -> None:
+    """`output`: the command's stderr, shown with a timing failure (the bridge's watchdog writes there)."""
     record = read_run(log)
     assert record.complete
     ticks, result = record.ticks, record.result()
     assert ticks.size + result["missed_cycles"] == DURATION * RATE
-    timing = _timing(record)
+    timing = _timing(record) + (f"; output: {output[-4000:]}" if output else "")
     assert result["missed_cycles"] <= 0.05 * DURATION * RATE, timing
     assert result["stale_ticks"] <= 0.05 * ticks.size
     rms = result["rms_position_error_m"]
@@ -107,7 +108,7 @@ def test_acv_hil_flies_real_ardupilot_through_acv_sitl_physics(sitl, sim_rms):
     out, _ = hil.communicate(timeout=DURATION + 90)
     assert hil.returncode == 0, out
     assert "telemetry: LOCAL_POSITION_NED and ATTITUDE at" in out and "armed" in out
-    _check_flight(log, sim_rms)
+    _check_flight(log, sim_rms, out)
     console = (work / "sitl.txt").read_text(errors="replace")
     assert "JSON received:" in console
     assert not re.search(r"Failed to parse|Did not receive|Did not contain", console), console[-2000:]
@@ -179,7 +180,8 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     assert result.returncode == 0, result.stdout + result.stderr
     for stage in ("booting at speedup 10", "vehicle ready", "speedup 1 for the run", "armed"):
         assert stage in result.stdout
-    _check_flight(log, sim_rms)
+    _check_flight(log, sim_rms, result.stderr)
+    assert "Timeout (" not in result.stderr, result.stderr  # the bridge's watchdog never fired
     record = read_run(log)
     late = record.ticks[record.ticks["t"] >= DURATION / 2]  # vehicle_sitl: the state predicted over the delays
     at_stop = np.mean(np.abs(late["delta"]) >= 0.5 - 1e-9)
