@@ -18,6 +18,7 @@ import subprocess
 import time
 from pathlib import Path
 
+from hil.physics_watch import PhysicsWatch
 from hil.preflight import Refused
 from hil.shared_flag import SharedFlag
 
@@ -178,19 +179,24 @@ def run_px4_sitl(scenario, px4: Path, config, out: Path | None, say=print):
                                 connections, report_out))
     work = Path(tempfile.mkdtemp(prefix="acv-px4-"))
     console = bridge.out.with_name(bridge.out.stem + ".px4.txt")
-    proc, result, counters = None, None, {}
+    proc, result, counters, watch, lost = None, None, {}, None, ""
     try:
         physics.start()
         report_out.close()  # the child's end only: a child killed mid-report is an EOF here, never a wait
+        watch = PhysicsWatch(physics, "PX4")
         if not ready.wait(30):
             raise Refused("the physics backend did not start")
         say(f"PX4: {px4 / 'bin' / 'px4'} (instance {instance}) in {work}, airframe {AIRFRAME.name}, on acv's "
             f"physics (TCP {PORT + instance})")
-        proc = start_px4(px4, work, console, instance)
+        proc = watch.autopilot = start_px4(px4, work, console, instance)
         wait_connected(connections, proc)
         say("PX4: connected to its simulator, booting in lockstep")
         result = bridge.run(log=log)
     finally:
+        lost = watch.close() if watch is not None else ""
+        if lost:
+            say(f"physics: {lost}")
+            log.event(None, "error", lost)
         last.set()
         stop_px4(proc)
         stop.set()

@@ -228,9 +228,12 @@ def test_a_lost_simulator_ends_the_px4_run_neutral_and_disarming(tmp_path):
     out = "".join(lines)
     assert proc.returncode == 10, out + err  # telemetry lost; PX4, frozen without its clock, cannot confirm
     assert "Traceback" not in out + err and "no fresh telemetry" in out + err
+    # PX4 without its simulator spins its sim_rcv thread at SCHED_FIFO 99: it is killed at once
+    assert "the physics process ended unasked (exit code -9): PX4 killed at once" in out, out
     record = read_run(log)
     assert record.complete
     ticks = record.ticks
+    assert np.diff(ticks["t"]).max() < 0.2, "the control loop was starved after the physics died"
     assert np.all(ticks["thrust"][-10:] == 0.0) and np.all(ticks["lateness_us"][-10:] == -1)  # neutral
     sent = [m for m in mavlink_frames(record, "/mavlink/tx") if m.get_type() == "COMMAND_LONG"
             and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and m.param1 == 0]
