@@ -71,12 +71,15 @@ def test_each_component_is_eq3_carried_over_its_horizon_with_the_commands_sent(h
     assert StatePredictor(VehicleModel(), (0.0,) * 6, dt).predict(state) is state  # off: as measured
 
 
-def _fly_delayed(compensate: bool, duration: float = 40.0) -> tuple[float, float]:
-    """(RMS position error over the second half, share of ticks with the rudder at its limit)."""
+def _fly_delayed(compensate: bool, duration: float = 40.0, speed_gain: complex = 1.0,
+                 trim: float = 0.0) -> tuple[float, float]:
+    """(RMS position error over the second half, share of ticks with the rudder at its limit).
+    `speed_gain`: the measured body velocity (u + i v) is the true one times this (an estimator
+    that reads the speed low and turned); `trim`: the controller's velocity_trim [s]."""
     scenario = with_overrides(load_scenario("vehicle"), rate=float(RATE))
     if compensate:
         table = copy.deepcopy(scenario.table)
-        table["controller"].update(command_delay=RUDDER_LATE_MS / 1000,
+        table["controller"].update(command_delay=RUDDER_LATE_MS / 1000, velocity_trim=trim,
                                    state_age={k: ms / 1000 for k, ms in AGES_MS.items()})
         scenario = parse_scenario(table)
     loop = ClosedLoop(scenario)
@@ -95,6 +98,8 @@ def _fly_delayed(compensate: bool, duration: float = 40.0) -> tuple[float, float
             seen.append(out)
             if k % sub == 0:
                 state = [seen[max(0, len(seen) - 1 - age)][i] for i, age in enumerate(ages)]
+                measured = complex(state[3], state[4]) * speed_gain
+                state[3], state[4] = measured.real, measured.imag
                 thrust, delta, _ = loop.command(k // sub, t, state)
                 thrusts.append((t + THRUST_LATE_MS / 1000, thrust))
                 rudders.append((t + RUDDER_LATE_MS / 1000, delta))
@@ -115,3 +120,39 @@ def test_over_a_link_with_sitls_delays_the_predictor_ends_the_rudders_limit_cycl
     assert plain_limit > 0.5  # without it the yaw-rate loop bangs the rudder from stop to stop
     assert predicted_limit < 0.05
     assert predicted_rms < 0.5 * plain_rms and predicted_rms < 0.03
+
+
+# what ArduPilot's EKF3 reports in SITL (README): the speed 0.906 of its own positions' rate, turned 3.3 deg
+EKF_SPEED = 0.906 * complex(math.cos(math.radians(3.3)), math.sin(math.radians(3.3)))
+
+
+def test_a_velocity_read_low_and_turned_costs_the_track_and_the_trim_takes_it_back():
+    """V-5b: with the velocity as ArduPilot's EKF reads it (9 % low, 3.3 deg off) the predicted
+    flight loses the track; trimmed to the position's rate over 2 s it flies as with the true one."""
+    true_rms, _ = _fly_delayed(True)
+    low_rms, _ = _fly_delayed(True, speed_gain=EKF_SPEED)
+    trimmed_rms, trimmed_limit = _fly_delayed(True, speed_gain=EKF_SPEED, trim=2.0)
+    assert low_rms > 2 * true_rms and low_rms > 0.03, (true_rms, low_rms)
+    assert trimmed_rms < 1.5 * true_rms and trimmed_rms < 0.03 and trimmed_limit < 0.05, (true_rms, trimmed_rms)
+
+
+@pytest.mark.parametrize("gain", [1.0, EKF_SPEED, 1.1])
+def test_the_trim_gives_the_positions_rate_on_a_circle_with_the_position_late(gain):
+    """control.velocity_trim alone: a 3 m circle at 0.3 m/s with 14 deg of sideslip, the position
+    135 ms late, the velocity as measured times `gain`; after 25 s the trimmed body velocity is the
+    true one within 0.5 % of the speed (unchanged, to 1e-5 m/s, when the two agree)."""
+    from controller_runtime.control.velocity_trim import VelocityTrim
+
+    dt, w, radius, slip, lag = 0.02, 0.1, 3.0, math.radians(14.0), 0.135
+    trim = VelocityTrim(2.0, lag, dt)
+    for k in range(round(30.0 / dt)):
+        t = k * dt
+        course = w * t + math.pi / 2
+        theta = course - slip
+        body = 0.3 * complex(math.cos(slip), math.sin(slip))  # (u, v): the course turned into the body
+        late = t - lag
+        x, y = radius * math.cos(w * late), radius * math.sin(w * late)
+        measured = body * gain
+        _, _, _, u, v, _ = trim.correct([x, y, theta, measured.real, measured.imag, w])
+        if t >= 25.0:
+            assert abs(complex(u, v) - body) < (1e-5 if gain == 1.0 else 0.005 * 0.3), (t, u, v, body)

@@ -45,6 +45,7 @@ from controller_runtime.control.notation import sgm, sign
 from controller_runtime.control.references import Reference
 from controller_runtime.control.surfaces import FixedTimeLaw
 from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
+from controller_runtime.control.velocity_trim import VelocityTrim
 from controller_runtime.control.virtual_craft import virtual_craft
 
 TWO_PI = 2.0 * math.pi
@@ -82,7 +83,8 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     (delay_compensation, V-5; all 0: acted on as measured); feedforward: the virtual craft's
     path, heading, yaw rate and yaw acceleration fed forward (control.virtual_craft, V-6);
     coulomb_smoothing [m/s, rad/s]: the Coulomb terms' sign taken as tanh(z / this) (0: the
-    sign itself)."""
+    sign itself); velocity_trim [s]: the measured velocity trimmed to the measured position's
+    rate over this time (control.velocity_trim, V-5b; 0: as measured)."""
 
     p: PositiveInt = 2
     q: PositiveInt = 3
@@ -106,6 +108,7 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     feedforward: bool = False
     coulomb_smoothing: NonNegative = 0.0
     command_delay: Delay = 0.0
+    velocity_trim: NonNegative = 0.0
     state_age: StateAge = msgspec.field(default_factory=StateAge)
     guidance: BearingGains = msgspec.field(default_factory=BearingGains)
 
@@ -142,6 +145,8 @@ class UnderactuatedFxTSMC(GuidedController):
         self.heading_law = FixedTimeLaw(p.alpha_psi, p.beta_psi, p.m, p.n, p.p, p.q)
         self._g1, self._g2 = p.m / p.n, p.p / p.q
         self.predictor = StatePredictor(self.model, p.state_age.horizons(p.command_delay), dt)
+        self.trim = (VelocityTrim(p.velocity_trim, max(0.0, p.state_age.position - p.state_age.velocity), dt)
+                     if p.velocity_trim > 0.0 else None)
         self.reset()
 
     def make_guidance(self, params: UnderactuatedParams) -> ConstantBearingGuidance:
@@ -155,6 +160,8 @@ class UnderactuatedFxTSMC(GuidedController):
         self.dist = (0.0, 0.0, 0.0)  # the disturbance observer's estimate
         self._e = self._s = self._gu = self._gv = 0.0  # |e|, |S|, g(e) of this step (V-2)
         self.predictor.reset()
+        if self.trim is not None:
+            self.trim.reset()
 
     def yaw_rate_reference(self, e_psi: float, r: float, psi_dot: float) -> tuple[float, float]:
         """(r_d, r_d_dot) of (V-3): r_d_dot from the slope of g_psi, taken at |e_psi| >= heading_eps
@@ -168,6 +175,8 @@ class UnderactuatedFxTSMC(GuidedController):
         return r_d, -slope * (r - psi_dot)
 
     def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
+        if self.trim is not None:  # (V-5b)
+            state = self.trim.correct(state)
         x, y, theta, u, v, r = self.predictor.predict(state)  # as measured when nothing is delayed
         p, md, law = self.params, self.model, self.law
         track = ref
