@@ -1,8 +1,8 @@
 """The measured velocity trimmed to the measured position's own rate (docs/vehicle_controller.md,
 V-5b). Over a link the velocity and the position come from an estimator that need not keep them
 consistent: ArduPilot's EKF3 in SITL reports the speed 9 % low and turned 3.3 deg while its own
-positions advance at the true speed. A controller that believes the velocity flies too fast by
-that much. The trim is a second-order complementary observer of the position, driven by the
+positions advance at the true speed. A controller that believes the velocity acts on an error
+that is not there. The trim is a second-order complementary observer of the position, driven by the
 measured velocity plus a bias b kept in the body frame (in a steady turn a speed that is off by a
 factor is a constant there):
 
