@@ -57,10 +57,12 @@ def path_error(x: np.ndarray, y: np.ndarray, curve: np.ndarray) -> np.ndarray:
 
 def ours(binary: Path, duration: float, work: Path, curve: np.ndarray) -> tuple[float, float]:
     """(path RMS, timed RMS) over the second half of `acv sitl` on the figure eight."""
+    link = load_scenario("vehicle_sitl").table["controller"]  # the link's keys, as acv sitl's own scenario sets them
+    ages = "".join(f"{k} = {v!r}\n" for k, v in link["state_age"].items())
     config = work / "figure_eight_sitl.toml"
-    config.write_text(f'extends = "{SCENARIO}"\nname = "vehicle_figure_eight_sitl"\n'
-                      "[controller]\ncommand_delay = 0.045\n"
-                      "[controller.state_age]\nposition = 0.135\nyaw_rate = 0.05\n")  # vehicle_sitl's delays
+    config.write_text(f'extends = "{SCENARIO}"\nname = "vehicle_figure_eight_sitl"\n[controller]\n'
+                      f"command_delay = {link['command_delay']!r}\nvelocity_trim = {link['velocity_trim']!r}\n"
+                      f"[controller.state_age]\n{ages}")
     log = work / "ours.mcap"
     run = subprocess.run(_acv("sitl", "--ardupilot", str(binary), "--config", str(config), "--duration",
                               f"{duration:g}", "--out", str(log)), cwd=ROOT, capture_output=True, text=True,

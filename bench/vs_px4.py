@@ -148,6 +148,7 @@ def main() -> int:
     ap.add_argument("--px4", help="PX4 SITL folder (default: $ACV_PX4, ../shared/px4-sitl)")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=50.0)
+    ap.add_argument("--only", choices=["ours"], help="fly row (a) alone")
     args = ap.parse_args()
     if os.environ.get("ACV_SITL_NETNS") != "1":
         return run_in_private_netns([sys.executable, *sys.argv])
@@ -156,8 +157,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="acv-vs-px4-") as tmp:
         work = Path(tmp)
         rows = {"(a) ours: acv sitl --autopilot px4 (FxTSMC, MANUAL)": ours(px4, args.duration, args.rate, work)}
-        for velocity, label in ((True, "(b) PX4 OFFBOARD, velocity targets + position loop"),
-                                (False, "(c) PX4 OFFBOARD, the reference point")):
+        flights = () if args.only else ((True, "(b) PX4 OFFBOARD, velocity targets + position loop"),
+                                        (False, "(c) PX4 OFFBOARD, the reference point"))
+        for velocity, label in flights:
             try:
                 rms, radial, speed = _tracking(_fly_offboard(px4, args.duration, args.rate, work, velocity),
                                                args.duration, (x0, y0))
