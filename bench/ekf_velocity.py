@@ -22,7 +22,13 @@ from hil.mavlink import decode_frame
 
 
 def main(path: str) -> int:
-    record = read_run(path)
+    from controller_runtime.errors import UserError
+
+    try:
+        record = read_run(path)
+    except UserError as exc:
+        print(f"bench/ekf_velocity.py: {exc}", file=sys.stderr)
+        return 2
     plant = np.array([np.frombuffer(data[4:], "<f8")[:6] for _, data in record.messages.get("/sitl/plant", [])])
     if not len(plant):
         print(f"{path} has no /sitl/plant: an `acv sitl` log is needed", file=sys.stderr)
@@ -58,4 +64,7 @@ def main(path: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1]) if len(sys.argv) == 2 else 2)
+    if len(sys.argv) != 2 or sys.argv[1].startswith("-"):
+        print(__doc__.strip(), file=sys.stderr)
+        sys.exit(2)
+    sys.exit(main(sys.argv[1]))
