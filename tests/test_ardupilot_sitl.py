@@ -80,6 +80,25 @@ def _timing(record) -> str:
             f"{[(round(float(t[i]), 2), round(float(gaps[i]), 3)) for i in worst]}")
 
 
+def _speeds(record) -> tuple[float, float, float]:
+    """Medians over the second half: the speed the EKF reported, the same after vehicle_sitl's
+    velocity trim (V-5b, run again on the logged states), and the plant's true speed."""
+    from controller_runtime.control.velocity_trim import VelocityTrim
+
+    link = load_scenario("vehicle_sitl").table["controller"]
+    trim = VelocityTrim(link["velocity_trim"], link["state_age"]["position"], 1.0 / RATE)
+    ticks = record.ticks
+    trimmed = np.array([math.hypot(*trim.correct([float(row[k]) for k in ("x", "y", "theta", "u", "v", "r")])[3:5])
+                        for row in ticks])
+    half = ticks["t"] >= DURATION / 2
+    start, end = record.tick_log_ns[half][0], record.tick_log_ns[-1]  # the same wall-clock span
+    plant = np.array([np.frombuffer(data[4:], "<f8")[:6] for ns, data in record.messages["/sitl/plant"]
+                      if start <= ns <= end])
+    true = np.hypot(plant[:, 4], plant[:, 5])
+    return (float(np.median(np.hypot(ticks["u"], ticks["v"])[half])), float(np.median(trimmed[half])),
+            float(np.median(true)))
+
+
 def _check_flight(log, sim_rms: float, output: str = "") -> None:
     """`output`: the command's stderr, shown with a timing failure (the bridge's watchdog writes there)."""
     record = read_run(log)
@@ -186,6 +205,9 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     late = record.ticks[record.ticks["t"] >= DURATION / 2]  # vehicle_sitl: the state predicted over the delays
     at_stop = np.mean(np.abs(late["delta"]) >= 0.5 - 1e-9)
     assert at_stop < 0.1, f"the rudder sits at a stop {at_stop:.0%} of the time: the yaw-rate loop limit-cycles"
+    reported, trimmed, true = _speeds(record)
+    # V-5b on the real EKF: it reads the speed about 9 % low; what the controller acted on is the plant's
+    assert reported < 0.96 * true and abs(trimmed - true) < 0.03 * true, (reported, trimmed, true)
     replay = acv_run("replay", str(log))
     assert replay.returncode == 0, replay.stderr
     found = {k: int(v) for k, v in re.findall(r"(position|yaw rate|rudder) (\d+) ms", replay.stdout)}

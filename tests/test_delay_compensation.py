@@ -128,10 +128,11 @@ EKF_SPEED = 0.906 * complex(math.cos(math.radians(3.3)), math.sin(math.radians(3
 
 def test_a_velocity_read_low_and_turned_costs_the_track_and_the_trim_takes_it_back():
     """V-5b: with the velocity as ArduPilot's EKF reads it (9 % low, 3.3 deg off) the predicted
-    flight loses the track; trimmed to the position's rate over 2 s it flies as with the true one."""
+    flight loses the track; trimmed to the position's rate over 4 s (vehicle_sitl's T) it flies
+    as with the true one."""
     true_rms, _ = _fly_delayed(True)
     low_rms, _ = _fly_delayed(True, speed_gain=EKF_SPEED)
-    trimmed_rms, trimmed_limit = _fly_delayed(True, speed_gain=EKF_SPEED, trim=2.0)
+    trimmed_rms, trimmed_limit = _fly_delayed(True, speed_gain=EKF_SPEED, trim=4.0)
     assert low_rms > 2 * true_rms and low_rms > 0.03, (true_rms, low_rms)
     assert trimmed_rms < 1.5 * true_rms and trimmed_rms < 0.03 and trimmed_limit < 0.05, (true_rms, trimmed_rms)
 
