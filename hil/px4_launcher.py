@@ -179,7 +179,7 @@ def run_px4_sitl(scenario, px4: Path, config, out: Path | None, say=print):
                                 connections, report_out))
     work = Path(tempfile.mkdtemp(prefix="acv-px4-"))
     console = bridge.out.with_name(bridge.out.stem + ".px4.txt")
-    proc, result, counters, watch, lost = None, None, {}, None, ""
+    proc, result, counters, watch = None, None, {}, None
     try:
         physics.start()
         report_out.close()  # the child's end only: a child killed mid-report is an EOF here, never a wait

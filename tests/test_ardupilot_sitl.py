@@ -82,11 +82,9 @@ def _timing(record) -> str:
 
 def _speeds(record) -> tuple[float, float, float]:
     """Medians over the second half: the speed the EKF reported, the same after vehicle_sitl's
-    velocity trim (V-5b, run again on the logged states), and the plant's true speed."""
-    from controller_runtime.control.velocity_trim import VelocityTrim
-
-    link = load_scenario("vehicle_sitl").table["controller"]
-    trim = VelocityTrim(link["velocity_trim"], link["state_age"]["position"], 1.0 / RATE)
+    velocity trim (V-5b, the flight's own controller's, run again on the logged states), and the
+    plant's true speed."""
+    trim = with_overrides(load_scenario("vehicle_sitl"), rate=RATE).build_controller().trim
     ticks = record.ticks
     trimmed = np.array([math.hypot(*trim.correct([float(row[k]) for k in ("x", "y", "theta", "u", "v", "r")])[3:5])
                         for row in ticks])
