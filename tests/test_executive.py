@@ -171,28 +171,42 @@ def test_a_wall_clock_run_drops_and_counts_rows_a_full_ring_cannot_take(tmp_path
         log.close()
 
 
-def test_a_divergence_after_a_real_stall_says_the_deadlines_were_missed(tmp_path, monkeypatch, fmu3):
-    """The paper's scenario, paced on the wall clock, with the process really asleep 20 ms at cycle
-    50: the plant goes on under the held command (about 1 kN in that transient), the loop diverges,
-    and the message says the machine dropped periods, not only that a command went out of range."""
+def _stalled_run(monkeypatch, path, scenario: str, cycle: int, stall_s: float, fmu: str):
+    """run_cosim of `scenario` (2 s) on the wall clock, the process really asleep `stall_s` as
+    the loop waits for cycle `cycle`."""
     import time
 
-    from controller_runtime.log.reader import read_run
     from controller_runtime.runtime import cosim
     from controller_runtime.scenario import load_scenario, with_overrides
 
     class StallingClock(ex.WallClock):
         def wait(self, deadline_ns: int) -> int:
-            if deadline_ns == 50 * PERIOD_NS:
-                time.sleep(0.020)
+            if deadline_ns == cycle * PERIOD_NS:
+                time.sleep(stall_s)
             return super().wait(deadline_ns)
 
     monkeypatch.setattr(cosim, "WallClock", StallingClock)
-    result = cosim.run_cosim(with_overrides(load_scenario("paper"), duration=2.0), tmp_path / "stall.mcap",
-                             realtime=True, fmu_path=fmu3)
+    return cosim.run_cosim(with_overrides(load_scenario(scenario), duration=2.0), path, realtime=True, fmu_path=fmu)
+
+
+def test_a_divergence_after_a_real_stall_says_the_deadlines_were_missed(tmp_path, monkeypatch, fmu3):
+    """The paper's scenario, paced on the wall clock, with the process really asleep 20 ms at cycle
+    50: the plant goes on under the held command (about 1 kN in that transient), the loop diverges,
+    and the message says the machine dropped periods, not only that a command went out of range."""
+    from controller_runtime.log.reader import read_run
+
+    result = _stalled_run(monkeypatch, tmp_path / "stall.mcap", "paper", 50, 0.020, fmu3)
     assert result.status == "diverged"
     assert "command thrust" in result.message
     assert "the wall clock dropped" in result.message
     assert "the machine did not keep the loop's deadlines" in result.message
     assert result.result["missed_cycles"] >= 19 and result.result["lateness_max_us"] >= 19_000
     assert read_run(tmp_path / "stall.mcap").complete
+
+
+def test_the_vehicle_scenario_flies_through_a_half_second_stall(tmp_path, monkeypatch, fmu3):
+    """The vehicle scenario, its commands within the actuator limits, asleep 500 ms at cycle 20:
+    the periods are dropped and counted, and the run completes."""
+    result = _stalled_run(monkeypatch, tmp_path / "stall.mcap", "vehicle", 20, 0.5, fmu3)
+    assert result.status == "completed", result.message
+    assert result.result["missed_cycles"] >= 499 and result.result["skips"] >= 1
