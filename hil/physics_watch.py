@@ -3,7 +3,7 @@ simulator is no autopilot any more, and worse: its simulator_mavlink receive thr
 SCHED_FIFO 99 when PX4 runs as root) then spins on the closed socket, 100 % of a CPU until PX4 is
 stopped (measured with `ps -eLo cls,rtprio,pcpu`), which starves every lower-priority real-time
 loop on that CPU, ours and any other run's. A thread of the launcher's waits on the physics
-process's sentinel (no polling, nothing reaped) and kills the autopilot's process group at once."""
+process's sentinel (no polling) and kills the autopilot's process group at once."""
 
 from __future__ import annotations
 
@@ -37,6 +37,8 @@ class PhysicsWatch:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGKILL)  # frozen without its clock: it would not stop on a signal
             what = f"{self.name} killed at once (without its simulator it spins a CPU at real-time priority)"
+        # the sentinel fires when the child's pipes close, a moment before it can be reaped: wait for its exit code
+        self.physics.join(timeout=2.0)
         self.message = f"the physics process ended unasked (exit code {self.physics.exitcode}): {what}"
 
     def close(self) -> str:
