@@ -22,10 +22,8 @@ from controller_runtime.scenario import load_scenario, parse_scenario, with_over
 from controller_runtime.scenario.loader import _builtin_path as builtin_path
 from controller_runtime.scenario.loader import read_toml
 
-# RMS position error over the second half of each 60 s run [m]: the goal, and what this
-# design reaches where it falls short of it (the README says why); the test holds both
-GOALS = {"vehicle": (0.002, 0.002), "vehicle_figure_eight": (0.01, 0.01), "vehicle_waypoints": (0.02, 0.02),
-         "vehicle_gusts": (0.03, 0.095)}
+# RMS position error over the second half of each 60 s run [m]: the goals
+GOALS = {"vehicle": 0.002, "vehicle_figure_eight": 0.01, "vehicle_waypoints": 0.02, "vehicle_gusts": 0.03}
 
 
 def _path(t: float) -> tuple[list[float], list[float]]:
@@ -86,8 +84,7 @@ def test_vehicle_scenarios_fly_within_the_limits_on_every_tick(flown, name):
     assert np.abs(ticks["delta"]).max() <= 0.5
     half = ticks["t"] >= 30.0
     rms = math.sqrt(float(np.mean(ticks["x_e"][half] ** 2 + ticks["y_e"][half] ** 2)))
-    goal, reached = GOALS[name]
-    assert rms <= max(goal, reached), f"{name}: RMS {rms:.4f} m over the second half"
+    assert rms <= GOALS[name], f"{name}: RMS {rms:.4f} m over the second half"
 
 
 def test_the_yaw_rate_surface_settles_within_its_bound_from_scattered_starts(fmu3):

@@ -42,6 +42,7 @@ from controller_runtime.control.constraints import NonNegative, Positive, Positi
 from controller_runtime.control.delay_compensation import StatePredictor
 from controller_runtime.control.interface import Diagnostics, GuidedController
 from controller_runtime.control.notation import sgm, sign
+from controller_runtime.control.percussion_point import PercussionPoint
 from controller_runtime.control.references import Reference
 from controller_runtime.control.surfaces import FixedTimeLaw
 from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
@@ -84,7 +85,10 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     path, heading, yaw rate and yaw acceleration fed forward (control.virtual_craft, V-6);
     coulomb_smoothing [m/s, rad/s]: the Coulomb terms' sign taken as tanh(z / this) (0: the
     sign itself); velocity_trim [s]: the measured velocity trimmed to the measured position's
-    rate over this time (control.velocity_trim, V-5b; 0: as measured)."""
+    rate over this time (control.velocity_trim, V-5b; 0: as measured); control_point: the point
+    the translation tracks, as a share of the way from the centre of mass to the rudder's centre
+    of percussion J/(m a) (control.percussion_point, V-7; 0: the centre of mass), and
+    sideslip_time [s], the lag of the sideslip that point's reference turns with."""
 
     p: PositiveInt = 2
     q: PositiveInt = 3
@@ -109,6 +113,8 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     coulomb_smoothing: NonNegative = 0.0
     command_delay: Delay = 0.0
     velocity_trim: NonNegative = 0.0
+    control_point: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
+    sideslip_time: Positive = 40.0
     state_age: StateAge = msgspec.field(default_factory=StateAge)
     guidance: BearingGains = msgspec.field(default_factory=BearingGains)
 
@@ -147,6 +153,7 @@ class UnderactuatedFxTSMC(GuidedController):
         self.predictor = StatePredictor(self.model, p.state_age.horizons(p.command_delay), dt)
         self.trim = (VelocityTrim(p.velocity_trim, max(0.0, p.state_age.position - p.state_age.velocity), dt)
                      if p.velocity_trim > 0.0 else None)
+        self.point = PercussionPoint(p.control_point, p.sideslip_time, self.model, dt) if p.control_point > 0 else None
         self.reset()
 
     def make_guidance(self, params: UnderactuatedParams) -> ConstantBearingGuidance:
@@ -162,6 +169,8 @@ class UnderactuatedFxTSMC(GuidedController):
         self.predictor.reset()
         if self.trim is not None:
             self.trim.reset()
+        if self.point is not None:
+            self.point.reset()
 
     def yaw_rate_reference(self, e_psi: float, r: float, psi_dot: float) -> tuple[float, float]:
         """(r_d, r_d_dot) of (V-3): r_d_dot from the slope of g_psi, taken at |e_psi| >= heading_eps
@@ -183,10 +192,17 @@ class UnderactuatedFxTSMC(GuidedController):
         if self.virtual is not None:  # (V-6): the translation follows the virtual craft
             heading_v, r_v, r_v_dot = self.virtual.reference(t, self._vref)
             track = self._vref
-        self.guidance.update(x, y, theta, u, v, r, track)  # (V-1)
         c, s = math.cos(theta), math.sin(theta)
         du, dv, dr = self.observe(u, v, r)
-        fx, fy, ffx, ffy = self.translation(c, s, u, v, du, dv)  # (V-2)
+        if self.point is None:
+            self.guidance.update(x, y, theta, u, v, r, track)  # (V-1)
+            fx, fy, ffx, ffy = self.translation(c, s, u, v, du, dv)  # (V-2)
+        else:  # (V-7): V-1 and V-2 on the point l ahead, its rows of eq. (3) added to the force
+            lr, pt = self.point.lead * r, self.point
+            self.guidance.update(x + pt.lead * c, y + pt.lead * s, theta, u, v + lr, r, pt.reference(theta, track))
+            fx, fy, ffx, ffy = self.translation(c, s, u, v, du, dv, lr)
+            bx, by = pt.body_force(r, md.d_rs * self._sign(r) + md.d_r * r - dr)
+            fx, fy, ffx, ffy = fx + c * bx - s * by, fy + s * bx + c * by, ffx + c * bx - s * by, ffy + s * bx + c * by
         w = p.heading_feedback
         hx, hy = ffx + w * (fx - ffx), ffy + w * (fy - ffy)  # F_h
         if self.virtual is None:
@@ -208,16 +224,17 @@ class UnderactuatedFxTSMC(GuidedController):
         d = self.record(ref, self._e, e_r, self._s, s2, want_x, math.atan2(want_y, max(want_x, 1e-12)),
                         int(thrust * math.cos(delta) < want_x - 1e-9), int(abs(delta) >= self.limits.delta_max))
         d.heading_d, d.e_heading = psi_d, e_psi
-        if self.virtual is not None:  # the errors logged are to the reference, not to the virtual craft
+        if self.virtual is not None or self.point is not None:  # logged: the centre of mass's errors to the reference
             d.x_d, d.y_d, d.x_e, d.y_e = ref[0], ref[1], x - ref[0], y - ref[1]
         self.predictor.push(thrust, delta)
         return thrust, delta, d
 
-    def translation(self, c: float, s: float, u: float, v: float, du: float,
-                    dv: float) -> tuple[float, float, float, float]:
-        """(V-2): the world force F the translation needs, and F_ff, what holding v_d takes."""
+    def translation(self, c: float, s: float, u: float, v: float, du: float, dv: float,
+                    lr: float = 0.0) -> tuple[float, float, float, float]:
+        """(V-2): the world force F the translation needs, and F_ff, what holding v_d takes; lr
+        the sway of the tracked point over the centre of mass's (V-7), whose drag the craft feels."""
         p, md, g, law = self.params, self.model, self.guidance, self.law
-        e_u, e_v = u - g.u_d, v - g.v_d
+        e_u, e_v = u - g.u_d, v + lr - g.v_d
         e_mag = math.hypot(e_u, e_v)
         s1, s2v = e_u + self.i1, e_v + self.iv
         s_mag = math.hypot(s1, s2v)
@@ -229,7 +246,7 @@ class UnderactuatedFxTSMC(GuidedController):
         fx = md.m * g.ax_d - md.m * (c * bu - s * bv) + c * drag_u - s * drag_v
         fy = md.m * g.ay_d - md.m * (s * bu + c * bv) + s * drag_u + c * drag_v
         hold_u = md.d_us * self._sign(g.u_d) + md.d_u * g.u_d - du  # F_ff: what holding v_d takes
-        hold_v = md.d_vs * self._sign(g.v_d) + md.d_v * g.v_d - dv
+        hold_v = md.d_vs * self._sign(g.v_d - lr) + md.d_v * (g.v_d - lr) - dv
         hx = md.m * g.ax_d + c * hold_u - s * hold_v
         hy = md.m * g.ay_d + s * hold_u + c * hold_v
         self._e, self._s, self._gu, self._gv = e_mag, s_mag, ge * e_u, ge * e_v
