@@ -2,9 +2,12 @@
 (the first the scenario as it is), each gain drawn independently from its list below, each run
 60 s in `acv sim`; prints the second-half RMS of each draw and, last, the best.
 
-    python bench/gain_search.py [--scenario vehicle_gusts] [--draws 60] [--seed 1]
+    python bench/gain_search.py [--scenario vehicle_gusts] [--draws 60] [--seed 1] [--set KEY=VALUE ...]
 
-How the README's "nothing better than 0.0785 m" on the gusts was found (seeds 1 and 2, 60 each).
+--set (a JSON value) fixes a key under every draw. How the README's "nothing better than
+0.0785 m" on the gusts was found (seeds 1 and 2, 60 each), on the centre of mass, as the scenario
+was before V-7: --set controller.control_point=0 --set controller.heading_feedback=0.3
+--set controller.observer_time=0.3 (the last two for the first draw; the others draw them).
 """
 
 from __future__ import annotations
@@ -38,13 +41,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="vehicle_gusts")
     parser.add_argument("--draws", type=int, default=60)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
+    fixed = {}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        fixed[key] = json.loads(value)
     rng = random.Random(args.seed)
     best = (math.inf, {})
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.draws):
             gains = {k: rng.choice(v) for k, v in SPACE.items()} if i else {}
-            scenario = load_scenario(args.scenario, overrides=gains)
+            scenario = load_scenario(args.scenario, overrides={**fixed, **gains})
             run = run_cosim(scenario, Path(tmp) / "run.mcap")
             rms = math.nan
             if run.status == "completed":

@@ -85,9 +85,9 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     path, heading, yaw rate and yaw acceleration fed forward (control.virtual_craft, V-6);
     coulomb_smoothing [m/s, rad/s]: the Coulomb terms' sign taken as tanh(z / this) (0: the
     sign itself); velocity_trim [s]: the measured velocity trimmed to the measured position's
-    rate over this time (control.velocity_trim, V-5b; 0: as measured); control_point: the point
-    the translation tracks, as a share of the way from the centre of mass to the rudder's centre
-    of percussion J/(m a) (control.percussion_point, V-7; 0: the centre of mass), and
+    rate over this time (control.velocity_trim, V-5b; 0: as measured); control_point: how far
+    ahead of the centre of mass the point the translation tracks is, in units of J/(m a) (1: the
+    rudder's centre of percussion, 0: the centre of mass; control.percussion_point, V-7), and
     sideslip_time [s], the lag of the sideslip that point's reference turns with."""
 
     p: PositiveInt = 2
@@ -113,7 +113,7 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     coulomb_smoothing: NonNegative = 0.0
     command_delay: Delay = 0.0
     velocity_trim: NonNegative = 0.0
-    control_point: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
+    control_point: Annotated[float, msgspec.Meta(ge=0.0, le=2.0)] = 0.0
     sideslip_time: Positive = 40.0
     state_age: StateAge = msgspec.field(default_factory=StateAge)
     guidance: BearingGains = msgspec.field(default_factory=BearingGains)
