@@ -17,6 +17,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from controller_runtime.log import sitl_plant
 from controller_runtime.log.reader import read_run
 from hil.mavlink import decode_frame
 
@@ -29,7 +30,7 @@ def main(path: str) -> int:
     except UserError as exc:
         print(f"bench/ekf_velocity.py: {exc}", file=sys.stderr)
         return 2
-    plant = np.array([np.frombuffer(data[4:], "<f8")[:6] for _, data in record.messages.get("/sitl/plant", [])])
+    plant = sitl_plant.table(record.messages.get(sitl_plant.TOPIC, []))[:, 1:7]  # t, x, y, theta, u, v
     if not len(plant):
         print(f"{path} has no /sitl/plant: an `acv sitl` log is needed", file=sys.stderr)
         return 2

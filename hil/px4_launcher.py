@@ -124,10 +124,10 @@ def encode_controls_cdr(t: float, mode: int, controls: tuple[float, ...]) -> byt
 def _physics_main(fmu: Path, scenario, calibration, log, port, stop, last, ready, connections, report) -> None:
     """The physics process (named acv-px4-physics, as `ps` and `pgrep` show it): PX4 served at
     1x the wall clock, each step logged with the wall clock."""
+    from controller_runtime.log import sitl_plant
     from controller_runtime.runtime import stop_signals
     from hil.px4_physics import Px4Physics
     from hil.px4_simulator import serve
-    from hil.sitl_launcher import encode_plant
 
     stop_signals.ignore_in_helper()  # the launcher stops us, after PX4
     with contextlib.suppress(OSError):
@@ -137,7 +137,7 @@ def _physics_main(fmu: Path, scenario, calibration, log, port, stop, last, ready
     frames = log.helper(0)  # a channel of its own: a crash here cannot break the log
 
     def on_step(t: float, thrust: float, delta: float, out) -> None:
-        frames.frame("/sitl/plant", time.time_ns(), encode_plant(t, out, thrust, delta))
+        frames.frame(sitl_plant.TOPIC, time.time_ns(), sitl_plant.encode(t, out, thrust, delta))
         connections.value = c.connections  # one writer: shared memory without a lock, for the launcher
 
     physics.on_step = on_step

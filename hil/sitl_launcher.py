@@ -19,7 +19,6 @@ import os
 import shutil
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import tempfile
@@ -27,6 +26,7 @@ import time
 from pathlib import Path
 
 from controller_runtime.errors import UserError
+from controller_runtime.log import sitl_plant
 from controller_runtime.log.writer import LogSpec, RunLog
 from controller_runtime.runtime import reference_path, run_metadata, stop_signals
 from controller_runtime.runtime.realtime import control_cpu_split
@@ -43,7 +43,6 @@ NETNS_ENV = "ACV_SITL_NETNS"
 PHYSICS_PORT = 9002
 MAVLINK_PORT = 5760
 EMULATED_PORT = 5770  # --emulate-link: the bridge connects here, the emulator to MAVLINK_PORT
-PLANT_MSGDEF = "".join(f"float64 {name}\n" for name in ("t", "x", "y", "theta", "u", "v", "r", "thrust", "delta"))
 HOVERCRAFT_PARM = Path(__file__).resolve().parent / "ardupilot" / "hovercraft.parm"
 SITL_STOP_S = 10.0
 
@@ -80,10 +79,6 @@ def run_in_private_netns(command: list[str]) -> int:
             continue
 
 
-def encode_plant(t: float, out, thrust: float, delta: float) -> bytes:
-    return struct.pack("<4s9d", b"\x00\x01\x00\x00", t, *out[0:6], thrust, delta)
-
-
 def _physics_main(fmu: Path, scenario: Scenario, calibration: ActuatorCalibration, log: RunLog, stop,
                   ready) -> None:
     """The physics backend's process: SITL's frames answered, each logged with the wall clock."""
@@ -94,7 +89,7 @@ def _physics_main(fmu: Path, scenario: Scenario, calibration: ActuatorCalibratio
     def on_step(frame, t: float, thrust: float, delta: float, out) -> None:
         ns = time.time_ns()
         frames.frame("/sitl/servo", ns, encode_servo_cdr(frame))
-        frames.frame("/sitl/plant", ns, encode_plant(t, out, thrust, delta))
+        frames.frame(sitl_plant.TOPIC, ns, sitl_plant.encode(t, out, thrust, delta))
 
     physics.on_step = on_step
     try:
@@ -172,7 +167,7 @@ def open_sitl_log(scenario: Scenario, config: BridgeConfig, bridge: HilBridge, f
                                 (attachment.name, "text/plain", attachment.read_bytes())],
                    extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
                                    ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
-                                   ("/sitl/plant", "acv_msgs/msg/SitlPlant", "cdr", PLANT_MSGDEF), *channels],
+                                   (sitl_plant.TOPIC, sitl_plant.SCHEMA, "cdr", sitl_plant.MSGDEF), *channels],
                    reference_path=reference_path(scenario, config.duration), writer_cpus=control_cpu_split()[1],
                    live=config.live, helpers=1)
     return RunLog(spec, realtime=True)

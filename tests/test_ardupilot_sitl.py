@@ -20,6 +20,7 @@ import pytest
 from conftest import acv, acv_run, log_messages, mavlink_frames
 from sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
 
+from controller_runtime.log import sitl_plant
 from controller_runtime.log.reader import as_table, read_run
 from controller_runtime.runtime import run_cosim
 from controller_runtime.scenario import load_scenario, with_overrides
@@ -90,9 +91,8 @@ def _speeds(record) -> tuple[float, float, float]:
                         for row in ticks])
     half = ticks["t"] >= DURATION / 2
     start, end = record.tick_log_ns[half][0], record.tick_log_ns[-1]  # the same wall-clock span
-    plant = np.array([np.frombuffer(data[4:], "<f8")[:6] for ns, data in record.messages["/sitl/plant"]
-                      if start <= ns <= end])
-    true = np.hypot(plant[:, 4], plant[:, 5])
+    plant = sitl_plant.table((ns, data) for ns, data in record.messages[sitl_plant.TOPIC] if start <= ns <= end)
+    true = np.hypot(plant[:, 5], plant[:, 6])  # u, v
     return (float(np.median(np.hypot(ticks["u"], ticks["v"])[half])), float(np.median(trimmed[half])),
             float(np.median(true)))
 

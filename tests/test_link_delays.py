@@ -72,3 +72,21 @@ def test_a_log_without_the_plants_state_says_nothing_and_keeps_nothing():
     delays.ticks(rows, np.arange(500, dtype=np.int64) * 20_000_000)
     delays.finish()
     assert delays.lines() == [] and not delays.pending
+
+
+def test_sitl_plant_messages_are_what_a_ros2_reader_decodes():
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    from controller_runtime.log import sitl_plant
+
+    state = [1.5, -2.25, 0.3, 0.31, -0.02, 0.11]
+    data = sitl_plant.encode(12.5, state, 0.07, -0.4)
+    schema = Schema(id=1, name=sitl_plant.SCHEMA, encoding="ros2msg", data=sitl_plant.MSGDEF.encode())
+    decoded = DecoderFactory().decoder_for("cdr", schema)(data)
+    assert [getattr(decoded, f) for f in sitl_plant.FIELDS] == [12.5, *state, 0.07, -0.4]
+    assert sitl_plant.decode(data) == (12.5, *state, 0.07, -0.4)
+    table = sitl_plant.table([(7, data), (9, data)])
+    assert table.shape == (2, 10) and list(table[:, 0]) == [7, 9] and table[1, 7] == 0.11
+    with pytest.raises(ValueError, match="/sitl/plant: a message of 40 bytes"):
+        sitl_plant.decode(data[:40])

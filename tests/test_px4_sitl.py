@@ -15,7 +15,6 @@ import math
 import re
 import signal
 import socket
-import struct
 import subprocess
 import threading
 import time
@@ -25,6 +24,7 @@ import pytest
 from conftest import acv, acv_run, foxglove_ticks, free_port, mavlink_frames
 from sitl_harness import Netns, netns_problem, px4_dir, px4_rootfs
 
+from controller_runtime.log import sitl_plant
 from controller_runtime.log.reader import read_run
 from hil.mavlink import decode_frame, mavlink
 from hil.px4_launcher import PHYSICS_NAME, free_instance
@@ -126,8 +126,8 @@ FLIGHT_S = 30.0
 
 def _plant(record) -> np.ndarray:
     """(log ns, x, y, theta, u, v, r, thrust, delta) of /sitl/plant: the FMU's true state."""
-    rows = [(ns, *struct.unpack_from("<9d", data, 4)) for ns, data in record.messages["/sitl/plant"]]
-    return np.array([(r[0], *r[2:]) for r in rows])
+    rows = sitl_plant.table(record.messages[sitl_plant.TOPIC])
+    return np.delete(rows, 1, axis=1)  # without the plant time
 
 
 def _px4_positions(record) -> np.ndarray:

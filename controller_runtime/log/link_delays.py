@@ -15,9 +15,10 @@ from collections import deque
 
 import numpy as np
 
+from controller_runtime.log import sitl_plant
 from controller_runtime.log.reader import Other
 
-PLANT_TOPIC = "/sitl/plant"
+PLANT_TOPIC = sitl_plant.TOPIC
 LAGS_NS = np.arange(0, 305, 5) * 1_000_000
 WINDOW_NS = 4_000_000_000  # the plant's past kept: the largest lag plus the writer's reordering (2 s)
 SETTLE_NS = 2_500_000_000  # a tick is matched once the plant is known this far past it
