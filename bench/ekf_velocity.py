@@ -1,7 +1,10 @@
 """How an `acv sitl` log's autopilot estimate compares with the plant's truth (`/sitl/plant`),
 over the second half of the run: the true speed, the speed of the estimate's own positions
 (LOCAL_POSITION_NED x, y differenced), the velocity it reports (vx, vy), and the angle between
-those two, and GPS_RAW_INT's speed where it was streamed (in whole cm/s, as ArduPilot sends it).
+those two, and GPS_RAW_INT's speed where it was streamed (in whole cm/s, as ArduPilot sends it);
+then what the controller was given: its u, v, r against the plant's at each tick's log time
+(the spread of the difference about its mean: the estimate's noise), and the rudder's share of
+the ticks at a stop.
 
     python bench/ekf_velocity.py LOG.mcap
 """
@@ -61,6 +64,14 @@ def main(path: str) -> int:
     if gps:
         print(f"  GPS_RAW_INT's speed                     {np.median(gps[len(gps) // 2:]):.4f} m/s (whole cm/s: "
               "ArduPilot truncates, so up to 0.01 low)")
+    ticks = record.ticks
+    fresh = (ticks["t"] >= 0.5 * (ticks["t"][0] + ticks["t"][-1])) & (ticks["lateness_us"] >= 0)
+    table = sitl_plant.table(record.messages[sitl_plant.TOPIC])
+    spread = {name: float(np.std((ticks[name] - np.interp(record.tick_log_ns, table[:, 0], table[:, col]))[fresh]))
+              for name, col in (("u", 5), ("v", 6), ("r", 7))}
+    print(f"  the controller's u, v, r less the plant's: spread {spread['u']:.4f}, {spread['v']:.4f} m/s, "
+          f"{spread['r']:.4f} rad/s; the rudder at +-0.5 rad (the vehicle scenarios' stop) on "
+          f"{np.mean(np.abs(ticks['delta'][fresh]) >= 0.5 - 1e-9):.1%} of the ticks")
     return 0
 
 
