@@ -28,6 +28,8 @@ needs is made by turning the nose toward it. docs/vehicle_controller.md writes i
   craft only while the fan blows, so T may rise to what a turn needs, up to steerage_thrust.
 - Anti-windup: an integral is held while its actuator is at a limit and integrating would push
   it further.
+- (V-7, with control_point) V-1 and V-2 on the point J/(m a) ahead of the centre of mass, where
+  the rudder's side force and its torque cancel (control.percussion_point).
 """
 
 from __future__ import annotations
