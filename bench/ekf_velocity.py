@@ -33,7 +33,8 @@ def main(path: str) -> int:
     except UserError as exc:
         print(f"bench/ekf_velocity.py: {exc}", file=sys.stderr)
         return 2
-    plant = sitl_plant.table(record.messages.get(sitl_plant.TOPIC, []))[:, 1:7]  # t, x, y, theta, u, v
+    table = sitl_plant.table(record.messages.get(sitl_plant.TOPIC, []))  # log ns, then sitl_plant.FIELDS
+    plant = table[:, 1:7]  # t, x, y, theta, u, v
     if not len(plant):
         print(f"{path} has no /sitl/plant: an `acv sitl` log is needed", file=sys.stderr)
         return 2
@@ -66,7 +67,6 @@ def main(path: str) -> int:
               "ArduPilot truncates, so up to 0.01 low)")
     ticks = record.ticks
     fresh = (ticks["t"] >= 0.5 * (ticks["t"][0] + ticks["t"][-1])) & (ticks["lateness_us"] >= 0)
-    table = sitl_plant.table(record.messages[sitl_plant.TOPIC])
     spread = {name: float(np.std((ticks[name] - np.interp(record.tick_log_ns, table[:, 0], table[:, col]))[fresh]))
               for name, col in (("u", 5), ("v", 6), ("r", 7))}
     print(f"  the controller's u, v, r less the plant's: spread {spread['u']:.4f}, {spread['v']:.4f} m/s, "

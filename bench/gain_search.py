@@ -21,6 +21,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from vehicle_table import parse_sets
 
 from controller_runtime.log.reader import read_run
 from controller_runtime.runtime import run_cosim
@@ -43,10 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
-    fixed = {}
-    for item in args.set:
-        key, _, value = item.partition("=")
-        fixed[key] = json.loads(value)
+    fixed = parse_sets(args.set)
     rng = random.Random(args.seed)
     best = (math.inf, {})
     with tempfile.TemporaryDirectory() as tmp:

@@ -47,16 +47,22 @@ def fly(name: str, controller: str, folder: Path, overrides: dict) -> dict:
             "overruns": run.result.get("overruns", {}).get("nmpc", 0), "solves": run.result.get("nmpc_solves", 0)}
 
 
+def parse_sets(items: list[str]) -> dict:
+    """--set KEY=VALUE items as scenario overrides, each VALUE read as JSON."""
+    overrides = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        overrides[key] = json.loads(value)
+    return overrides
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", default=",".join(SCENARIOS))
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
-    overrides = {}
-    for item in args.set:
-        key, _, value = item.partition("=")
-        overrides[key] = json.loads(value)
+    overrides = parse_sets(args.set)
     bad = False
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenarios.split(","):

@@ -204,7 +204,8 @@ class UnderactuatedFxTSMC(GuidedController):
             self.guidance.update(x + pt.lead * c, y + pt.lead * s, theta, u, v + lr, r, pt.reference(theta, track))
             fx, fy, ffx, ffy = self.translation(c, s, u, v, du, dv, lr)
             bx, by = pt.body_force(r, md.d_rs * self._sign(r) + md.d_r * r - dr)
-            fx, fy, ffx, ffy = fx + c * bx - s * by, fy + s * bx + c * by, ffx + c * bx - s * by, ffy + s * bx + c * by
+            wx, wy = c * bx - s * by, s * bx + c * by  # in the world frame, added to F and to F_ff
+            fx, fy, ffx, ffy = fx + wx, fy + wy, ffx + wx, ffy + wy
         w = p.heading_feedback
         hx, hy = ffx + w * (fx - ffx), ffy + w * (fy - ffy)  # F_h
         if self.virtual is None:

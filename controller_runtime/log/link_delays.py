@@ -18,7 +18,6 @@ import numpy as np
 from controller_runtime.log import sitl_plant
 from controller_runtime.log.reader import Other
 
-PLANT_TOPIC = sitl_plant.TOPIC
 LAGS_NS = np.arange(0, 305, 5) * 1_000_000
 WINDOW_NS = 4_000_000_000  # the plant's past kept: the largest lag plus the writer's reordering (2 s)
 SETTLE_NS = 2_500_000_000  # a tick is matched once the plant is known this far past it
@@ -45,10 +44,10 @@ class LinkDelays:
 
     # -- feeding ------------------------------------------------------------------------------
     def other(self, item: Other) -> None:
-        if item.topic != PLANT_TOPIC:
+        if item.topic != sitl_plant.TOPIC:
             return
         if self.fields is None:
-            schema = self.topics.get(PLANT_TOPIC, ("", "", b"", ""))[2]
+            schema = self.topics.get(sitl_plant.TOPIC, ("", "", b"", ""))[2]
             self.fields = [line.split()[1] for line in bytes(schema).decode().splitlines()
                            if line.startswith("float64 ")]
         values = np.frombuffer(item.data[4:], dtype="<f8")
@@ -60,7 +59,7 @@ class LinkDelays:
         self._match()
 
     def ticks(self, rows: np.ndarray, log_ns: np.ndarray) -> None:
-        if PLANT_TOPIC not in self.topics:  # channels come first in a log: not a SITL log, nothing to do
+        if sitl_plant.TOPIC not in self.topics:  # channels come first in a log: not a SITL log, nothing to do
             return
         for row, ns in zip(rows, log_ns, strict=True):
             if self.t0 is None:

@@ -10,17 +10,18 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from controller_runtime.log.messages import CDR_LE
+
 TOPIC = "/sitl/plant"
 SCHEMA = "acv_msgs/msg/SitlPlant"
 FIELDS = ("t", "x", "y", "theta", "u", "v", "r", "thrust", "delta")
 MSGDEF = "".join(f"float64 {name}\n" for name in FIELDS)
 _MESSAGE = struct.Struct("<4s9d")  # the CDR little-endian header, then the fields
-_CDR_LE = b"\x00\x01\x00\x00"
 
 
 def encode(t: float, state, thrust: float, delta: float) -> bytes:
     """One message: the plant time, state[0:6] = (x, y, theta, u, v, r), the commands applied."""
-    return _MESSAGE.pack(_CDR_LE, t, *state[0:6], thrust, delta)
+    return _MESSAGE.pack(CDR_LE, t, *state[0:6], thrust, delta)
 
 
 def decode(data: bytes) -> tuple[float, ...]:
