@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 from conftest import acv_run
+from SALib.analyze import sobol as salib_sobol
 
 from controller_runtime.sweep import load_sweep
 from controller_runtime.sweep.sensitivity import sobol_indices
@@ -37,6 +38,26 @@ def test_the_estimators_find_the_ishigami_indices(tmp_path):
         assert abs(ind.first[j] - s1) < 0.03 and abs(ind.total[j] - st) < 0.03, (name, ind.first[j], ind.total[j])
         assert ind.first_ci[j, 0] - 0.01 <= s1 <= ind.first_ci[j, 1] + 0.01, (name, ind.first_ci[j])
     assert ind.dropped == 0
+
+
+def test_the_first_order_intervals_are_as_narrow_as_salibs_on_the_same_rows():
+    """The same runs analysed by SALib (its own row order: A, AB_1..AB_d, B per base row): its
+    intervals are z * the bootstrap's standard deviation; ours the bootstrap's percentiles."""
+    n, d = 2048, 3
+    rng = np.random.default_rng(7)
+    a, b = rng.uniform(-math.pi, math.pi, (n, d)), rng.uniform(-math.pi, math.pi, (n, d))
+    ab = np.repeat(a[None], d, axis=0)
+    for i in range(d):
+        ab[i, :, i] = b[:, i]
+    ishigami = lambda x: np.sin(x[..., 0]) + A * np.sin(x[..., 1]) ** 2 + B * x[..., 2] ** 4 * np.sin(x[..., 0])  # noqa: E731
+    fa, fb, fab = ishigami(a) + 10.0, ishigami(b) + 10.0, ishigami(ab) + 10.0  # an offset, as a RMS error has
+    ours = sobol_indices(["x1", "x2", "x3"], np.concatenate([fa, fb, fab.ravel()]), n, seed=1)
+    y = np.column_stack([fa, *fab, fb]).ravel()
+    problem = {"num_vars": d, "names": ["x1", "x2", "x3"], "bounds": [[-math.pi, math.pi]] * d}
+    theirs = salib_sobol.analyze(problem, y, calc_second_order=False, num_resamples=1000, conf_level=0.95, seed=1)
+    assert np.allclose(ours.first, theirs["S1"], atol=1e-9)
+    widths = (ours.first_ci[:, 1] - ours.first_ci[:, 0]) / (2 * theirs["S1_conf"])
+    assert np.all((widths > 1 / 1.3) & (widths < 1.3)), widths
 
 
 def test_a_sweep_with_an_analysis_table_writes_indices_and_an_unused_key_explains_nothing(tmp_path):

@@ -1,7 +1,8 @@
 """Sobol' sensitivity indices of a `saltelli` sweep's results: DIR/sensitivity.csv and .png.
 
-With f_A, f_B and f_ABi the results over the design's blocks (sweep.designs) and V the variance
-of f over A and B together:
+With f_A, f_B and f_ABi the results over the design's blocks (sweep.designs), centred on their
+mean (which leaves the indices unchanged in expectation and narrows the first order's interval),
+and V the variance of f over A and B together:
 - first order, Saltelli et al. (2010): S_i = mean(f_B (f_ABi - f_A)) / V, the share of V that
   key i explains alone;
 - total, Jansen (1999): ST_i = mean((f_A - f_ABi)^2) / (2 V), its share with every interaction.
@@ -53,7 +54,10 @@ def sobol_indices(keys: list[str], f: np.ndarray, n: int, seed: int = 0) -> Indi
     d = len(keys)
     blocks = np.asarray(f, float).reshape(d + 2, n)
     ok = np.all(np.isfinite(blocks), axis=0)
-    fa, fb, fab = blocks[0, ok], blocks[1, ok], blocks[2:, ok]
+    # centred on the mean of the runs used, as SALib does: the first-order estimator's terms then
+    # scatter about 0 instead of about f's mean, and its interval is as narrow as SALib's
+    centred = blocks[:, ok] - (np.mean(blocks[:, ok]) if ok.any() else 0.0)
+    fa, fb, fab = centred[0], centred[1], centred[2:]
     used = int(ok.sum())
     if used < MIN_BASE_ROWS or np.var(np.concatenate([fa, fb])) == 0.0:
         nan = np.full(d, np.nan)
