@@ -34,6 +34,9 @@ class _Params(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field
     allocation: Allocation = "paper"
     reaching: Literal["actuator", "force"] = "actuator"
     guidance: GuidanceGains = msgspec.field(default_factory=GuidanceGains)
+    heading_gain: Positive = 1.0  # allocation = 'heading' alone uses these three (control.allocation)
+    yaw_damping: NonNegative = 0.2
+    turn_thrust: NonNegative = 0.5
 
 
 class FxTSMCParams(_Params, tag="fxtsmc"):
@@ -43,7 +46,7 @@ class FxTSMCParams(_Params, tag="fxtsmc"):
     gamma and sigma shape the sigmoid (21); lam is the table's lambda = 0.9, which no surviving
     equation uses: recorded, unused. allocation: 'paper' (signed T), 'vectored' (T >= 0) or
     'heading' (T >= 0, rudder turns the craft: control.allocation), which alone uses
-    heading_gain [rad/rad], yaw_damping [rad per rad/s] and turn_thrust [N]."""
+    heading_gain [rad/rad], yaw_damping [rad per rad/s] and turn_thrust [N], as the baselines do."""
 
     p: PositiveInt = 2
     q: PositiveInt = 3
@@ -56,9 +59,6 @@ class FxTSMCParams(_Params, tag="fxtsmc"):
     gamma: Positive = 1.0
     sigma: Positive = 1.0
     lam: float = 0.9
-    heading_gain: Positive = 1.0
-    yaw_damping: NonNegative = 0.2
-    turn_thrust: NonNegative = 0.5
 
     def __post_init__(self) -> None:
         check_exponents(self.p, self.q, self.m, self.n)

@@ -75,8 +75,8 @@ def _smc(ctrl: Any) -> Smc:
     else:
         s.law_a, s.law_b, s.law_g1, s.law_g2 = getattr(law, "_a", 0.0), law._b, getattr(law, "_g1", 0.0), law._g2
         s.k_T, s.k_delta, s.gamma, s.sigma = p.k_T, p.k_delta, p.gamma, p.sigma
-    for name in ("heading_gain", "yaw_damping", "turn_thrust"):
-        setattr(s, name, getattr(p, name, 0.0))
+    for name in ("heading_gain", "yaw_damping", "turn_thrust"):  # every variant has them: none defaulted
+        setattr(s, name, getattr(p, name))
     return s
 
 
