@@ -7,6 +7,7 @@ is always finished, whatever ends the run, and carries the run's result (`acv.re
 from __future__ import annotations
 
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,8 @@ from controller_runtime.runtime.stop_signals import EXIT_CODES as STOP_EXIT_CODE
 from controller_runtime.runtime.stop_signals import stop_of
 from controller_runtime.scenario import Scenario
 
-EXIT_CODES = {"completed": 0, "diverged": 3, "log_failed": 6, **STOP_EXIT_CODES}  # 130, 143, 129 on a signal
+# 130, 143, 129 on a signal
+EXIT_CODES = {"completed": 0, "failed": 1, "diverged": 3, "log_failed": 6, **STOP_EXIT_CODES}
 MAX_SKIP_EVENTS = 1000
 
 
@@ -94,13 +96,17 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
         status, message = "diverged", f"diverged: tick {tick}: the plant FMU stopped: {exc}"
     except LogWriteError as exc:
         status, message = "log_failed", str(exc)
+    except Exception as exc:  # a bug: the run still ends, the log finished and its writer gone, the error named
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        status, message = "failed", (f"{type(exc).__name__}: {exc} (at {Path(where.filename).name}:{where.lineno}); "
+                                     "the log is finished")
     finally:
         plant.close()
     base_dt = 1.0 / scenario.plant_rate
     ticks = next(t.runs for t in executive.tasks if t.name == "controller") if executive else 0
     if status != "completed" and status != "log_failed":
         t_end = executive.cycle * base_dt if executive else 0.0
-        sink.event(t_end, "error" if status == "diverged" else "warning", message)
+        sink.event(t_end, "error" if status in ("diverged", "failed") else "warning", message)
     stats = executive.stats.report() if executive else {}
     control_result = {"status": status, "message": message, "ticks": ticks, "wall_s": wall, "scheduler": rt_note,
                       "tick_loop": executive.tick_loop if executive else "",
