@@ -71,6 +71,7 @@ class BridgeConfig:
     calibration: ActuatorCalibration | None = None
     live: tuple[str, int] | None = None  # (host, port): the log served live over Foxglove's protocol
     link_plan: LinkPlan | None = None  # a serial link's budget (hil.link_budget): rates that fit the wire
+    failsafe: str = "require"  # the autopilot's stop for a silent bridge (hil.failsafe): require, set or off
 
     def check(self) -> None:
         if self.autopilot not in METHODS:
@@ -84,6 +85,8 @@ class BridgeConfig:
                                        ("--min-telemetry-rate", self.min_telemetry_rate, -1e-9, 1e4)):
             if not (isinstance(value, int | float) and math.isfinite(value) and low < value <= high):
                 raise UserError(f"{name} must be a number in ({max(low, 0):g}, {high:g}], got {value}")
+        if self.failsafe not in ("require", "set", "off"):
+            raise UserError(f"failsafe must be require, set or off, got {self.failsafe!r}")
         if self.origin not in ("initial", "world"):
             raise UserError(f"--origin must be initial or world, got {self.origin!r}")
         if not 1 <= self.sysid <= 255:
@@ -241,6 +244,13 @@ class HilBridge:
             off = pre.quiet_other_streams()
             self.say(f"link: switched off on this link: {', '.join(off) or 'nothing'}")
         pre.request_telemetry(cfg.rate, cfg.link_plan.servo_hz if cfg.link_plan is not None else 0.0)
+        if cfg.failsafe == "off":
+            self.warn("--no-autopilot-failsafe: the autopilot's own stop is not checked, so if acv hil dies "
+                      "without a chance to stop, the craft keeps its last command")
+        else:
+            stop = pre.check_failsafe(configure=cfg.failsafe == "set")
+            self.say(f"failsafe: {stop}")
+            self.log.event(None, "info", f"failsafe: {stop}")
         if cfg.autopilot == "px4":  # what PX4's SERVO_OUTPUT_RAW shows for no thrust, read while the link is up
             self.px4_neutral = pre.px4_neutral_pwm(self.cal.throttle.channel)
         pre.wait_ready(cfg.ready_timeout, cfg.telemetry_timeout)

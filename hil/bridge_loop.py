@@ -47,6 +47,16 @@ class BridgeLoop:
             faulthandler.cancel_dump_traceback_later()
 
     def on_skip(self, k: int, missed: int, late_ns: int) -> None:
+        """A late cycle is logged; one later than the telemetry timeout ends the run: the process
+        itself was stalled (SIGSTOP, swapping, a starved CPU), so the craft went uncommanded and
+        what it does now was decided by nobody."""
+        from hil.bridge import RunEnded
+
+        timeout = self.bridge.cfg.telemetry_timeout
+        if late_ns > timeout * 1e9:
+            raise RunEnded("telemetry_lost", f"cycle {k}: acv hil itself was stalled for {late_ns / 1e9:.2f} s, "
+                                             f"longer than --telemetry-timeout {timeout:g} s: the craft went "
+                                             "uncommanded; stopped, neutral")
         if self.skips_logged < 1000:
             self.bridge.log.event(k * self.dt, "warning", f"cycle {k} started {late_ns / 1e6:.3f} ms late: {missed} "
                                                            f"period{'s' if missed > 1 else ''} dropped")

@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 
 from controller_runtime.errors import UserError
+from hil.failsafe import FAILSAFE, FailsafeMissing, describe, refusal
 from hil.link import VehicleLink
 from hil.link_budget import KEEP, STATUS_HZ
 from hil.mavlink import ARDUPILOT_MODES, PX4_MODES, mavlink
@@ -149,6 +150,20 @@ class Preflight:
             warnings.append(f"MOT_SLEWRATE limits throttle to {slew:g} %/s: the craft will not see the controller's "
                             "thrust steps (0 turns the limit off)")
         return warnings
+
+    def check_failsafe(self, configure: bool) -> str:
+        """The autopilot's own stop for a silent bridge (hil.failsafe): set to its safe values and
+        read back when `configure`, else read back; FailsafeMissing (exit 5, the parameter named)
+        where the vehicle would keep its last command. Returns what the vehicle will do, in words."""
+        values: dict[str, float] = {}
+        for param in FAILSAFE[self.autopilot]:
+            value = self.link.set_param(param.name, param.safe) if configure else self.param(param.name)
+            why = refusal(self.autopilot, param.name, value)
+            if why:
+                raise FailsafeMissing(why + (" (writing it was not taken)" if configure and value is not None
+                                             else ""))
+            values[param.name] = float(value)
+        return describe(self.autopilot, values)
 
     def px4_neutral_pwm(self, throttle: int) -> tuple[int, ...] | str:
         """The PWMs PX4's SERVO_OUTPUT_RAW shows on output `throttle` for no thrust: a motor's

@@ -18,6 +18,7 @@ import subprocess
 import time
 from pathlib import Path
 
+from hil.parent_death import die_with_parent, dying_with_parent
 from hil.physics_watch import PhysicsWatch
 from hil.preflight import Refused
 from hil.shared_flag import SharedFlag
@@ -82,8 +83,9 @@ def start_px4(px4: Path, work: Path, console: Path, instance: int,
         raise Refused(f"{binary} is not executable")
     env = make_rootfs(px4, work, params)
     with open(console, "wb") as sink:
-        return subprocess.Popen([str(binary), "-d", "-i", str(instance)], cwd=work, env=env, stdout=sink,
-                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        return subprocess.Popen(dying_with_parent([str(binary), "-d", "-i", str(instance)]), cwd=work, env=env,
+                                stdout=sink, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True)
 
 
 def wait_connected(counters, proc: subprocess.Popen, timeout: float = 60.0) -> None:
@@ -129,6 +131,7 @@ def _physics_main(fmu: Path, scenario, calibration, log, port, stop, last, ready
     from hil.px4_physics import Px4Physics
     from hil.px4_simulator import serve
 
+    die_with_parent()  # a killed launcher takes its physics with it
     stop_signals.ignore_in_helper()  # the launcher stops us, after PX4
     with contextlib.suppress(OSError):
         Path("/proc/self/comm").write_text(PHYSICS_NAME)

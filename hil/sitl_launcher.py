@@ -35,6 +35,7 @@ from hil.bridge import BridgeConfig, BridgeResult, HilBridge
 from hil.calibration import ActuatorCalibration
 from hil.link_emulator import Impairment, LinkEmulator
 from hil.mavlink import FRAME_MSGDEF, FRAME_SCHEMA
+from hil.parent_death import TEMP_ROOT_ENV, die_with_parent, dying_with_parent
 from hil.preflight import Refused
 from hil.shared_flag import SharedFlag
 from hil.sitl_physics import SERVO_MSGDEF, SitlPhysics, encode_servo_cdr, serve
@@ -70,18 +71,26 @@ def run_in_private_netns(command: list[str]) -> int:
         raise Refused(f"acv sitl will not start SITL outside a private network namespace (it listens on 0.0.0.0), "
                       f"and none can be made here: {why} (run as root)")
     cmd = [unshare, "--net", "--", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", *command]
-    child = subprocess.Popen(cmd, env={**os.environ, NETNS_ENV: "1"})
-    while True:
-        try:
-            return child.wait()
-        except KeyboardInterrupt:  # a terminal's Ctrl-C reached the child too, a `kill` only us: pass it on,
-            stop_signals.forward_to(child.pid)  # then wait for the child's orderly stop
-            continue
+    # every temporary file of the run in one folder, removed here whatever the child did; the child
+    # gets SIGTERM if we are killed (its orderly stop: neutral, disarmed, the log closed, the folder gone)
+    temp = os.environ.get(TEMP_ROOT_ENV) or tempfile.mkdtemp(prefix="acv-sitl-")
+    child = subprocess.Popen(dying_with_parent(cmd, signal.SIGTERM), env={**os.environ, NETNS_ENV: "1",
+                                                                          TEMP_ROOT_ENV: temp})
+    try:
+        while True:
+            try:
+                return child.wait()
+            except KeyboardInterrupt:  # a terminal's Ctrl-C reached the child too, a `kill` only us: pass it on,
+                stop_signals.forward_to(child.pid)  # then wait for the child's orderly stop
+                continue
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
 
 
 def _physics_main(fmu: Path, scenario: Scenario, calibration: ActuatorCalibration, log: RunLog, stop,
                   ready) -> None:
     """The physics backend's process: SITL's frames answered, each logged with the wall clock."""
+    die_with_parent()  # a killed launcher takes its physics with it
     stop_signals.ignore_in_helper()  # the launcher stops us, after SITL
     physics = SitlPhysics(fmu, scenario, calibration)
     frames = log.helper(0)  # a channel of its own: a crash here cannot break the log
@@ -207,8 +216,9 @@ def run_sitl(scenario: Scenario, binary: Path, config: BridgeConfig, out: Path, 
             raise Refused("the physics backend did not start")
         say(f"SITL: {binary.name} in {workdir}, booting at speedup {boot_speedup:g}")
         with open(console, "wb") as sink:
-            sitl = subprocess.Popen(sitl_command(binary, boot_speedup, parms), cwd=workdir, stdout=sink,
-                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+            sitl = subprocess.Popen(dying_with_parent(sitl_command(binary, boot_speedup, parms)), cwd=workdir,
+                                    stdout=sink, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                    start_new_session=True)
         _wait_for_port(MAVLINK_PORT, sitl)
         if emulate:
             emulator = LinkEmulator(emulate, EMULATED_PORT, MAVLINK_PORT)

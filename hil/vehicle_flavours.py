@@ -22,6 +22,8 @@ class ArduPilotFlavour:
     autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
     flown = frozenset({"MANUAL", "HOLD"})
 
+    hold_mode = ARDUPILOT_MODES["HOLD"]
+
     def boot_mode(self) -> int:
         return ARDUPILOT_MODES["MANUAL"]
 
@@ -56,6 +58,8 @@ class ArduPilotFlavour:
 class PX4Flavour:
     autopilot = mavlink.MAV_AUTOPILOT_PX4
     flown = frozenset({"MANUAL", "LOITER"})
+
+    hold_mode = px4_custom_mode("LOITER")
 
     def boot_mode(self) -> int:
         return px4_custom_mode("LOITER")

@@ -15,6 +15,7 @@ from home at --lat/--lon, every sensor present and healthy."""
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -23,6 +24,7 @@ from controller_runtime.runtime import Executive, PlantFMU, Task, WallClock
 from controller_runtime.runtime.realtime import realtime_settings
 from controller_runtime.scenario import Scenario
 from hil.calibration import ActuatorCalibration, calibration_of
+from hil.failsafe import DISARMS, FAILSAFE
 from hil.frames import spec_to_ned
 from hil.mavlink import connect, mavlink, next_message
 from hil.signing import install_signing
@@ -42,6 +44,7 @@ class VehicleCounters:
     overrides: int = 0
     override_timeouts: int = 0
     refused: int = 0
+    failsafe_disarms: int = 0
     commands: dict[int, int] = field(default_factory=dict)
 
 
@@ -71,6 +74,8 @@ class SimulatedVehicle:
         self.steer_pwm, self.throttle_pwm = self.cal.steering.pwm_trim, self.cal.throttle.pwm_trim
         self.last_override = -math.inf  # when the last command arrived (any kind)
         self.last_manual_control = -math.inf
+        self.last_gcs_heartbeat = -math.inf
+        self.failsafe = {p.name: p.safe for p in FAILSAFE[self.autopilot]}  # hil.failsafe's names and values
         self.k = 0
         self.thrust = self.delta = 0.0
         self.telemetry = TelemetrySender(self, origin)
@@ -104,6 +109,12 @@ class SimulatedVehicle:
         else:
             table.add("MAV_SYS_ID", self.system_id)
             table.add("COM_RC_LOSS_T", self.override_timeout, set_timeout, limits=(0, 35))  # PX4's range
+        ranges = {"FS_GCS_ENABLE": (0, 2), "FS_ACTION": (0, 5), "FS_GCS_TIMEOUT": (2, 120), "FS_TIMEOUT": (0, 100),
+                  "NAV_RCL_ACT": (0, 6), "NAV_DLL_ACT": (0, 6), "COM_DL_LOSS_T": (5, 300)}  # the autopilots' own
+        for name, value in self.failsafe.items():
+            if name in ranges:
+                table.add(name, value, functools.partial(self.failsafe.__setitem__, name), limits=ranges[name],
+                          integer=name.endswith(("_ENABLE", "_ACT", "_ACTION")))
         for name, value in self.scenario.plant.fmu_parameters().items():  # the plant, fixed at instantiation
             table.add(f"SIM_ACV_{name.upper()}", value)
         return table
@@ -134,6 +145,8 @@ class SimulatedVehicle:
     def handle(self, msg, now: float) -> None:
         kind = msg.get_type()
         if kind == "HEARTBEAT":
+            if msg.get_srcSystem() == self.gcs_id:
+                self.last_gcs_heartbeat = now
             return
         if hasattr(msg, "target_system") and msg.target_system not in (0, self.system_id):
             return  # meant for another vehicle
@@ -230,9 +243,32 @@ class SimulatedVehicle:
         else:
             self._ack(msg, cmd, mavlink.MAV_RESULT_UNSUPPORTED)
 
+    # -- the failsafe for a silent ground station (hil.failsafe) ------------------------------
+    def _failsafe_action(self, now: float) -> float | None:
+        """The action due now (the autopilot's parameter value), or None."""
+        fs, silent = self.failsafe, now - self.last_gcs_heartbeat
+        if self.autopilot == "ardupilot":
+            due = fs["FS_GCS_ENABLE"] and silent > fs["FS_GCS_TIMEOUT"] + fs["FS_TIMEOUT"]
+            return fs["FS_ACTION"] if due else None
+        if now - self.last_manual_control > self.override_timeout and self.last_manual_control > -math.inf:
+            return fs["NAV_RCL_ACT"]
+        return fs["NAV_DLL_ACT"] if silent > fs["COM_DL_LOSS_T"] else None
+
+    def check_failsafe(self, now: float) -> None:
+        """As the autopilots do: disarm (FS_ACTION 5, NAV_*_ACT 6) or hold (2, 1) when armed."""
+        action = self._failsafe_action(now) if self.armed and self.last_gcs_heartbeat > -math.inf else None
+        if action in DISARMS.values():
+            self.armed = False
+            self.counters.failsafe_disarms += 1
+            self.text(mavlink.MAV_SEVERITY_CRITICAL, "GCS Failsafe: disarmed")
+        elif action in (1.0, 2.0) and self.custom_mode != self.flavour.hold_mode:
+            self.custom_mode = self.flavour.hold_mode
+            self.text(mavlink.MAV_SEVERITY_CRITICAL, "GCS Failsafe: hold")
+
     # -- physics and telemetry ----------------------------------------------------------------
     def step(self, now: float) -> None:
         """One physics period: commands (with their timeout) into the FMU, advance, telemetry."""
+        self.check_failsafe(now)
         if now - self.last_override > self.override_timeout and self.last_override > -math.inf:
             self.counters.override_timeouts += 1
             self.last_override = -math.inf

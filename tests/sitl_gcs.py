@@ -5,17 +5,21 @@
   sitl_gcs.py params NAME...          read each parameter back; prints JSON {name: value|null}
   sitl_gcs.py armed                   on SERIAL1 (tcp 5762), a second ground station: prints
                                       "armed" or "disarmed" from the vehicle's own HEARTBEAT
+  sitl_gcs.py watch SECONDS           on SERIAL1: prints "watching", then a JSON line {t, armed,
+                                      servo3} (wall clock) for every HEARTBEAT and SERVO_OUTPUT_RAW
 """
 
 from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from hil.link import VehicleLink
+from hil.mavlink import mavlink
 from hil.preflight import Preflight
 
 
@@ -27,6 +31,8 @@ def main() -> int:
         print("armed" if watcher.tel.armed else "disarmed", flush=True)
         watcher.close()
         return 0
+    if sys.argv[1] == "watch":
+        return watch(float(sys.argv[2]))
     link = VehicleLink("tcp:127.0.0.1:5760")
     link.wait_for_vehicle(60)
     if sys.argv[1] == "ready":
@@ -42,6 +48,25 @@ def main() -> int:
     elif sys.argv[1] == "params":
         print(json.dumps({name: link.read_param(name, timeout=1.0, tries=4) for name in sys.argv[2:]}))
     link.close()
+    return 0
+
+
+def watch(seconds: float) -> int:
+    watcher = VehicleLink("tcp:127.0.0.1:5762", sysid=254)
+    watcher.wait_for_vehicle(20)
+    watcher.request_interval(mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 10)
+    servo3 = None
+    print("watching", flush=True)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        for msg in watcher.receive():
+            if msg.get_type() == "SERVO_OUTPUT_RAW":
+                servo3 = msg.servo3_raw
+            elif msg.get_type() != "HEARTBEAT":
+                continue
+            print(json.dumps({"t": time.time(), "armed": watcher.tel.armed, "servo3": servo3}), flush=True)
+        time.sleep(0.02)
+    watcher.close()
     return 0
 
 

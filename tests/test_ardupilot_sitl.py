@@ -12,6 +12,7 @@ import re
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -241,14 +242,17 @@ def test_acv_sitl_flies_through_an_emulated_degraded_link(tmp_path, link, loss):
     assert res["stale_ticks"] <= 0.2 * record.ticks.size
 
 
-@pytest.mark.parametrize(("signum", "group"), [(signal.SIGTERM, False), (signal.SIGHUP, True)],
-                         ids=["sigterm", "sighup-group"])
+@pytest.mark.parametrize(("signum", "group"), [(signal.SIGTERM, False), (signal.SIGHUP, True),
+                                             (signal.SIGKILL, False)], ids=["sigterm", "sighup-group", "sigkill"])
 def test_a_signal_to_acv_sitl_stops_everything_it_started(tmp_path, signum, group):
     """The whole command: SIGTERM to the outer process alone (`kill PID`: it must reach the child in
-    the network namespace), and SIGHUP to the process group as a closed SSH session sends it (the
-    outer process, its netns child, the physics process, ardurover and the log writer at once)."""
+    the network namespace), SIGHUP to the process group as a closed SSH session sends it (the
+    outer process, its netns child, the physics process, ardurover and the log writer at once), and
+    SIGKILL to the outer process, which cannot pass anything on: its death reaches the child
+    (hil.parent_death), which stops in order. Nothing is left running, in /dev/shm or in /tmp."""
     log = tmp_path / "stopped.mcap"
     rings = set(Path("/dev/shm").glob("acv_ring_*"))
+    temps = set(Path(tempfile.gettempdir()).glob("acv-*"))
     proc = acv("sitl", "--ardupilot", str(ARDUPILOT), "--duration", "60", "--out", str(log), start_new_session=True)
     seen = []
     for line in proc.stdout:
@@ -261,15 +265,40 @@ def test_a_signal_to_acv_sitl_stops_everything_it_started(tmp_path, signum, grou
         os.killpg(proc.pid, signum)
     else:
         proc.send_signal(signum)
-    out, err = proc.communicate(timeout=90)
-    assert proc.returncode == 128 + signum, "".join(seen) + out + err
+    out, err = proc.communicate(timeout=90)  # the child shares the pipes: they close when it is done too
+    assert proc.returncode == (-9 if signum == signal.SIGKILL else 128 + signum), "".join(seen) + out + err
     assert "Traceback" not in out + err
     assert "disarm confirmed (HEARTBEAT)" in out
     record = read_run(log)
     assert record.complete and record.result()["status"] == ("hung_up" if group else "terminated")
+    assert set(Path(tempfile.gettempdir()).glob("acv-*")) <= temps, "acv sitl left folders in /tmp"
     assert record.counts.get("/sitl/plant", 0) > 100
     left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
     assert not left, "acv sitl left processes behind"
     orphans = [r.name for r in set(Path("/dev/shm").glob("acv_ring_*")) - rings
                if not Path(f"/proc/{r.name.split('_')[2]}").exists()]  # its process is gone, the ring stayed
     assert not orphans, f"shared-memory rings were left in /dev/shm: {orphans}"
+
+
+def test_a_killed_bridge_leaves_ardupilot_disarmed_by_its_own_failsafe(sitl):
+    """`kill -9` of acv hil mid-flight: nothing of ours can stop the craft, ArduPilot's GCS failsafe
+    must (hil/failsafe.py, set by hovercraft.parm). A second ground station on SERIAL1 watches
+    the HEARTBEAT and the fan's output from before the kill."""
+    ns, work, _ = sitl
+    settings = json.loads(ns.python("sitl_gcs.py", "params", "FS_GCS_TIMEOUT", "FS_TIMEOUT").stdout.splitlines()[-1])
+    bound = settings["FS_GCS_TIMEOUT"] + settings["FS_TIMEOUT"] + 1.0
+    hil = _fly_until_armed(ns, work / "killed-bridge.mcap")
+    watcher = ns.popen(sys.executable, str(ROOT / "tests" / "sitl_gcs.py"), "watch", str(bound + 6), text=True)
+    assert watcher.stdout.readline().strip() == "watching"
+    time.sleep(2.0)  # flying, with thrust
+    killed = time.time()
+    hil.kill()
+    hil.communicate(timeout=30)
+    samples = [json.loads(line) for line in watcher.communicate(timeout=bound + 30)[0].splitlines()]
+    before = [s for s in samples if s["t"] < killed]
+    assert before and before[-1]["armed"], samples[:5]
+    stopped = next((s["t"] - killed for s in samples if s["t"] > killed and not s["armed"] and s["servo3"] is not None
+                    and s["servo3"] <= 1500), None)
+    assert stopped is not None, f"ArduPilot never disarmed with the fan at neutral after the kill: {samples[-5:]}"
+    assert stopped <= bound, f"disarmed {stopped:.1f} s after the kill, beyond its failsafe's {bound - 1:g} s + 1 s"
+    assert all(not s["armed"] for s in samples if s["t"] > killed + stopped)

@@ -16,13 +16,14 @@ import re
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 
 import numpy as np
 import pytest
 from conftest import acv, acv_run, foxglove_ticks, free_port, mavlink_frames
-from sitl_harness import Netns, netns_problem, px4_dir, px4_rootfs
+from sitl_harness import ROOT, Netns, netns_problem, px4_dir, px4_rootfs
 
 from controller_runtime.log import sitl_plant
 from controller_runtime.log.reader import read_run
@@ -76,7 +77,7 @@ def test_acv_hil_drives_px4_in_manual(px4):
     ns, work = px4
     log = work / "drive.mcap"
     hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--scenario", "vehicle", "--duration", "10",
-                 "--out", str(log))
+                 "--set-failsafe", "--out", str(log))
     out, _ = hil.communicate(timeout=120)
     assert hil.returncode == 0, out + _console(work)
     assert "mode: MANUAL" in out and "armed" in out
@@ -97,12 +98,53 @@ def test_a_mode_px4_refuses_after_accepting_is_reported(px4):
     assert "TEMPORARILY_REJECTED" in run.stdout
 
 
+def test_a_px4_without_a_stop_for_a_silent_bridge_is_refused_and_then_set(px4):
+    """SIH's rover returns home when its manual input is lost (NAV_RCL_ACT 2): refused, exit 5,
+    the parameter named; `--set-failsafe` writes hil/failsafe.py's values and reads them back."""
+    ns, work = px4
+    assert ns.python("px4_gcs.py", ns.onboard, "param", "NAV_RCL_ACT", "2").returncode == 0
+    refused = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "2", "--out",
+                     str(work / "refused.mcap"))
+    out, _ = refused.communicate(timeout=120)
+    assert refused.returncode == 5 and "NAV_RCL_ACT is 2, not 1 or 6" in out, out
+    assert "armed" not in out.splitlines()
+
+
+def test_a_killed_bridge_leaves_px4_holding_then_disarmed_by_its_own_failsafe(px4):
+    """`kill -9` of acv hil mid-flight: PX4's manual-input loss (NAV_RCL_ACT 6 after COM_RC_LOSS_T,
+    set by --set-failsafe) holds the rover without thrust, then disarms it after COM_FAIL_ACT_T."""
+    ns, work = px4
+    hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "60", "--set-failsafe", "--out",
+                 str(work / "killed-bridge.mcap"))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(hil.stdout.readline, "")), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 150
+    while time.monotonic() < deadline and "armed\n" not in lines and hil.poll() is None:
+        time.sleep(0.2)
+    assert "armed\n" in lines, "".join(lines) + _console(work)
+    watcher = ns.popen(sys.executable, str(ROOT / "tests" / "px4_gcs.py"), ns.onboard, "watch", "16", text=True)
+    assert watcher.stdout.readline().strip() == "watching"
+    time.sleep(2.0)  # driving
+    killed = time.time()
+    hil.kill()
+    hil.wait(timeout=30)
+    samples = [json.loads(line) for line in watcher.communicate(timeout=60)[0].splitlines()]
+    manual = 1 << 16  # PX4's MANUAL as HEARTBEAT.custom_mode
+    assert any(s["armed"] and s["mode"] == manual for s in samples if s["t"] < killed), samples[:5]
+    stopped = next((s["t"] - killed for s in samples if s["t"] > killed and (not s["armed"] or s["mode"] != manual)),
+                   None)
+    assert stopped is not None and stopped <= 0.5 + 1.0, f"still driving in MANUAL after the kill: {samples[-5:]}"
+    assert any(not s["armed"] for s in samples if s["t"] > killed), f"PX4 never disarmed: {samples[-5:]}"
+
+
 def test_a_disarm_in_the_middle_of_a_run_ends_it(tmp_path):
     """On a PX4 of its own: what the drive before it left in the SIH (a CI run once found its
     sensors stale after the drive) cannot decide this test."""
     with _sih(tmp_path) as ns:
         log = tmp_path / "disarmed.mcap"
-        hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "60", "--out", str(log))
+        hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "60", "--set-failsafe",
+                     "--out", str(log))
         lines: list[str] = []
         reader = threading.Thread(target=lambda: lines.extend(iter(hil.stdout.readline, "")), daemon=True)
         reader.start()

@@ -45,7 +45,8 @@ def _vehicle(args: argparse.Namespace) -> int:
     finally:
         vehicle.close()
     print(f"received {counters.received}, malformed {counters.malformed}, wrong system id {counters.wrong_system}, "
-          f"overrides {counters.overrides}, override timeouts {counters.override_timeouts}")
+          f"overrides {counters.overrides}, override timeouts {counters.override_timeouts}, "
+          f"failsafe disarms {counters.failsafe_disarms}")
     return 0
 
 
@@ -88,7 +89,8 @@ def _hil(args: argparse.Namespace) -> int:
                           disarm_on_exit=not args.keep_armed, dry_run=args.dry_run, sysid=args.sysid,
                           duration=args.duration if args.duration is not None else scenario.duration,
                           ready_timeout=args.ready_timeout, min_telemetry_rate=args.min_telemetry_rate,
-                          origin=args.origin, live=None if args.foxglove is None else (opt.LIVE_HOST, args.foxglove),
+                          origin=args.origin, failsafe=opt.failsafe_choice(args),
+                          live=None if args.foxglove is None else (opt.LIVE_HOST, args.foxglove),
                           signing_key=load_signing_key(args.signing_key) if args.signing_key else None)
     bridge = HilBridge(scenario, config, Path(args.out) if args.out else None, say=_say)
     if args.foxglove is not None:
@@ -170,5 +172,6 @@ def _add_hil(sub, opt) -> None:
     hil.add_argument("--min-telemetry-rate", type=opt.number(0.0, 1e4, low_inclusive=True), default=10.0,
                      help="refuse to start when position/attitude come slower than this [Hz] (default 10)")
     hil.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
+    opt.add_failsafe(hil)
     opt.add_live_view(hil)
     hil.set_defaults(func=_hil)

@@ -134,10 +134,13 @@ def _sitl_refusals(args: argparse.Namespace) -> None:
 
 def _sitl(args: argparse.Namespace) -> int:
     import os
+    import shutil
+    import tempfile
 
     from hil import netns_forward
     from hil.bridge import BridgeConfig
     from hil.link_emulator import Impairment
+    from hil.parent_death import TEMP_ROOT_ENV
     from hil.preflight import Refused
     from hil.sitl_launcher import in_private_netns, rerun_in_private_netns, run_sitl
 
@@ -147,12 +150,15 @@ def _sitl(args: argparse.Namespace) -> int:
     method = "manual_control" if args.autopilot == "px4" else (args.method or "rc_override")
     config = BridgeConfig(url="tcp:127.0.0.1:5760", autopilot=args.autopilot, method=method, rate=scenario.rate,
                           duration=args.duration if args.duration is not None else scenario.duration,
-                          ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout)
+                          ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout,
+                          failsafe="set")  # the SITL is ours: its failsafe for a silent bridge is set
     config.check()  # every option is refused here, before a namespace or SITL is made
     try:
-        if not in_private_netns():
+        if not in_private_netns():  # every temporary file of the run in one folder, which the run removes
+            os.environ[TEMP_ROOT_ENV] = tempfile.tempdir = tempfile.mkdtemp(prefix="acv-sitl-")
             _live_into_netns(args.foxglove)
             return rerun_in_private_netns(sys.argv[1:] if args.argv is None else args.argv)
+        tempfile.tempdir = os.environ.get(TEMP_ROOT_ENV) or None
         if args.foxglove is not None and os.environ.get(netns_forward.ENV):
             netns_forward.inner(os.environ[netns_forward.ENV])
             config.live = ("127.0.0.1", netns_forward.INNER_PORT)
@@ -168,6 +174,9 @@ def _sitl(args: argparse.Namespace) -> int:
     except Refused as exc:
         print(f"acv sitl: {exc}", file=sys.stderr)
         return 5
+    finally:
+        if tempfile.tempdir and Path(tempfile.tempdir).name.startswith("acv-sitl-"):
+            shutil.rmtree(tempfile.tempdir, ignore_errors=True)  # also where the launcher was killed
     return report_bridge(result)
 
 

@@ -83,6 +83,21 @@ def add_live_view(parser) -> None:
                         help="serve the run live over the Foxglove WebSocket protocol (default port 8765)")
 
 
+def add_failsafe(parser) -> None:
+    """--set-failsafe / --no-autopilot-failsafe of acv hil: the autopilot's own stop for a silent
+    bridge (hil.failsafe), required by default."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--set-failsafe", action="store_true",
+                       help="write the autopilot's failsafe for a lost ground station (disarm when acv hil goes "
+                            "silent) before arming, instead of only requiring it")
+    group.add_argument("--no-autopilot-failsafe", action="store_true",
+                       help="fly a vehicle whose autopilot does not stop the craft when acv hil dies (not advised)")
+
+
+def failsafe_choice(args) -> str:
+    return "set" if args.set_failsafe else "off" if args.no_autopilot_failsafe else "require"
+
+
 def live_view_line(port: int) -> str:
     """What a live run says at its start."""
     return f"foxglove: the run live on ws://{LIVE_HOST}:{port} (Foxglove: Open connection)"
