@@ -201,7 +201,7 @@ def test_a_slow_foxglove_client_at_1000x_loses_no_message(sim_log):
             proc.kill()
     assert got == total
     assert proc.returncode == 0, err
-    assert f"{total} messages sent; no client lost a message" in out
+    assert f"{total} messages sent to 1 client(s); no client lost a message" in out
 
 
 def test_mavlink_resend_needs_confirmation_and_sends_the_recorded_frames(hil_log):

@@ -106,10 +106,11 @@ def _replay(args: argparse.Namespace) -> int:
     if args.foxglove:
         print(f"foxglove: serving on ws://127.0.0.1:{args.port} at {args.speed:g}x; Ctrl-C stops", flush=True)
         served = replay.serve_foxglove(path, args.speed, args.port)
-        print(f"foxglove: {served.sent} messages sent; " + (
+        print(f"foxglove: {served.sent} messages sent to {served.clients} client(s); " + (
             "no client lost a message of the channels it subscribed to (each one's backlog held the whole log)"
             if served.lossless else f"a client more than {served.backlog} messages behind, or still subscribed "
-            f"when the server stopped ({served.still_subscribed} subscriptions), may have missed some"))
+            f"when the server stopped ({served.still_subscribed} client(s)), may have missed some")
+            + ("" if served.stopped else "; a client that did not read kept the server from stopping: left behind"))
     if not stream.intact:
         print(f"acv replay: the log is damaged or truncated ({'; '.join(stream.damaged) or stream.error}): what "
               f"could be recovered was used", file=sys.stderr)

@@ -2,30 +2,85 @@
 writer's process: every message written to the MCAP file is also logged to a Foxglove channel of
 the same topic, schema and encoding, so the control loop pays nothing for a watcher (the writer
 runs off its CPU, fed by the tick ring). `/acv/tick` goes out at most LIVE_TICK_HZ (a 1 kHz loop
-is more than a plot needs); everything else as written. A watcher that is slower than the run
-falls behind within the server's backlog, then loses the oldest; the file keeps everything."""
+is more than a plot needs); everything else as written.
+
+A viewer never costs the run anything: each client's queue holds at most BACKLOG messages
+(foxglove-sdk drops a slow client's oldest when it is full, and disconnects a client whose
+control queue fills), so a client that stops reading holds at most BACKLOG messages of memory;
+the file is finished and closed before the server is stopped, and the stop, which waits on
+clients, is given STOP_S and then left behind. `report()` gives the clients seen and those still
+subscribed at the end, for acv.result."""
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 from controller_runtime.errors import UserError
 from controller_runtime.log.messages import TICK_TOPIC
 
 LIVE_TICK_HZ = 100.0
-BACKLOG = 4096
+BACKLOG = 4096  # messages per client: about 1.4 MB of /acv/tick, the largest steady channel
+STOP_S = 2.0  # the server's stop is waited for this long, then left to a daemon thread
 
 
-def start_live_server(host: str, port: int, name: str):
-    """A Foxglove server on host:port; UserError that names the address when it cannot bind."""
+def stop_server(server: Any, timeout: float = STOP_S) -> bool:
+    """server.stop() without waiting on clients that never read: True if it returned in time."""
+    done = threading.Event()
+
+    def stop() -> None:
+        try:
+            server.stop()
+        finally:
+            done.set()
+
+    threading.Thread(target=stop, name="acv-foxglove-stop", daemon=True).start()
+    return done.wait(timeout)
+
+
+class ClientCount:
+    """A foxglove ServerListener's subscription callbacks: which clients subscribed, which still are."""
+
+    def __init__(self) -> None:
+        self.seen: set[int] = set()
+        self.subscriptions: set[tuple[int, int]] = set()
+        self.subscribed = threading.Event()
+
+    def on_subscribe(self, client, channel) -> None:
+        self.seen.add(client.id)
+        self.subscriptions.add((client.id, channel.id))
+        self.subscribed.set()
+
+    def on_unsubscribe(self, client, channel) -> None:
+        self.subscriptions.discard((client.id, channel.id))
+
+    @property
+    def still_subscribed(self) -> int:
+        return len({client for client, _ in self.subscriptions})
+
+
+def start_live_server(host: str, port: int, name: str, listener: ClientCount | None = None,
+                      backlog: int = BACKLOG):
+    """A Foxglove server on host:port (`listener`: from client_count()); UserError that names the
+    address when it cannot bind."""
     try:
         import foxglove
     except ImportError:
         raise UserError("--foxglove needs foxglove-sdk: pip install foxglove-sdk") from None
     try:
-        return foxglove, foxglove.start_server(host=host, port=port, name=name, message_backlog_size=BACKLOG)
+        return foxglove, foxglove.start_server(host=host, port=port, name=name, message_backlog_size=backlog,
+                                               server_listener=listener)
     except RuntimeError as exc:  # the port is taken, or the address cannot be bound
         raise UserError(f"--foxglove cannot serve on {host}:{port}: {exc}") from None
+
+
+def client_count() -> ClientCount | None:
+    """A ClientCount that foxglove-sdk takes as its server listener (None without the SDK)."""
+    try:
+        import foxglove
+    except ImportError:
+        return None
+    return type("Listener", (ClientCount, foxglove.ServerListener), {})()
 
 
 class LiveTee:
@@ -34,7 +89,8 @@ class LiveTee:
 
     def __init__(self, writer: Any, host: str, port: int, name: str) -> None:
         self._writer = writer
-        self._fox, self.server = start_live_server(host, port, name)
+        self.clients = client_count()
+        self._fox, self.server = start_live_server(host, port, name, self.clients)
         self._schemas: dict[int, tuple[str, str, bytes]] = {}
         self._live: dict[int, Any] = {}
         self._tick_channel: int | None = None
@@ -68,5 +124,13 @@ class LiveTee:
         self._live[channel_id].log(data, log_time=log_time)
         self.sent += 1
 
-    def close(self) -> None:
-        self.server.stop()
+    def report(self) -> dict[str, int]:
+        """For acv.result: messages sent live, clients that subscribed, and those still subscribed."""
+        c = self.clients
+        return {"live_sent": self.sent, "live_backlog": BACKLOG, "live_clients": len(c.seen) if c else 0,
+                "live_clients_at_end": c.still_subscribed if c else 0}
+
+    def close(self) -> bool:
+        """Stop the server (after the file is closed); False when a client kept it from stopping."""
+        return stop_server(self.server)
+

@@ -161,53 +161,39 @@ class Served:
     sent: int
     backlog: int
     whole_log: bool  # the backlog held every message of the log
-    still_subscribed: int = 0  # subscriptions left when the server stopped (LINGER_S ran out, or a stop)
+    still_subscribed: int = 0  # clients subscribed when the server stopped (LINGER_S ran out, or a stop)
+    clients: int = 0  # clients that subscribed
+    stopped: bool = True  # the server's stop returned within live.STOP_S (False: a client held it)
 
     @property
     def lossless(self) -> bool:
         return self.whole_log and not self.still_subscribed
 
 
-BACKLOG_LIMIT = 1_000_000  # messages held per client (foxglove-sdk's own default is 1024)
-LINGER_S = 30.0  # after the log's end, the server waits this long at most for its clients to leave
+BACKLOG_LIMIT = 16384  # messages held per client: a client that never reads costs at most this (a few MB)
+LINGER_S = 20.0  # after the log's end, the server waits this long at most for its clients to leave
 
 
 def serve_foxglove(path: Path, speed: float = 1.0, port: int = 8765, host: str = "127.0.0.1",
                    on_ready=None, stop=lambda: False) -> Served:
     """Serve the log over the Foxglove WebSocket protocol (foxglove-sdk), paced at `speed` times
-    the recorded rate, from the first subscription on. Each client's backlog holds the whole log
-    (up to BACKLOG_LIMIT), so a client slower than `speed` falls behind instead of losing
-    messages; after the end the server stays up until every client has unsubscribed (a client
-    that leaves has read what it wanted), for at most LINGER_S."""
-    try:
-        import foxglove
-    except ImportError:
-        raise UserError("--foxglove needs foxglove-sdk: pip install foxglove-sdk") from None
+    the recorded rate, from the first subscription on. Each client's backlog holds BACKLOG_LIMIT
+    messages (the whole log where it fits), so a client slower than `speed` falls behind before it
+    loses messages, and one that never reads costs a bounded amount; after the end the server
+    stays up until every client has unsubscribed (a client that leaves has read what it wanted),
+    for at most LINGER_S; its stop waits on no client for more than live.STOP_S, and Ctrl-C
+    (KeyboardInterrupt) takes that path at once."""
+    from controller_runtime.log.live import client_count, start_live_server, stop_server
+
     if not speed > 0 or not math.isfinite(speed):
         raise UserError(f"--speed must be a finite number > 0, got {speed}")
-    import threading
-
-    subscriptions: set[tuple[int, int]] = set()
-    subscribed = threading.Event()
-
-    class Listener(foxglove.ServerListener):
-        def on_subscribe(self, client, channel) -> None:
-            subscriptions.add((client.id, channel.id))
-            subscribed.set()
-
-        def on_unsubscribe(self, client, channel) -> None:
-            subscriptions.discard((client.id, channel.id))
-
     header = LogStream(path)
     for _ in header:  # one pass for the channel list (schemas) of the whole file
         pass
     total = sum(header.counts.values())
     served = Served(0, min(BACKLOG_LIMIT, total + 16), total + 16 <= BACKLOG_LIMIT)
-    try:
-        server = foxglove.start_server(host=host, port=port, name=f"acv replay {path.name}",
-                                       server_listener=Listener(), message_backlog_size=served.backlog)
-    except RuntimeError as exc:  # the port is taken, or the address cannot be bound
-        raise UserError(f"--foxglove cannot serve on {host}:{port}: {exc}") from None
+    clients = client_count()
+    foxglove, server = start_live_server(host, port, f"acv replay {path.name}", clients, served.backlog)
     channels = {}
     for topic in header.counts:
         name, schema_encoding, data, message_encoding = header.topics[topic]
@@ -216,7 +202,7 @@ def serve_foxglove(path: Path, speed: float = 1.0, port: int = 8765, host: str =
     if on_ready is not None:
         on_ready(server.port)
     try:
-        while not subscribed.wait(0.1):  # play from the start once someone is watching
+        while not clients.subscribed.wait(0.1):  # play from the start once someone is watching
             if stop():
                 return served
         t0_log = t0_wall = None
@@ -231,9 +217,9 @@ def serve_foxglove(path: Path, speed: float = 1.0, port: int = 8765, host: str =
             channels[topic].log(data, log_time=ns)
             served.sent += 1
         end = time.monotonic() + LINGER_S
-        while subscriptions and time.monotonic() < end and not stop():
+        while clients.subscriptions and time.monotonic() < end and not stop():
             time.sleep(0.05)
     finally:
-        served.still_subscribed = len(subscriptions)
-        server.stop()
+        served.still_subscribed, served.clients = clients.still_subscribed, len(clients.seen)
+        served.stopped = stop_server(server)
     return served

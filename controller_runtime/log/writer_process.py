@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from controller_runtime.errors import UserError
-from controller_runtime.log.live import LiveTee
+from controller_runtime.log.live import STOP_S, LiveTee
 from controller_runtime.log.mcap_bulk import TickBulk
 from controller_runtime.log.messages import (
     CDR_LE,
@@ -177,10 +177,10 @@ class _Writer:
         if self.ticks:
             self.path_out(self.last_ns)  # the whole path, at the last tick
         result = {**result, **self.metrics.result(), "log_ticks": self.ticks}
+        if self.live is not None:
+            result.update(self.live.report())
         self.mcap.add_metadata("acv.result", json_metadata(result))
         self.mcap.finish()
-        if self.live is not None:
-            self.live.close()
         return result
 
 
@@ -281,7 +281,9 @@ def writer_main(spec, fd: int, ring_name: str, width: int, capacity: int, events
             if not len(rows):
                 time.sleep(0.002)
         final = w.finish({**result, "orphaned": orphaned} if orphaned else result)
-        stream.close()
+        stream.close()  # the file is whole on disk before any viewer is waited on
+        if w.live is not None and not w.live.close():
+            final["live_stop"] = f"a viewer kept the server from stopping for {STOP_S:g} s: left behind"
     except OSError as exc:  # disk full, file system gone: say so, keep what is on disk
         ring.header[2] = WRITER_FAILED
         done.put({"error": f"writing the log {spec.path} failed: {exc.strerror or exc}", "log_ticks": w.ticks})
