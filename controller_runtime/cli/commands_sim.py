@@ -77,6 +77,7 @@ def _sim(args: argparse.Namespace) -> int:
 
 
 DAMAGED_LOG = 11  # acv replay: the log is damaged or truncated; what could be recovered was used
+UNCONFIRMED_DISARM = 10  # acv replay --mavlink: the craft may still be armed, which outranks everything
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -92,7 +93,7 @@ def _replay(args: argparse.Namespace) -> int:
     stream = LogStream(path)
     print("\n".join(replay.summarize(stream, [traffic.add], fxtsmc_bound)))
     print("\n".join(traffic.lines()))
-    status = _checks(args, path)
+    status = _checks(args, path, damaged=not stream.intact)
     if args.plot:
         from controller_runtime.log.plots import plot_log
 
@@ -114,7 +115,7 @@ def _replay(args: argparse.Namespace) -> int:
     if not stream.intact:
         print(f"acv replay: the log is damaged or truncated ({'; '.join(stream.damaged) or stream.error}): what "
               f"could be recovered was used", file=sys.stderr)
-        status = status or DAMAGED_LOG
+        status = status if status == UNCONFIRMED_DISARM else DAMAGED_LOG  # in every mode; only 10 outranks it
     return status
 
 
@@ -136,8 +137,9 @@ def _resend(args: argparse.Namespace, path: Path) -> int:
     return 0
 
 
-def _checks(args: argparse.Namespace, path: Path) -> int:
-    """--verify and --resimulate: 0 when they pass, 1 when a command or a position differs."""
+def _checks(args: argparse.Namespace, path: Path, damaged: bool) -> int:
+    """--verify and --resimulate: 0 when they pass, 1 when a command or a position differs. On a
+    damaged log both check what was recovered up to the first gap; the caller's status is then 11."""
     from controller_runtime.log.reader import LogStream
     from controller_runtime.runtime import resimulate, verify
 
@@ -150,15 +152,25 @@ def _checks(args: argparse.Namespace, path: Path) -> int:
         elif not checked and stopped:
             print(f"verify: nothing verified: {stopped}")
         elif not checked:
-            print("verify: FAILED: the log holds no ticks to verify", file=sys.stderr)
+            print(f"verify: {'nothing verified' if damaged else 'FAILED'}: the log holds no ticks to verify",
+                  file=sys.stderr)
             status = 1
         else:
             print(f"verify: {checked} ticks reproduced bit for bit" + (f"; {stopped}" if stopped else ""))
     if args.resimulate:
-        diff, n = resimulate(LogStream(path), args.tolerance)
+        try:
+            diff, n, stopped = resimulate(LogStream(path), args.tolerance)
+        except UserError:
+            if not damaged:
+                raise
+            print("resimulate: nothing compared: the log holds no ticks (it is damaged or truncated)", file=sys.stderr)
+            return 1
+        if not n and stopped:
+            print(f"resimulate: nothing compared: {stopped}")
+            return status
         ok = diff <= args.tolerance
         print(f"resimulate: max position difference {diff:.3g} m over {n} ticks "
-              f"({'within' if ok else 'BEYOND'} {args.tolerance:g} m)")
+              f"({'within' if ok else 'BEYOND'} {args.tolerance:g} m)" + (f"; {stopped}" if stopped else ""))
         status = status or (0 if ok else 1)
     return status
 

@@ -1,8 +1,9 @@
 """Reads a run's MCAP log in one streaming pass, in memory that does not depend on the log's
 length: ticks come out a chunk at a time, other messages one at a time. Complete, truncated
-(a killed run) and damaged logs are all read as far as they go: every chunk's CRC and the data
-section's CRC are checked, a damaged chunk is skipped and named, and the reader says what it
-recovered."""
+(a killed run) and damaged logs are all read as far as they go: every chunk's CRC, every
+attachment's and the data section's CRC are checked, a damaged chunk is skipped and named, the
+chunks and message counts met are checked against the file's summary (log.integrity), and the
+reader says what it recovered."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from zstandard import ZstdError
 
 from controller_runtime.errors import UserError
+from controller_runtime.log.integrity import against_summary
 from controller_runtime.log.messages import CDR_LE, TICK_DTYPE, TICK_TOPIC
 
 RECORD_SIZE_LIMIT = 256 << 20  # no record of ours comes near this; a corrupt length must not allocate GBs
@@ -84,6 +86,9 @@ class LogStream:
         self._channels: dict[int, Channel] = {}
         self._schemas: dict[int, Schema] = {}
         self._records = 0
+        self._chunks: list[tuple[int, int, int]] = []  # each chunk met, as the summary's index keys it
+        self._by_channel: Counter = Counter()
+        self._last_tick_t = -np.inf
         self.preload_metadata()
 
     def scenario(self) -> dict:
@@ -130,6 +135,10 @@ class LogStream:
                 self.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             if self.complete:
                 self._trailing(f)
+        if self.complete and not self.error:
+            topics = {cid: ch.topic for cid, ch in self._channels.items()}
+            self.damaged += against_summary(self.path, self._chunks, self._by_channel, topics, _READ_ERRORS,
+                                            RECORD_SIZE_LIMIT)
         if not self.complete and not self.error:
             self.error = "the file ends before its footer"
         if self._records == 0 and self.error:
@@ -143,6 +152,7 @@ class LogStream:
             self.damaged.append(f"{size - end} bytes after the end of the log ({what}: appended, not read)")
 
     def _chunk(self, chunk: Chunk) -> Iterator[Ticks | Other]:
+        self._chunks.append((chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size))
         try:
             records = breakup_chunk(chunk, validate_crc=True)
         except _READ_ERRORS as exc:
@@ -156,6 +166,8 @@ class LogStream:
         data: list[bytes] = []
         times: list[int] = []
         for rec in records:
+            if isinstance(rec, Message):
+                self._by_channel[rec.channel_id] += 1
             if isinstance(rec, Message) and self._topic(rec) == TICK_TOPIC:
                 self.counts[TICK_TOPIC] += 1
                 if len(rec.data) == _TICK_BYTES and rec.data[:4] == CDR_LE:
@@ -166,7 +178,12 @@ class LogStream:
             else:
                 yield from self._record(rec)
         if data:
-            yield Ticks(np.frombuffer(b"".join(data), dtype=TICK_DTYPE), np.array(times, dtype=np.int64))
+            rows = np.frombuffer(b"".join(data), dtype=TICK_DTYPE)
+            if rows["t"][0] <= self._last_tick_t:  # the writer's ticks only go forward: chunks were moved
+                self.damaged.append(f"ticks from t = {rows['t'][0]:.6f} s come after t = {self._last_tick_t:.6f} s: "
+                                    "chunks swapped or duplicated")
+            self._last_tick_t = max(self._last_tick_t, float(rows["t"][-1]))
+            yield Ticks(rows, np.array(times, dtype=np.int64))
 
     def _topic(self, msg: Message) -> str | None:
         ch = self._channels.get(msg.channel_id)
@@ -187,7 +204,7 @@ class LogStream:
                 ("", "", b"", rec.message_encoding)
         elif isinstance(rec, Metadata):
             self.metadata[rec.name] = decode_metadata(dict(rec.metadata))
-        elif isinstance(rec, Attachment):  # outside the chunks: covered by the data section's CRC
+        elif isinstance(rec, Attachment):  # outside the chunks: its own CRC (log.integrity) and the data section's
             self.attachments[rec.name] = rec.data
         elif isinstance(rec, Footer):
             self.complete = True

@@ -105,7 +105,8 @@ class _Writer:
         from mcap.writer import CompressionType, Writer
 
         self.spec, self.stream = spec, stream
-        self.mcap = Writer(stream, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
+        self.mcap = Writer(stream, chunk_size=chunk_size, compression=CompressionType[compression.upper()],
+                           enable_data_crcs=True)  # DataEnd's CRC covers what lies outside the chunks
         self.live = None
         if spec.live is not None:  # every message also to a Foxglove server's channel of its topic
             self.live = self.mcap = LiveTee(self.mcap, *spec.live, name=f"acv {spec.path.name}")

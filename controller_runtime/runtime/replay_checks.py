@@ -87,9 +87,11 @@ def verify(stream: LogStream) -> tuple[int, Divergence | None, str]:
     return checked, None, ""
 
 
-def resimulate(stream: LogStream, tolerance: float) -> tuple[float, int]:
+def resimulate(stream: LogStream, tolerance: float) -> tuple[float, int, str]:
     """Rerun the closed loop with the FMU from the logged initial state; (max position
-    difference [m], ticks compared). Both logs are streamed side by side."""
+    difference [m], ticks compared, why it stopped early or ''). Both logs are streamed side by
+    side; at a damaged chunk the comparison stops, as verify's does: the ticks after a gap would
+    be compared with the wrong ones."""
     from controller_runtime.runtime.cosim import run_cosim
 
     first: np.ndarray | None = None
@@ -103,14 +105,22 @@ def resimulate(stream: LogStream, tolerance: float) -> tuple[float, int]:
     table = scenario.table
     table["initial"] = {k: float(first[k][0]) for k in STATE_NAMES}
     scenario = with_overrides(parse_scenario(table), duration=scenario.duration, rate=scenario.rate)
+    if round(float(first["t"][0]) * scenario.rate) != 0:  # the first chunk is lost or moved
+        return math.nan, 0, "the ticks from the start are missing (a damaged chunk): nothing to compare them with"
     with tempfile.TemporaryDirectory() as tmp:
         result = run_cosim(scenario, Path(tmp) / "resimulated.mcap")
-        worst, n = _compare(LogStream(stream.path), LogStream(result.log_path))
-    return worst, n
+        logged = LogStream(stream.path)
+        worst, n = _compare(logged, LogStream(result.log_path))
+    stopped = (f"a damaged chunk was skipped after {n} ticks: the ticks after it are not compared"
+               if logged.damaged else "")
+    return worst, n, stopped
 
 
 def _fresh_ticks(stream: LogStream):
+    """The ticks with fresh telemetry, up to the first damaged chunk."""
     for item in stream:
+        if stream.damaged:  # set as the item after a gap is read: that item is not used either
+            return
         if isinstance(item, Ticks):
             rows = item.rows[item.rows["lateness_us"] != STALE]
             if rows.size:
