@@ -49,6 +49,8 @@ def _sim(args: argparse.Namespace) -> int:
         from controller_runtime.log.destinations import check_output_dir
 
         check_output_dir(Path(args.plot), "--plot")
+    if scenario.startup_work():
+        print(f"acv sim: {scenario.startup_work()} ...", flush=True)
     live = None
     if args.foxglove is not None:
         live = (opt.LIVE_HOST, args.foxglove)

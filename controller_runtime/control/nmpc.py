@@ -25,7 +25,7 @@ from typing import Annotated
 import msgspec
 import numpy as np
 
-from controller_runtime.control.constraints import NonNegative, Positive, PositiveInt
+from controller_runtime.control.constraints import NonNegative, Positive
 from controller_runtime.control.eq3_casadi import rk4_interval
 from controller_runtime.control.interface import Diagnostics
 from controller_runtime.control.references import REF_SIZE, Reference
@@ -33,6 +33,9 @@ from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleMode
 from controller_runtime.errors import ConfigError
 
 MAX_INTERVALS = 400
+MAX_SUBSTEPS = 20
+MAX_RK4_STEPS = 800  # intervals x substeps; the built-in scenarios use 80
+MAX_ITER = 10_000  # IPOPT iterations of one solve
 
 
 class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field="type", tag="nmpc"):
@@ -49,7 +52,7 @@ class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_fi
 
     horizon: Positive = 8.0
     interval: Positive = 0.2
-    substeps: PositiveInt = 2
+    substeps: Annotated[int, msgspec.Meta(gt=0, le=MAX_SUBSTEPS)] = 2
     position_weight: Positive = 1e4
     velocity_weight: NonNegative = 0.3
     thrust_weight: NonNegative = 100.0
@@ -57,14 +60,17 @@ class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_fi
     sign_smoothing: Positive = 0.02
     observer_gain: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
     rescue_distance: Positive = 0.1
-    max_iter: PositiveInt = 100
-    cold_max_iter: PositiveInt = 1000
+    max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 100
+    cold_max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 1000
 
     def __post_init__(self) -> None:
         n = self.horizon / self.interval
         if abs(n - round(n)) > 1e-9 or not 2 <= round(n) <= MAX_INTERVALS:
             raise ValueError(f"horizon ({self.horizon:g} s) must be a whole number of intervals "
                              f"({self.interval:g} s), 2 to {MAX_INTERVALS} of them")
+        if round(n) * self.substeps > MAX_RK4_STEPS:  # the solver's graph: CasADi builds it before the first tick
+            raise ValueError(f"horizon / interval x substeps ({round(n)} x {self.substeps}) must be at most "
+                             f"{MAX_RK4_STEPS}: a plan of more integration steps takes minutes to build")
 
     @property
     def intervals(self) -> int:

@@ -108,13 +108,13 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     steerage_thrust: NonNegative = 0.05
     heading_eps: Positive = 0.01
     forward_force: Positive = 0.02
-    heading_bandwidth: Positive = 2.0
+    heading_bandwidth: Annotated[float, msgspec.Meta(gt=0.0, le=1e3)] = 2.0  # rad/s; per period: Scenario
     observer_time: NonNegative = 0.3
     heading_feedback: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.3
     feedforward: bool = False
     coulomb_smoothing: NonNegative = 0.0
     command_delay: Delay = 0.0
-    velocity_trim: NonNegative = 0.0
+    velocity_trim: Annotated[float, msgspec.Meta(ge=0.0, le=1e3)] = 0.0  # s; 0 or >= 4 periods: Scenario
     control_point: Annotated[float, msgspec.Meta(ge=0.0, le=2.0)] = 0.0
     sideslip_time: Positive = 40.0
     state_age: StateAge = msgspec.field(default_factory=StateAge)

@@ -100,6 +100,17 @@ class Scenario:
     def build_reference(self) -> Reference:
         return make_reference(self.config.reference)
 
+    def startup_work(self) -> str:
+        """What building the controller computes before the first tick when that takes seconds
+        (the NMPC's solver, the virtual craft of the feed-forward), in words; '' when nothing."""
+        c = self.config.controller
+        if self.controller_type == "nmpc":
+            return (f"building the NMPC's solver ({c.intervals} intervals x {c.substeps} RK4 substeps; a few seconds, "
+                    f"up to ~15 s at the largest the schema allows)")
+        if getattr(c, "feedforward", False):
+            return f"computing the virtual craft over the reference ({self.duration:g} s of it; seconds)"
+        return ""
+
     @property
     def controller_type(self) -> str:
         return self.config.controller.__struct_config__.tag

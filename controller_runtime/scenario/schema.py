@@ -15,6 +15,7 @@ from controller_runtime.control.factory import ControllerParams
 from controller_runtime.control.nmpc import NMPCParams
 from controller_runtime.control.references import PaperParams, ReferenceParams
 from controller_runtime.control.sliding_mode import FxTSMCParams
+from controller_runtime.control.underactuated import UnderactuatedParams
 from controller_runtime.control.vehicle_model import STATE_NAMES, VehicleModel
 
 DISTURBANCE_KEYS = ("F_wu", "F_wv", "M_wr")
@@ -172,4 +173,26 @@ class ScenarioConfig(_Table):
             if abs(ticks - round(ticks)) > 1e-6:
                 raise ValueError(f"controller.interval ({self.controller.interval:g} s) must be a whole number of "
                                  f"control periods (rate {self.rate:g} Hz)")
+        if isinstance(self.controller, UnderactuatedParams):
+            _check_per_period(self.controller, 1.0 / self.rate)
 
+
+
+MAX_PREDICTION_STEPS = 1000  # control periods the delay predictor walks each tick (control.delay_compensation)
+
+
+def _check_per_period(c: UnderactuatedParams, dt: float) -> None:
+    """What the underactuated FxTSMC integrates once a period, against the period: the heading's
+    command filter (explicit, stable for w dt well below 1), the velocity trim's observer (gain
+    2 / T a period) and the delay predictor's walk over its horizon (work at every tick)."""
+    if c.heading_bandwidth * dt > 0.5:
+        raise ValueError(f"controller.heading_bandwidth ({c.heading_bandwidth:g} rad/s) times the period ({dt:g} s) "
+                         "must be at most 0.5: the command filter would not be stable")
+    if 0.0 < c.velocity_trim < 4.0 * dt:
+        raise ValueError(f"controller.velocity_trim ({c.velocity_trim:g} s) must be 0 (off) or at least 4 periods "
+                         f"({4.0 * dt:g} s): its observer would not be stable")
+    steps = max(c.state_age.horizons(c.command_delay)) / dt
+    if steps > MAX_PREDICTION_STEPS:
+        raise ValueError(f"the delay predictor's horizon ({steps * dt:g} s) is {steps:.0f} control periods, more "
+                         f"than {MAX_PREDICTION_STEPS}: each tick would integrate all of them (lower the rate or the "
+                         "delays)")
