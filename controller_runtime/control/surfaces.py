@@ -28,6 +28,10 @@ class FixedTimeLaw:
 
     reaching = integrand  # eq. (13) uses the same g on S
 
+    def native_terms(self) -> tuple[float, float, float, float]:
+        """(a, b, g1, g2) of the C law (native/sliding_mode.c): alpha, beta, m/n, p/q."""
+        return self._a, self._b, self._g1, self._g2
+
 
 class FiniteTimeLaw:
     """g(z) = beta sig^{p/q}(z)."""
@@ -41,6 +45,10 @@ class FiniteTimeLaw:
         return self._b * sig(e, self._g2)
 
     reaching = integrand
+
+    def native_terms(self) -> tuple[float, float, float, float]:
+        """(a, b, g1, g2) of the C law: the fixed-time law without its alpha term (a = 0)."""
+        return 0.0, self._b, 0.0, self._g2
 
 
 class BoundaryLayerLaw:
@@ -56,3 +64,7 @@ class BoundaryLayerLaw:
 
     def reaching(self, s: float) -> float:
         return self._eta * max(-1.0, min(1.0, s / self._phi))
+
+    def native_terms(self) -> tuple[float, float, float, float]:
+        """(a, b, g1, g2) of the C law: lambda, eta, phi (the fourth unused)."""
+        return self._lam, self._eta, self._phi, 0.0

@@ -70,10 +70,8 @@ def _smc(ctrl: Any) -> Smc:
             l_y=g.l_y, T_max=lim.T_max, delta_max=lim.delta_max, dt=ctrl.dt, law=LAWS[type(ctrl)],
             allocation=ALLOCATIONS[p.allocation], force_reaching=int(ctrl._force_reaching),
             limits_enabled=int(lim.enabled), sigmoid_switching=int(type(ctrl) is not BoundaryLayerSMC))
-    if type(ctrl) is BoundaryLayerSMC:
-        s.law_a, s.law_b, s.law_g1 = law._lam, law._eta, law._phi
-    else:
-        s.law_a, s.law_b, s.law_g1, s.law_g2 = getattr(law, "_a", 0.0), law._b, getattr(law, "_g1", 0.0), law._g2
+    s.law_a, s.law_b, s.law_g1, s.law_g2 = law.native_terms()  # each law names its own: none defaulted
+    if type(ctrl) is not BoundaryLayerSMC:  # the boundary layer has no sigmoid switching terms
         s.k_T, s.k_delta, s.gamma, s.sigma = p.k_T, p.k_delta, p.gamma, p.sigma
     for name in ("heading_gain", "yaw_damping", "turn_thrust"):  # every variant has them: none defaulted
         setattr(s, name, getattr(p, name))
