@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from controller_runtime.errors import UserError
 
 _UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
+_NUMBER = r"(\d+(?:\.\d*)?|\.\d+)"  # 40, 40., 0.5, .5: never "." or "1.2.3"
 _RATE_UNITS = {"bit": 1.0, "kbit": 1e3, "mbit": 1e6, "bps": 8.0, "kbps": 8e3}
 
 
@@ -47,7 +48,7 @@ class Impairment:
             word = words[i]
             if word == "delay" and i + 1 < len(words):
                 values["delay_s"] = _duration(words[i + 1], text)
-                if i + 2 < len(words) and re.fullmatch(r"[\d.]+(s|ms|us)", words[i + 2]):
+                if i + 2 < len(words) and re.fullmatch(_NUMBER + r"(s|ms|us)", words[i + 2]):
                     values["jitter_s"] = _duration(words[i + 2], text)
                     i += 1
                 i += 2
@@ -64,21 +65,21 @@ class Impairment:
 
 
 def _duration(word: str, text: str) -> float:
-    m = re.fullmatch(r"([\d.]+)(s|ms|us)", word)
+    m = re.fullmatch(_NUMBER + r"(s|ms|us)", word)
     if not m or float(m[1]) * _UNITS[m[2]] > 10.0:
         raise UserError(f"--emulate-link {text!r}: {word!r} is not a duration up to 10 s (e.g. 40ms)")
     return float(m[1]) * _UNITS[m[2]]
 
 
 def _share(word: str, name: str, text: str) -> float:
-    m = re.fullmatch(r"([\d.]+)%", word)
+    m = re.fullmatch(_NUMBER + r"%", word)
     if not m or not 0.0 <= float(m[1]) <= 100.0:
         raise UserError(f"--emulate-link {text!r}: {name} {word!r} is not a percentage (e.g. 3%)")
     return float(m[1]) / 100.0
 
 
 def _rate(word: str, text: str) -> float:
-    m = re.fullmatch(r"([\d.]+)([a-z]+)", word.lower())
+    m = re.fullmatch(_NUMBER + r"([a-z]+)", word.lower())
     if not m or m[2] not in _RATE_UNITS or float(m[1]) <= 0:
         raise UserError(f"--emulate-link {text!r}: rate {word!r} is not a rate (e.g. 57600bit, 64kbit)")
     return float(m[1]) * _RATE_UNITS[m[2]]

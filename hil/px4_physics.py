@@ -35,6 +35,7 @@ STEP_US = 4000  # one HIL_SENSOR period [us]: 250 Hz
 GPS_EVERY = 25  # steps: 10 Hz
 MAG_BARO_EVERY = 5  # steps: 50 Hz, as Gazebo's models
 TRUTH_EVERY_DEFAULT = 5  # steps, until PX4 asks for another interval (it asks for 5 ms)
+MAX_INTERVAL_US = 10e6  # a longer interval asked for the ground truth is ignored
 STALL_S = 0.5  # plant time without controls while armed: PX4 stalled, neutral
 MAX_LAG_S = 0.1  # PX4's answers this far behind the plant's clock: the plant waits...
 WAIT_S = 0.05  # ...this long on the wall clock at most, then goes on until PX4 answers again
@@ -127,8 +128,11 @@ class Px4Physics:
         if kind == "HIL_ACTUATOR_CONTROLS":
             self._controls(msg)
         elif kind == "COMMAND_LONG" and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL \
-                and int(msg.param1) == mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION and msg.param2 > 0:
-            self.truth_every = max(1, round(msg.param2 / STEP_US))
+                and msg.param1 == mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:  # a NaN or inf compares unequal
+            if math.isfinite(msg.param2) and 0 < msg.param2 <= MAX_INTERVAL_US:
+                self.truth_every = max(1, round(msg.param2 / STEP_US))
+            else:
+                c.note(f"SET_MESSAGE_INTERVAL for HIL_STATE_QUATERNION of {msg.param2} us ignored")
             c.other_messages += 1
         else:
             c.other_messages += 1

@@ -12,7 +12,6 @@ import re
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -252,8 +251,10 @@ def test_a_signal_to_acv_sitl_stops_everything_it_started(tmp_path, signum, grou
     (hil.parent_death), which stops in order. Nothing is left running, in /dev/shm or in /tmp."""
     log = tmp_path / "stopped.mcap"
     rings = set(Path("/dev/shm").glob("acv_ring_*"))
-    temps = set(Path(tempfile.gettempdir()).glob("acv-*"))
-    proc = acv("sitl", "--ardupilot", str(ARDUPILOT), "--duration", "60", "--out", str(log), start_new_session=True)
+    temp = tmp_path / "tmp"  # its own TMPDIR: another test's run beside it cannot decide this one
+    temp.mkdir()
+    proc = acv("sitl", "--ardupilot", str(ARDUPILOT), "--duration", "60", "--out", str(log), start_new_session=True,
+               env={**os.environ, "TMPDIR": str(temp)})
     seen = []
     for line in proc.stdout:
         seen.append(line)
@@ -271,7 +272,7 @@ def test_a_signal_to_acv_sitl_stops_everything_it_started(tmp_path, signum, grou
     assert "disarm confirmed (HEARTBEAT)" in out
     record = read_run(log)
     assert record.complete and record.result()["status"] == ("hung_up" if group else "terminated")
-    assert set(Path(tempfile.gettempdir()).glob("acv-*")) <= temps, "acv sitl left folders in /tmp"
+    assert not list(temp.iterdir()), f"acv sitl left {[p.name for p in temp.iterdir()]} in its TMPDIR"
     assert record.counts.get("/sitl/plant", 0) > 100
     left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
     assert not left, "acv sitl left processes behind"

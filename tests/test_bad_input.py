@@ -11,7 +11,19 @@ HIL = ["hil", "--connect", "udpout:127.0.0.1:9", "--autopilot", "ardupilot"]
 SIM = ["sim", "--config", "{cfg}", "--out", "{tmp}/x.mcap"]
 P = 'extends = "paper"\n'
 
+SITL = ["sitl", "--ardupilot", "/nonexistent/ardurover", "--duration", "1"]
 CASES = [  # (id, command, scenario file, exit status, message)
+    ("emulate-loss-dot", [*SITL, "--emulate-link", "loss .%"], None, 2, "loss '.%' is not a percentage"),
+    ("emulate-delay-dot", [*SITL, "--emulate-link", "delay .ms"], None, 2, "'.ms' is not a duration"),
+    ("emulate-rate-dot", [*SITL, "--emulate-link", "rate .bit"], None, 2, "rate '.bit' is not a rate"),
+    ("emulate-delay-two-dots", [*SITL, "--emulate-link", "delay 1.2.3ms"], None, 2, "'1.2.3ms' is not a duration"),
+    ("emulate-delay-10s", [*SITL, "--emulate-link", "delay 10s"], None, 2,
+     "--emulate-link 'delay 10s': a delay of 10 s makes the oldest state"),
+    ("out-dev-full", ["sim", "--scenario", "paper", "--duration", "1", "--out", "/dev/full"], None, 2,
+     "cannot write the log /dev/full: it is not a regular file"),
+    ("scheduler-empty-label", ["sweep", "{cfg}", "--out", "{tmp}/sw", "--scheduler", "tcp://a..b:1"],
+     'scenario = "paper"\n[sweep]\nmode = "grid"\n[sweep.vary]\n"controller.alpha" = [4.0]\n', 2,
+     "'a..b' is no host name"),
     ("duration-1e9", SIM, P + "duration = 1e9", 2, "duration must be a number <= 1e+06, got 1000000000.0"),
     ("duration-1e300", SIM, P + "duration = 1e300", 2, "duration must be a number <= 1e+06"),
     ("plant-rate-1e300", SIM, P + "plant_rate = 1e300", 2, "plant_rate must be a number <= 100000"),

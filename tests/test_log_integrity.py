@@ -118,7 +118,8 @@ def test_moved_chunks_are_damage_in_every_mode(log, tmp_path, capsys, change):
         status, text = _replay(bad, capsys, *mode)
         assert status == DAMAGED, f"{change} {mode}: {status}\n{text}"
         assert "FAILED" not in text and "BEYOND" not in text, f"{change} {mode}: a false divergence\n{text}"
-        assert "chunks swapped or duplicated" in text or "chunks swapped, duplicated or lost" in text, text
+        assert ("the summary's index puts there: chunks swapped, duplicated or lost" in text
+                or "summary CRC mismatch" in text), text  # a chunk put in moves the summary: its CRC fails
     status, text = _replay(bad, capsys, "--verify")
     assert "nothing verified" not in text or "damaged" in text
 

@@ -113,6 +113,16 @@ def test_px4s_request_for_ground_truth_sets_its_rate(physics):
     assert kinds.count("HIL_GPS") == 50 // GPS_EVERY
 
 
+@pytest.mark.parametrize(("param1", "param2"), [(math.nan, 20000), (math.inf, 20000), (115, math.nan),
+                                                (115, math.inf), (115, -1), (115, 1e30)])
+def test_a_ground_truth_request_with_no_usable_number_is_ignored(physics, param1, param2):
+    before = physics.truth_every
+    cmd = mavlink.MAVLink_command_long_message(0, 0, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, param1, param2,
+                                               0, 0, 0, 0, 0)
+    physics.take(from_px4(cmd))  # a NaN or inf raised ValueError out of the physics loop
+    assert physics.truth_every == before and physics.counters.other_messages >= 1
+
+
 def test_the_imu_at_rest_reads_gravity_with_the_noise_it_claims():
     noise = SensorNoise()
     model = SensorModel(seed=3)
@@ -244,6 +254,35 @@ def test_acv_px4_physics_counts_what_it_refused_and_logs_every_step(tmp_path):
     assert record.complete and ticks.size == record.result()["steps"] and ticks.size > 100
     assert np.isfinite(ticks["thrust"]).all() and np.isfinite(ticks["delta"]).all()
     assert record.counts["/sitl/controls"] == 2  # PX4's two, the stranger's dropped
+
+
+def test_a_log_of_two_connections_is_described_as_two_runs_of_the_clock(tmp_path):
+    """Each connection starts the plant's clock afresh: `acv replay` gives the rate of the steps
+    (250 Hz), not the count over the span of the last run, and says the clock started again."""
+    from conftest import acv, acv_run, free_port
+
+    port, log = free_port(socket.SOCK_STREAM), tmp_path / "px4.mcap"
+    proc = acv("px4-physics", "--listen", f"127.0.0.1:{port}", "--speed", "0", "--duration", "6", "--out", str(log))
+    for _ in range(2):
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                px4 = FakePx4(port)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, proc.communicate(timeout=10)
+                time.sleep(0.1)
+        px4.read(10)
+        px4.send(controls(0.2, 0.4))
+        time.sleep(0.5)
+        px4.sock.close()
+        time.sleep(0.3)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and "connections 2" in out, out + err
+    replay = acv_run("replay", str(log))
+    line = next(line for line in replay.stdout.splitlines() if line.startswith("ticks: "))
+    assert "in 2 runs of the clock (it started again 1 times: a reconnect)" in line, line
+    assert float(line.split(" s, ")[1].split(" Hz")[0]) == pytest.approx(1e6 / STEP_US, rel=1e-6), line
 
 
 @pytest.mark.parametrize(("params", "expected"), [

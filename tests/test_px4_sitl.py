@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import re
 import signal
 import socket
@@ -190,8 +191,9 @@ def px4_flight(tmp_path_factory):
     port out of acv sitl's: hil/netns_forward.py)."""
     work = tmp_path_factory.mktemp("px4-physics")
     log, port = work / "px4.mcap", free_port(socket.SOCK_STREAM)
+    (work / "tmp").mkdir()  # its own TMPDIR, which the run must leave empty
     proc = acv("sitl", "--autopilot", "px4", "--px4", str(PX4), "--duration", str(FLIGHT_S), "--foxglove", str(port),
-               "--out", str(log))
+               "--out", str(log), env={**os.environ, "TMPDIR": str(work / "tmp")})
     try:
         live = foxglove_ticks(port, proc, 100, timeout=150)
     finally:
@@ -215,6 +217,8 @@ def test_acv_sitl_flies_px4_on_the_fmu(px4_flight):
     console = (work / "px4.px4.txt").read_text()
     assert re.search(r"Simulator connected on TCP port 456\d", console) and "Disarmed by external command" in console
     assert result["physics_invalid_controls"] == 0 and result["physics_other_systems"] == 0
+    left = [p.name for p in (work / "tmp").iterdir()]
+    assert not left, f"acv sitl --foxglove left {left} in its TMPDIR"  # the live socket's folder too
 
 
 def test_px4s_estimate_follows_the_fmus_state(px4_flight):

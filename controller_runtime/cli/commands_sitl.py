@@ -76,6 +76,9 @@ def _px4_physics(args: argparse.Namespace) -> int:
     return 0
 
 
+MAX_PREDICTED_DELAY_S = 1.0  # control.underactuated's Delay: what its state predictor takes
+
+
 def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
     """An emulated link's delay added to what the vehicle controller predicts over (V-5): the
     telemetry is that much older, each command that much later, as a user measures on a link."""
@@ -87,6 +90,11 @@ def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
     if not hasattr(ctrl, "state_age"):
         return {}
     d, age = emulate.delay_s, ctrl.state_age
+    longest = max(ctrl.command_delay, age.position, age.heading, age.velocity, age.yaw_rate) + d
+    if longest > MAX_PREDICTED_DELAY_S:
+        raise UserError(f"--emulate-link {emulate.text!r}: a delay of {d:g} s makes the oldest state the vehicle "
+                        f"controller predicts over {longest:g} s old, beyond the {MAX_PREDICTED_DELAY_S:g} s it takes "
+                        "(controller.command_delay and state_age are each at most 1 s)")
     return {"controller.command_delay": ctrl.command_delay + d, "controller.state_age.position": age.position + d,
             "controller.state_age.heading": age.heading + d, "controller.state_age.velocity": age.velocity + d,
             "controller.state_age.yaw_rate": age.yaw_rate + d}

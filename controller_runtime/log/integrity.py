@@ -67,10 +67,10 @@ def against_summary(path: Path, chunks: list[ChunkKey], counts: dict[int, int], 
         return [f"the summary cannot be read ({type(exc).__name__}: {exc})"]
     indexed = [(c.message_start_time, c.message_end_time, c.uncompressed_size)
                for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)]
-    if indexed and indexed != chunks:
+    if indexed and indexed != chunks and len(indexed) != len(chunks):  # the order itself: LogStream, as met
         moved = sum(a != b for a, b in zip(indexed, chunks, strict=False)) + abs(len(indexed) - len(chunks))
-        found.append(f"{moved} of {len(indexed)} chunks are not where the summary's index puts them "
-                     f"({len(chunks)} read): chunks swapped, duplicated or lost")
+        found.append(f"{len(chunks)} chunks read where the summary indexes {len(indexed)} ({moved} differ): chunks "
+                     "duplicated or lost")
     if summary.statistics is not None:
         expected = dict(summary.statistics.channel_message_counts)
         for cid in sorted(set(expected) | set(counts)):

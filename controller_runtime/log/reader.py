@@ -88,7 +88,7 @@ class LogStream:
         self._records = 0
         self._chunks: list[tuple[int, int, int]] = []  # each chunk met, as the summary's index keys it
         self._by_channel: Counter = Counter()
-        self._last_tick_t = -np.inf
+        self._indexed: list[tuple[int, int, int]] | None = None  # the chunks in the summary's index, in file order
         self.preload_metadata()
 
     def scenario(self) -> dict:
@@ -108,8 +108,11 @@ class LogStream:
         try:
             with open(self.path, "rb") as f:
                 reader = SeekingReader(f, record_size_limit=RECORD_SIZE_LIMIT)
-                if reader.get_summary() is None:
+                summary = reader.get_summary()
+                if summary is None:
                     return
+                self._indexed = [(c.message_start_time, c.message_end_time, c.uncompressed_size)
+                                 for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)]
                 for record in reader.iter_metadata():
                     self.metadata.setdefault(record.name, decode_metadata(dict(record.metadata)))
         except _READ_ERRORS:
@@ -152,7 +155,12 @@ class LogStream:
             self.damaged.append(f"{size - end} bytes after the end of the log ({what}: appended, not read)")
 
     def _chunk(self, chunk: Chunk) -> Iterator[Ticks | Other]:
-        self._chunks.append((chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size))
+        key, at = (chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size), len(self._chunks)
+        self._chunks.append(key)
+        if self._indexed is not None and (at >= len(self._indexed) or self._indexed[at] != key) and \
+                not any("summary's index" in d for d in self.damaged):  # said once, as it is met
+            self.damaged.append(f"chunk {at + 1} is not the one the summary's index puts there: chunks swapped, "
+                                "duplicated or lost")
         try:
             records = breakup_chunk(chunk, validate_crc=True)
         except _READ_ERRORS as exc:
@@ -178,12 +186,7 @@ class LogStream:
             else:
                 yield from self._record(rec)
         if data:
-            rows = np.frombuffer(b"".join(data), dtype=TICK_DTYPE)
-            if rows["t"][0] <= self._last_tick_t:  # the writer's ticks only go forward: chunks were moved
-                self.damaged.append(f"ticks from t = {rows['t'][0]:.6f} s come after t = {self._last_tick_t:.6f} s: "
-                                    "chunks swapped or duplicated")
-            self._last_tick_t = max(self._last_tick_t, float(rows["t"][-1]))
-            yield Ticks(rows, np.array(times, dtype=np.int64))
+            yield Ticks(np.frombuffer(b"".join(data), dtype=TICK_DTYPE), np.array(times, dtype=np.int64))
 
     def _topic(self, msg: Message) -> str | None:
         ch = self._channels.get(msg.channel_id)

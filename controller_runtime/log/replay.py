@@ -12,6 +12,8 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from controller_runtime.errors import UserError
 from controller_runtime.log.destinations import write_failed
 from controller_runtime.log.link_delays import LinkDelays
@@ -30,15 +32,21 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
     metrics = TickMetrics()
     delays = LinkDelays(stream.topics)
     t_first = t_last = math.nan
-    n = 0
+    n, spans, segments, start = 0, 0.0, 0, math.nan  # a clock that starts again (a reconnect) opens a segment
     for item in stream:
         if isinstance(item, Ticks):
             metrics.update(item.rows)
             delays.ticks(item.rows, item.log_ns)
-            if not n and item.rows.size:
-                t_first = float(item.rows["t"][0])
             if item.rows.size:
-                t_last = float(item.rows["t"][-1])
+                t = item.rows["t"]
+                if not n or t[0] <= t_last:
+                    spans += 0.0 if not n else t_last - start
+                    segments, start = segments + 1, float(t[0])
+                    t_first = float(t[0]) if not n else t_first
+                for k in np.flatnonzero(np.diff(t) <= 0):  # restarts inside one batch
+                    spans += float(t[k]) - start
+                    segments, start = segments + 1, float(t[k + 1])
+                t_last = float(t[-1])
             n += int(item.rows.size)
         else:
             delays.other(item)
@@ -51,8 +59,11 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
         lines.append(f"scenario: {s.get('name')} ({s.get('description', '')}); controller "
                      f"{as_table(s.get('controller')).get('type')}; clock {meta.get('clock', '?')}")
     if n:
-        rate = (n - 1) / (t_last - t_first) if n > 1 and t_last > t_first else math.nan
-        lines.append(f"ticks: {n}, t = {t_first:.3f} .. {t_last:.3f} s, {rate:.4g} Hz")
+        spans += t_last - start
+        rate = (n - segments) / spans if n > segments and spans > 0 else math.nan
+        restarts = (f", in {segments} runs of the clock (it started again {segments - 1} times: a reconnect)"
+                    if segments > 1 else "")
+        lines.append(f"ticks: {n}, t = {t_first:.3f} .. {t_last:.3f} s, {rate:.4g} Hz{restarts}")
     recorded, odd = _plain_result(as_table(stream.metadata.get("acv.result")))
     if odd:
         stream.damaged.append(f"acv.result holds values acv never writes for {', '.join(odd[:4])}"

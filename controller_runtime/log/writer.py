@@ -59,6 +59,9 @@ def open_log_file(path: Path) -> int:
     path = Path(path)
     if path.is_dir():
         raise UserError(f"cannot write the log {path}: it is a directory")
+    if path.exists() and not path.is_file():
+        raise UserError(f"cannot write the log {path}: it is not a regular file (a device, a pipe or a socket): an "
+                        "MCAP log is a file")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
@@ -71,7 +74,11 @@ def open_log_file(path: Path) -> int:
     except OSError:
         os.close(fd)
         raise UserError(f"the log {path} is being written by another run: choose another --out") from None
-    os.ftruncate(fd, 0)
+    try:
+        os.ftruncate(fd, 0)
+    except OSError as exc:
+        os.close(fd)
+        raise UserError(f"cannot write the log {path}: {exc.strerror or exc}") from None
     return fd
 
 

@@ -55,7 +55,7 @@ def verify(stream: LogStream) -> tuple[int, Divergence | None, str]:
     neutral) are skipped. A tick's index is its time times the rate, as the run numbered it; at
     a damaged chunk the check stops, since the controller's state after a gap is unknown."""
     loop: ClosedLoop | None = None
-    checked, rate, last_t = 0, 0.0, math.nan
+    checked, rate, last_t = 0, 0.0, -math.inf
     state = [0.0] * 6
     for item in stream:
         if not isinstance(item, Ticks):
@@ -74,6 +74,9 @@ def verify(stream: LogStream) -> tuple[int, Divergence | None, str]:
         cols = [item.rows[name].tolist() for name in (*STATE_NAMES, "t", "thrust", "delta", "lateness_us")]
         *state_cols, ts, thrusts, deltas, lates = cols
         for i in range(len(ts)):
+            if ts[i] <= last_t:  # a run's ticks only go forward: a chunk was moved or duplicated
+                return checked, None, (f"the ticks go back from t = {last_t:.6f} s to {ts[i]:.6f} s (a moved or "
+                                       "duplicated chunk): the ticks after it are not verified")
             last_t = ts[i]
             if lates[i] != STALE:
                 k = round(ts[i] * rate)
@@ -109,29 +112,41 @@ def resimulate(stream: LogStream, tolerance: float) -> tuple[float, int, str]:
         return math.nan, 0, "the ticks from the start are missing (a damaged chunk): nothing to compare them with"
     with tempfile.TemporaryDirectory() as tmp:
         result = run_cosim(scenario, Path(tmp) / "resimulated.mcap")
-        logged = LogStream(stream.path)
-        worst, n = _compare(logged, LogStream(result.log_path))
-    stopped = (f"a damaged chunk was skipped after {n} ticks: the ticks after it are not compared"
-               if logged.damaged else "")
+        logged, why = LogStream(stream.path), []
+        worst, n = _compare(logged, LogStream(result.log_path), why)
+    stopped = f"{why[0]} after {n} ticks: the ticks after it are not compared" if why else ""
     return worst, n, stopped
 
 
-def _fresh_ticks(stream: LogStream):
-    """The ticks with fresh telemetry, up to the first damaged chunk."""
+def _fresh_ticks(stream: LogStream, why: list[str] | None = None):
+    """The ticks with fresh telemetry, up to the first damaged chunk or the first tick that goes
+    back in time (a moved or duplicated chunk); `why` gets the reason it stopped early."""
+    last = -math.inf
     for item in stream:
         if stream.damaged:  # set as the item after a gap is read: that item is not used either
+            if why is not None:
+                why.append("a damaged chunk was skipped")
             return
         if isinstance(item, Ticks):
             rows = item.rows[item.rows["lateness_us"] != STALE]
             if rows.size:
+                t = rows["t"]
+                back = np.flatnonzero(np.diff(t, prepend=last) <= 0)
+                if back.size:
+                    if why is not None:
+                        why.append("the ticks go back in time (a moved or duplicated chunk)")
+                    if back[0]:
+                        yield rows[:back[0]]
+                    return
+                last = float(t[-1])
                 yield rows
 
 
-def _compare(a: LogStream, b: LogStream) -> tuple[float, int]:
+def _compare(a: LogStream, b: LogStream, why: list[str]) -> tuple[float, int]:
     worst, n = 0.0, 0
     gen_b = _fresh_ticks(b)
     pending = np.zeros(0, dtype=np.float64), np.zeros(0, dtype=np.float64)
-    for rows in _fresh_ticks(a):
+    for rows in _fresh_ticks(a, why):
         xa, ya = rows["x"], rows["y"]
         while pending[0].size < xa.size:
             nxt = next(gen_b, None)

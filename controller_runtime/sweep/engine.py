@@ -192,6 +192,8 @@ def check_scheduler(url: str) -> None:
         greeting = b""
     except OSError as exc:
         raise UserError(f"cannot reach the Dask scheduler at {url}: {exc.strerror or exc}") from None
+    except UnicodeError:  # the resolver's IDNA encoding: an empty label (a..b) or one over 63 characters
+        raise UserError(f"--scheduler {url!r}: {host!r} is no host name: give tcp://HOST:8786") from None
     length = int.from_bytes(greeting[:8], "little") if len(greeting) >= 8 else -1
     if not (0 < length < 1 << 20 and b"pickle-protocol" in greeting):
         what = f"it sent {greeting[:16]!r}" if greeting else "it sent no greeting within 3 s"
