@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test fmu lint jsdeps bench clean
+.PHONY: run test fmu lint jsdeps chromium bench clean
 
 # pip's own chatter goes to a file, shown only if the install fails
 $(STAMP): pyproject.toml
@@ -24,10 +24,21 @@ run: fmu
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-# Foxglove's own TypeScript readers, for tests/test_foxglove_readers.py (skipped without npm)
-jsdeps:
-	@if command -v npm > /dev/null; then npm ci --prefix tests/js --no-audit --no-fund --loglevel=error \
-		> $(VENV)/npm-install.log 2>&1 || (tail -20 $(VENV)/npm-install.log; exit 1); fi
+# Foxglove's own TypeScript readers, for tests/test_foxglove_readers.py, and Foxglove Studio 1.48's
+# web build with Debian's Chromium, for tests/test_foxglove_studio.py (each skipped where missing)
+jsdeps: chromium
+	@if command -v npm > /dev/null; then for d in tests/js tests/js/studio; do \
+		npm ci --prefix $$d --no-audit --no-fund --loglevel=error >> $(VENV)/npm-install.log 2>&1 \
+		|| { tail -20 $(VENV)/npm-install.log; exit 1; }; done; fi
+
+# Debian's Chromium, installed where it is missing and apt-get may be used (root); else the test skips
+chromium:
+	@command -v chromium > /dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get > /dev/null && \
+		echo "installing chromium (log: $(VENV)/apt-chromium.log)" && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium > $(VENV)/apt-chromium.log 2>&1 \
+		|| (apt-get update -q >> $(VENV)/apt-chromium.log 2>&1 && \
+		    DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >> $(VENV)/apt-chromium.log 2>&1) \
+		|| echo "chromium could not be installed: tests/test_foxglove_studio.py will skip"; } || true
 
 # Two pytest workers, each module on one (a module's autopilot boots once): most of the suite
 # waits on wall-clock flights, so two halve its time even on two CPUs. The 20 slowest tests are listed.

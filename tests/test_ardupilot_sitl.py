@@ -169,6 +169,29 @@ def test_a_lost_disarm_is_sent_again_to_ardupilot(sitl):
     assert ns.python("sitl_gcs.py", "armed").stdout.strip() == "disarmed"
 
 
+def test_a_killed_bridge_leaves_ardupilot_disarmed_by_its_own_failsafe(sitl):
+    """`kill -9` of acv hil mid-flight: nothing of ours can stop the craft, ArduPilot's GCS failsafe
+    must (hil/failsafe.py, set by hovercraft.parm). A second ground station on SERIAL1 watches
+    the HEARTBEAT and the fan's output from before the kill. (Before the test that kills SITL.)"""
+    ns, work, _ = sitl
+    settings = json.loads(ns.python("sitl_gcs.py", "params", "FS_GCS_TIMEOUT", "FS_TIMEOUT").stdout.splitlines()[-1])
+    bound = settings["FS_GCS_TIMEOUT"] + settings["FS_TIMEOUT"] + 1.0
+    hil = _fly_until_armed(ns, work / "killed-bridge.mcap")
+    watcher = ns.popen(sys.executable, str(ROOT / "tests" / "sitl_gcs.py"), "watch", str(bound + 6), text=True)
+    assert watcher.stdout.readline().strip() == "watching"
+    time.sleep(2.0)  # flying, with thrust
+    killed = time.time()
+    hil.kill()
+    hil.communicate(timeout=30)
+    samples = [json.loads(line) for line in watcher.communicate(timeout=bound + 30)[0].splitlines()]
+    before = [s for s in samples if s["t"] < killed]
+    assert before and before[-1]["armed"], samples[:5]
+    stopped = next((s["t"] - killed for s in samples if s["t"] > killed and not s["armed"] and s["servo3"] is not None
+                    and s["servo3"] <= 1500), None)
+    assert stopped is not None, f"ArduPilot never disarmed with the fan at neutral after the kill: {samples[-5:]}"
+    assert stopped <= bound, f"disarmed {stopped:.1f} s after the kill, beyond its failsafe's {bound - 1:g} s + 1 s"
+    assert all(not s["armed"] for s in samples if s["t"] > killed + stopped)
+
 def test_a_killed_sitl_ends_the_run_neutral_with_telemetry_lost(sitl):
     ns, work, _ = sitl
     log = work / "killed.mcap"
@@ -280,26 +303,3 @@ def test_a_signal_to_acv_sitl_stops_everything_it_started(tmp_path, signum, grou
                if not Path(f"/proc/{r.name.split('_')[2]}").exists()]  # its process is gone, the ring stayed
     assert not orphans, f"shared-memory rings were left in /dev/shm: {orphans}"
 
-
-def test_a_killed_bridge_leaves_ardupilot_disarmed_by_its_own_failsafe(sitl):
-    """`kill -9` of acv hil mid-flight: nothing of ours can stop the craft, ArduPilot's GCS failsafe
-    must (hil/failsafe.py, set by hovercraft.parm). A second ground station on SERIAL1 watches
-    the HEARTBEAT and the fan's output from before the kill."""
-    ns, work, _ = sitl
-    settings = json.loads(ns.python("sitl_gcs.py", "params", "FS_GCS_TIMEOUT", "FS_TIMEOUT").stdout.splitlines()[-1])
-    bound = settings["FS_GCS_TIMEOUT"] + settings["FS_TIMEOUT"] + 1.0
-    hil = _fly_until_armed(ns, work / "killed-bridge.mcap")
-    watcher = ns.popen(sys.executable, str(ROOT / "tests" / "sitl_gcs.py"), "watch", str(bound + 6), text=True)
-    assert watcher.stdout.readline().strip() == "watching"
-    time.sleep(2.0)  # flying, with thrust
-    killed = time.time()
-    hil.kill()
-    hil.communicate(timeout=30)
-    samples = [json.loads(line) for line in watcher.communicate(timeout=bound + 30)[0].splitlines()]
-    before = [s for s in samples if s["t"] < killed]
-    assert before and before[-1]["armed"], samples[:5]
-    stopped = next((s["t"] - killed for s in samples if s["t"] > killed and not s["armed"] and s["servo3"] is not None
-                    and s["servo3"] <= 1500), None)
-    assert stopped is not None, f"ArduPilot never disarmed with the fan at neutral after the kill: {samples[-5:]}"
-    assert stopped <= bound, f"disarmed {stopped:.1f} s after the kill, beyond its failsafe's {bound - 1:g} s + 1 s"
-    assert all(not s["armed"] for s in samples if s["t"] > killed + stopped)

@@ -1,6 +1,7 @@
-"""docs/foxglove/acv.json, the Foxglove layout the README names: what its generator (foxglove-sdk's
-layout API) writes, and every topic and message field it shows present in a log of each kind of
-built-in scenario (paper and vehicle modes), so it fits them all."""
+"""docs/foxglove/acv-studio.json and acv.json, the Foxglove layout the README names in Foxglove
+Studio's format and foxglove-sdk's: what their generator writes, and every topic and message field
+each shows present in a log of each kind of built-in scenario (paper and vehicle modes), so it fits
+them all. Studio opening the layout is tests/test_foxglove_studio.py."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.reader import read_run
 
 LAYOUT = ROOT / "docs" / "foxglove" / "acv.json"
+STUDIO_LAYOUT = ROOT / "docs" / "foxglove" / "acv-studio.json"
 
 
 def _walk(node, found: list[str]) -> list[str]:
@@ -36,14 +38,16 @@ def test_the_layout_file_is_what_its_generator_writes():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert LAYOUT.read_text() == module.layout_json(), "run python docs/foxglove/make_layout.py"
+    assert STUDIO_LAYOUT.read_text() == module.studio_layout_json(), "run python docs/foxglove/make_layout.py"
 
 
+@pytest.mark.parametrize("layout_file", [LAYOUT, STUDIO_LAYOUT], ids=["sdk", "studio"])
 @pytest.mark.parametrize("scenario", ["paper", "vehicle_figure_eight"])
-def test_every_topic_and_field_of_the_layout_is_in_the_log(tmp_path, scenario):
+def test_every_topic_and_field_of_the_layout_is_in_the_log(tmp_path, scenario, layout_file):
     log = tmp_path / f"{scenario}.mcap"
     assert acv_run("sim", "--scenario", scenario, "--duration", "3", "--out", str(log)).returncode == 0
     record = read_run(log)
-    layout = json.loads(LAYOUT.read_text())
+    layout = json.loads(layout_file.read_text())
     shown = _walk(layout, [])
     assert len(shown) >= 9
     for path in shown:
