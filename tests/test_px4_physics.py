@@ -220,6 +220,17 @@ def test_over_tcp_time_is_the_plants_and_a_reconnect_starts_afresh(fmu3):
     assert physics.counters.connections == 2 and physics.counters.disconnects >= 1
 
 
+def _connect(port: int, proc) -> FakePx4:
+    """PX4's side of `acv px4-physics` on `port`, once it listens (30 s at most)."""
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            return FakePx4(port)
+        except OSError:
+            assert time.monotonic() < deadline, proc.communicate(timeout=10)
+            time.sleep(0.1)
+
+
 def test_acv_px4_physics_counts_what_it_refused_and_logs_every_step(tmp_path):
     """The command as a user starts it: PX4's side played over TCP sends good controls, NaN
     controls and a stranger's; the summary names each, the log holds every step and PX4's raw
@@ -230,14 +241,7 @@ def test_acv_px4_physics_counts_what_it_refused_and_logs_every_step(tmp_path):
 
     port, log = free_port(socket.SOCK_STREAM), tmp_path / "px4.mcap"
     proc = acv("px4-physics", "--listen", f"127.0.0.1:{port}", "--speed", "0", "--duration", "4", "--out", str(log))
-    deadline = time.monotonic() + 30
-    while True:
-        try:
-            px4 = FakePx4(port)
-            break
-        except OSError:
-            assert time.monotonic() < deadline, proc.communicate(timeout=10)
-            time.sleep(0.1)
+    px4 = _connect(port, proc)
     px4.read(10)
     px4.send(controls(0.2, 0.4))
     px4.send(controls(math.nan, 0.4))
@@ -264,14 +268,7 @@ def test_a_log_of_two_connections_is_described_as_two_runs_of_the_clock(tmp_path
     port, log = free_port(socket.SOCK_STREAM), tmp_path / "px4.mcap"
     proc = acv("px4-physics", "--listen", f"127.0.0.1:{port}", "--speed", "0", "--duration", "6", "--out", str(log))
     for _ in range(2):
-        deadline = time.monotonic() + 30
-        while True:
-            try:
-                px4 = FakePx4(port)
-                break
-            except OSError:
-                assert time.monotonic() < deadline, proc.communicate(timeout=10)
-                time.sleep(0.1)
+        px4 = _connect(port, proc)
         px4.read(10)
         px4.send(controls(0.2, 0.4))
         time.sleep(0.5)

@@ -60,6 +60,18 @@ def _console(work) -> str:
     return "\n--- PX4 console (end) ---\n" + (work / "px4.txt").read_text(errors="replace")[-3000:]
 
 
+def _until_armed(hil, work) -> tuple[list[str], threading.Thread]:
+    """Read acv hil's stdout in a thread until it says armed (150 s at most); (its lines, the reader)."""
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(hil.stdout.readline, "")), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 150
+    while time.monotonic() < deadline and "armed\n" not in lines and hil.poll() is None:
+        time.sleep(0.2)
+    assert "armed\n" in lines, "".join(lines) + _console(work)
+    return lines, reader
+
+
 @pytest.fixture(scope="module")
 def px4(tmp_path_factory):
     work = tmp_path_factory.mktemp("px4")
@@ -117,13 +129,7 @@ def test_a_killed_bridge_leaves_px4_holding_then_disarmed_by_its_own_failsafe(px
     ns, work = px4
     hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "60", "--set-failsafe", "--out",
                  str(work / "killed-bridge.mcap"))
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(hil.stdout.readline, "")), daemon=True)
-    reader.start()
-    deadline = time.monotonic() + 150
-    while time.monotonic() < deadline and "armed\n" not in lines and hil.poll() is None:
-        time.sleep(0.2)
-    assert "armed\n" in lines, "".join(lines) + _console(work)
+    _until_armed(hil, work)
     watcher = ns.popen(sys.executable, str(ROOT / "tests" / "px4_gcs.py"), ns.onboard, "watch", "16", text=True)
     assert watcher.stdout.readline().strip() == "watching"
     time.sleep(2.0)  # driving
@@ -146,13 +152,7 @@ def test_a_disarm_in_the_middle_of_a_run_ends_it(tmp_path):
         log = tmp_path / "disarmed.mcap"
         hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "60", "--set-failsafe",
                      "--out", str(log))
-        lines: list[str] = []
-        reader = threading.Thread(target=lambda: lines.extend(iter(hil.stdout.readline, "")), daemon=True)
-        reader.start()
-        deadline = time.monotonic() + 150
-        while time.monotonic() < deadline and "armed\n" not in lines and hil.poll() is None:
-            time.sleep(0.5)
-        assert "armed\n" in lines, "".join(lines) + _console(tmp_path)
+        lines, reader = _until_armed(hil, tmp_path)
         time.sleep(3)  # driving
         assert ns.python("px4_gcs.py", ns.onboard, "disarm").returncode == 0
         hil.wait(timeout=60)

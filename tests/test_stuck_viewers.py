@@ -5,11 +5,13 @@ the replay ends within 30 s of the log's end, and at once on Ctrl-C."""
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from conftest import acv, acv_run, free_port
@@ -60,43 +62,40 @@ def long_log(tmp_path_factory):
     return log
 
 
-def test_a_replay_to_viewers_that_never_read_ends_soon_after_the_log(long_log):
+@contextlib.contextmanager
+def _replay_with_stuck_viewers(log: Path, speed: float, viewers: int = 2):
+    """`acv replay --foxglove` of `log` with `viewers` clients subscribed that never read; yields the replay."""
     port = free_port(socket.SOCK_STREAM)
-    speed = 20.0
-    replay = acv("replay", str(long_log), "--foxglove", "--port", str(port), "--speed", str(speed))
-    viewers = [_stuck(port, 300) for _ in range(2)]
+    replay = acv("replay", str(log), "--foxglove", "--port", str(port), "--speed", str(speed))
+    stuck = [_stuck(port, 300) for _ in range(viewers)]
     try:
-        for viewer in viewers:
+        for viewer in stuck:
             _subscribed(viewer)
-        started = time.monotonic()
-        out, err = replay.communicate(timeout=180)
-        took = time.monotonic() - started
+        yield replay
     finally:
-        for viewer in viewers:
+        for viewer in stuck:
             viewer.kill()
         if replay.poll() is None:
             replay.kill()
+
+
+def test_a_replay_to_viewers_that_never_read_ends_soon_after_the_log(long_log):
+    speed = 20.0
+    with _replay_with_stuck_viewers(long_log, speed) as replay:
+        started = time.monotonic()
+        out, err = replay.communicate(timeout=180)
+        took = time.monotonic() - started
     assert replay.returncode == 0, out + err
     assert took <= 60.0 / speed + 30.0, f"replay ended {took - 60 / speed:.1f} s after the log's end"
     assert "messages sent to 2 client(s)" in out
 
 
 def test_ctrl_c_ends_a_replay_at_once_whatever_its_viewers_do(long_log):
-    port = free_port(socket.SOCK_STREAM)
-    replay = acv("replay", str(long_log), "--foxglove", "--port", str(port), "--speed", "1")
-    viewers = [_stuck(port, 300) for _ in range(2)]
-    try:
-        for viewer in viewers:
-            _subscribed(viewer)
+    with _replay_with_stuck_viewers(long_log, 1.0) as replay:
         time.sleep(3.0)
         replay.send_signal(signal.SIGINT)
         sent = time.monotonic()
         out, err = replay.communicate(timeout=60)
         took = time.monotonic() - sent
-    finally:
-        for viewer in viewers:
-            viewer.kill()
-        if replay.poll() is None:
-            replay.kill()
     assert replay.returncode == 130 and "Traceback" not in err, out + err
     assert took < 5.0, f"Ctrl-C took {took:.1f} s to end the replay"
