@@ -20,11 +20,11 @@ from pathlib import Path
 from typing import Any
 
 from controller_runtime.errors import UserError
+from controller_runtime.exit_status import RUN_STATUS, ExitStatus
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
 from controller_runtime.runtime import ClosedLoop, Executive, default_log_path, reference_path, run_metadata
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
-from controller_runtime.runtime.stop_signals import EXIT_CODES as STOP_EXIT_CODES
 from controller_runtime.runtime.stop_signals import stop_of
 from controller_runtime.scenario import Scenario
 from hil.actuator_messages import METHODS, ActuatorSender
@@ -36,8 +36,7 @@ from hil.mavlink import ARDUPILOT_MODES, FRAME_MSGDEF, FRAME_SCHEMA, encode_fram
 from hil.preflight import Preflight, Refused
 from hil.safe_stop import SafeStop, StopReport
 
-EXIT_CODES = {"completed": 0, "failed": 1, "telemetry_lost": 4, "refused": 5, "log_failed": 6, "mode_changed": 7,
-              "disarmed": 8, "failsafe": 9, "unsafe": 10, **STOP_EXIT_CODES}
+EXIT_CODES = {s: code for s, code in RUN_STATUS.items() if s != "diverged"}  # what acv hil ends with
 STALE_WARNING_FRACTION = 0.05
 
 
@@ -105,7 +104,7 @@ class BridgeResult:
     result: dict[str, Any] = field(default_factory=dict)  # the log's acv.result
 
     @property
-    def exit_code(self) -> int:
+    def exit_code(self) -> ExitStatus:
         return EXIT_CODES[self.status]
 
 

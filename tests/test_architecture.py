@@ -11,18 +11,20 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("controller_runtime", "hil", "fmu_plant")
 # what each part may import of ours (besides itself); the CLI alone joins both sides
+BASE = {"controller_runtime.errors", "controller_runtime.exit_status"}  # what every part may import
 ALLOWED = {
     "controller_runtime": set(),  # the package's own __init__ (its version)
     "controller_runtime.errors": set(),
-    "controller_runtime.control": {"controller_runtime.errors"},
-    "controller_runtime.log": {"controller_runtime.errors"},
-    "controller_runtime.scenario": {"controller_runtime.errors", "controller_runtime.control"},
-    "controller_runtime.runtime": {"controller_runtime.errors", "controller_runtime.control", "controller_runtime.log",
+    "controller_runtime.exit_status": set(),
+    "controller_runtime.control": {*BASE},
+    "controller_runtime.log": {*BASE},
+    "controller_runtime.scenario": {*BASE, "controller_runtime.control"},
+    "controller_runtime.runtime": {*BASE, "controller_runtime.control", "controller_runtime.log",
                                    "controller_runtime.scenario", "controller_runtime", "fmu_plant"},
-    "controller_runtime.sweep": {"controller_runtime.errors", "controller_runtime.control", "controller_runtime.log",
+    "controller_runtime.sweep": {*BASE, "controller_runtime.control", "controller_runtime.log",
                                  "controller_runtime.scenario", "controller_runtime.runtime", "fmu_plant"},
     "controller_runtime.cli": {"controller_runtime", "hil", "fmu_plant"},
-    "hil": {"controller_runtime.errors", "controller_runtime.control", "controller_runtime.log",
+    "hil": {*BASE, "controller_runtime.control", "controller_runtime.log",
             "controller_runtime.scenario", "controller_runtime.runtime", "fmu_plant"},
     "fmu_plant": set(),
 }

@@ -11,6 +11,7 @@ import os
 import sys
 
 from controller_runtime.errors import UserError
+from controller_runtime.exit_status import ExitStatus
 
 
 class _Parser(argparse.ArgumentParser):
@@ -42,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except UserError as exc:
         _complain(f"acv {args.command}: {exc}")
-        return 2
+        return ExitStatus.BAD_INPUT
     except KeyboardInterrupt as exc:
         stop = stop_signals.stop_of(exc)
         _complain(f"acv {args.command}: {stop.description}")
@@ -64,6 +65,6 @@ def run() -> int:
         status = main()
     except BrokenPipeError:  # `acv sim | head`: the reader left; the run and its log are complete
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
-        return 141  # as a shell reports SIGPIPE
+        return ExitStatus.BROKEN_PIPE  # as a shell reports SIGPIPE
     gc.freeze()
     return status

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from controller_runtime.cli import options as opt
 from controller_runtime.errors import UserError
+from controller_runtime.exit_status import ExitStatus
 
 
 def _host_port(text: str, default_port: int) -> tuple[str, int]:
@@ -47,7 +48,7 @@ def _vehicle(args: argparse.Namespace) -> int:
     print(f"received {counters.received}, malformed {counters.malformed}, wrong system id {counters.wrong_system}, "
           f"overrides {counters.overrides}, override timeouts {counters.override_timeouts}, "
           f"failsafe disarms {counters.failsafe_disarms}")
-    return 0
+    return ExitStatus.OK
 
 
 def _serial_link(url: str, baud: int | None, autopilot: str, method: str | None, rate: float, signed: bool):

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from controller_runtime.cli import options as opt
 from controller_runtime.errors import UserError
+from controller_runtime.exit_status import ExitStatus
 
 
 def _fmu_build(args: argparse.Namespace) -> int:
@@ -19,13 +20,13 @@ def _fmu_build(args: argparse.Namespace) -> int:
             path, rebuilt = build_fmu(version, Path(args.out) if args.out else None, force=args.force)
         except FmuBuildError as exc:
             print(f"acv fmu build: {exc}", file=sys.stderr)
-            return 1
+            return ExitStatus.FAILED
         except (FileExistsError, NotADirectoryError) as exc:
             raise UserError(f"build: --out {exc.filename} is not a directory") from None
         except OSError as exc:
             raise UserError(f"build: cannot write to {exc.filename or args.out}: {exc.strerror or exc}") from None
         print(path if rebuilt else f"{path} (up to date)")
-    return 0
+    return ExitStatus.OK
 
 
 def fxtsmc_bound(scenario_table: dict) -> float | None:
@@ -78,13 +79,11 @@ def _sim(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
-DAMAGED_LOG = 11  # acv replay: the log is damaged or truncated; what could be recovered was used
-UNCONFIRMED_DISARM = 10  # acv replay --mavlink: the craft may still be armed, which outranks everything
 
 
 def _replay(args: argparse.Namespace) -> int:
     """Every mode reads the log as far as it goes; a damaged or truncated one ends with
-    DAMAGED_LOG (unless a check failed on what was read: 1), so a script can tell."""
+    ExitStatus.DAMAGED_LOG (only UNSAFE outranks it), so a script can tell."""
     from controller_runtime.log import replay
     from controller_runtime.log.reader import LogStream
     from hil.traffic import MavlinkTraffic
@@ -117,7 +116,7 @@ def _replay(args: argparse.Namespace) -> int:
     if not stream.intact:
         print(f"acv replay: the log is damaged or truncated ({'; '.join(stream.damaged) or stream.error}): what "
               f"could be recovered was used", file=sys.stderr)
-        status = status if status == UNCONFIRMED_DISARM else DAMAGED_LOG  # in every mode; only 10 outranks it
+        status = status if status == ExitStatus.UNSAFE else ExitStatus.DAMAGED_LOG  # every mode; 10 outranks it
     return status
 
 
@@ -133,10 +132,10 @@ def _resend(args: argparse.Namespace, path: Path) -> int:
         print(f"stop: {sent.stop.describe()}", flush=True)
         if sent.stop.unsafe:
             print(f"acv replay: {sent.stop.disarm}", file=sys.stderr)
-            return 10
+            return ExitStatus.UNSAFE
     if sent.interrupted is not None:
         raise sent.interrupted
-    return 0
+    return ExitStatus.OK
 
 
 def _checks(args: argparse.Namespace, path: Path, damaged: bool) -> int:
@@ -145,18 +144,18 @@ def _checks(args: argparse.Namespace, path: Path, damaged: bool) -> int:
     from controller_runtime.log.reader import LogStream
     from controller_runtime.runtime import resimulate, verify
 
-    status = 0
+    status = ExitStatus.OK
     if args.verify:
         checked, divergence, stopped = verify(LogStream(path))
         if divergence is not None:
             print(f"verify: FAILED at {divergence}", file=sys.stderr)
-            status = 1
+            status = ExitStatus.FAILED
         elif not checked and stopped:
             print(f"verify: nothing verified: {stopped}")
         elif not checked:
             print(f"verify: {'nothing verified' if damaged else 'FAILED'}: the log holds no ticks to verify",
                   file=sys.stderr)
-            status = 1
+            status = ExitStatus.FAILED
         else:
             print(f"verify: {checked} ticks reproduced bit for bit" + (f"; {stopped}" if stopped else ""))
     if args.resimulate:
@@ -166,14 +165,14 @@ def _checks(args: argparse.Namespace, path: Path, damaged: bool) -> int:
             if not damaged:
                 raise
             print("resimulate: nothing compared: the log holds no ticks (it is damaged or truncated)", file=sys.stderr)
-            return 1
+            return ExitStatus.FAILED
         if not n and stopped:
             print(f"resimulate: nothing compared: {stopped}")
             return status
         ok = diff <= args.tolerance
         print(f"resimulate: max position difference {diff:.3g} m over {n} ticks "
               f"({'within' if ok else 'BEYOND'} {args.tolerance:g} m)" + (f"; {stopped}" if stopped else ""))
-        status = status or (0 if ok else 1)
+        status = status or (ExitStatus.OK if ok else ExitStatus.FAILED)
     return status
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from controller_runtime.cli import options as opt
 from controller_runtime.cli.commands_hil import _host_port, _say, report_bridge
 from controller_runtime.errors import UserError
+from controller_runtime.exit_status import ExitStatus
 
 
 def _physics_inputs(args: argparse.Namespace, default_port: int, kind: str):
@@ -48,8 +49,8 @@ def _sitl_physics(args: argparse.Namespace) -> int:
     print(f"log: {out.resolve()}")
     if c.log_error:
         print(f"acv sitl-physics: {c.log_error}; stopped serving SITL, what reached the disk is kept", file=sys.stderr)
-        return 6
-    return 0
+        return ExitStatus.LOG_FAILED
+    return ExitStatus.OK
 
 
 def _px4_physics(args: argparse.Namespace) -> int:
@@ -72,8 +73,8 @@ def _px4_physics(args: argparse.Namespace) -> int:
     if result.get("error"):
         print(f"acv px4-physics: {result['error']}; stopped serving PX4, what reached the disk is kept",
               file=sys.stderr)
-        return 6
-    return 0
+        return ExitStatus.LOG_FAILED
+    return ExitStatus.OK
 
 
 MAX_PREDICTED_DELAY_S = 1.0  # control.underactuated's Delay: what its state predictor takes
@@ -181,7 +182,7 @@ def _sitl(args: argparse.Namespace) -> int:
                               extra_parms=tuple(Path(p) for p in args.param_file), say=_say, emulate=emulate)
     except Refused as exc:
         print(f"acv sitl: {exc}", file=sys.stderr)
-        return 5
+        return ExitStatus.REFUSED
     finally:
         if tempfile.tempdir and Path(tempfile.tempdir).name.startswith("acv-sitl-"):
             shutil.rmtree(tempfile.tempdir, ignore_errors=True)  # also where the launcher was killed

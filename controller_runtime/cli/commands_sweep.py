@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from controller_runtime.exit_status import ExitStatus
+
 
 def _sweep(args: argparse.Namespace) -> int:
     from controller_runtime.runtime.stop_signals import stop_of
@@ -42,7 +44,7 @@ def _sweep(args: argparse.Namespace) -> int:
         return stop.exit_code
     except ResultsNotWritten as exc:
         print(f"\nacv sweep: {exc}", file=sys.stderr)
-        return 6
+        return ExitStatus.LOG_FAILED
     if tty:
         sys.stderr.write("\n")
     if report.ran == 0:
@@ -57,7 +59,7 @@ def _sweep(args: argparse.Namespace) -> int:
         _sensitivity(spec, rows, Path(args.out))
     print(f"results: {(Path(args.out) / 'results.parquet').resolve()}")
     print(f"summary: {(Path(args.out) / 'summary.png').resolve()}")
-    return 0
+    return ExitStatus.OK
 
 
 def _print_table(spec, rows: dict) -> None:

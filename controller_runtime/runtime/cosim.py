@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from controller_runtime.errors import DivergenceError
+from controller_runtime.exit_status import RUN_STATUS, ExitStatus
 from controller_runtime.log.messages import COMPUTE, LATENESS
 from controller_runtime.log.metrics import MetricsSink
 from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
@@ -22,12 +23,11 @@ from controller_runtime.runtime.metadata import default_log_path, reference_path
 from controller_runtime.runtime.native_loop import native_cycles
 from controller_runtime.runtime.plant_fmu import FmuError, PlantFMU
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
-from controller_runtime.runtime.stop_signals import EXIT_CODES as STOP_EXIT_CODES
 from controller_runtime.runtime.stop_signals import stop_of
 from controller_runtime.scenario import Scenario
 
-# 130, 143, 129 on a signal
-EXIT_CODES = {"completed": 0, "failed": 1, "diverged": 3, "log_failed": 6, **STOP_EXIT_CODES}
+EXIT_CODES = {s: RUN_STATUS[s] for s in ("completed", "failed", "diverged", "log_failed", "interrupted",
+                                         "terminated", "hung_up")}  # what acv sim ends with
 MAX_SKIP_EVENTS = 1000
 
 
@@ -42,7 +42,7 @@ class RunResult:
     scheduler: str = ""
 
     @property
-    def exit_code(self) -> int:
+    def exit_code(self) -> ExitStatus:
         return EXIT_CODES[self.status]
 
 

@@ -15,11 +15,12 @@ import os
 import signal
 import stat
 
+from controller_runtime.exit_status import ExitStatus
+
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _STATUS = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated", signal.SIGHUP: "hung_up"}
 _WORDS = {signal.SIGINT: "interrupted by the user (Ctrl-C)", signal.SIGTERM: "terminated (SIGTERM)",
           signal.SIGHUP: "hung up (SIGHUP: the terminal or session closed)"}
-EXIT_CODES = {_STATUS[s]: 128 + int(s) for s in STOP_SIGNALS}  # interrupted 130, terminated 143, hung_up 129
 
 
 class StopRequested(KeyboardInterrupt):
@@ -39,8 +40,8 @@ class StopRequested(KeyboardInterrupt):
         return _WORDS.get(self.signum, f"stopped by signal {self.signum}")
 
     @property
-    def exit_code(self) -> int:
-        return 128 + int(self.signum)
+    def exit_code(self) -> ExitStatus:
+        return ExitStatus(128 + int(self.signum))
 
 
 _received: list[int] = []  # the stop signals that arrived, in order
