@@ -75,6 +75,7 @@ class SimulatedVehicle:
         self.last_override = -math.inf  # when the last command arrived (any kind)
         self.last_manual_control = -math.inf
         self.last_gcs_heartbeat = -math.inf
+        self.failsafe_active = False  # the loss now going on was acted on (hil.failsafe)
         self.failsafe = {p.name: p.safe for p in FAILSAFE[self.autopilot]}  # hil.failsafe's names and values
         self.k = 0
         self.thrust = self.delta = 0.0
@@ -255,8 +256,16 @@ class SimulatedVehicle:
         return fs["NAV_DLL_ACT"] if silent > fs["COM_DL_LOSS_T"] else None
 
     def check_failsafe(self, now: float) -> None:
-        """As the autopilots do: disarm (FS_ACTION 5, NAV_*_ACT 6) or hold (2, 1) when armed."""
-        action = self._failsafe_action(now) if self.armed and self.last_gcs_heartbeat > -math.inf else None
+        """As the autopilots do: once each time the ground station goes silent (latched until it
+        is heard again, Rover's failsafe.triggered), disarm (FS_ACTION 5, NAV_*_ACT 6) or hold
+        (2, 1) if armed; a craft armed during a loss already acted on is left alone."""
+        action = self._failsafe_action(now) if self.last_gcs_heartbeat > -math.inf else None
+        if action is None or self.failsafe_active:
+            self.failsafe_active = action is not None
+            return
+        self.failsafe_active = True
+        if not self.armed:
+            return
         if action in DISARMS.values():
             self.armed = False
             self.counters.failsafe_disarms += 1

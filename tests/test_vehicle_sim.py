@@ -8,6 +8,7 @@ import math
 import os
 import signal
 import socket
+import threading
 import time
 from pathlib import Path
 
@@ -22,17 +23,28 @@ class Vehicle:
     def __init__(self, *extra: str) -> None:
         self.port = free_port()
         self.proc = acv("vehicle", "--listen", f"udpin:127.0.0.1:{self.port}", *extra)
+        self.stopped = threading.Event()
 
     def gcs(self, sysid: int = 255):
+        """A ground station: its HEARTBEAT at 2 Hz from a thread of its own, as a real one sends it
+        (the vehicle's failsafe for a silent ground station, hil/failsafe.py, is on)."""
         conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{self.port}", source_system=sysid, source_component=190)
+        beat = lambda: conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,  # noqa: E731
+                                               mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:  # the first datagram tells the vehicle where we are
-            conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            beat()
             if conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is not None:
+                threading.Thread(target=self._beat, args=(beat,), daemon=True).start()
                 return conn
         raise AssertionError("no heartbeat from acv vehicle")
 
+    def _beat(self, beat) -> None:
+        while not self.stopped.wait(0.5):
+            beat()
+
     def stop(self) -> dict[str, int]:
+        self.stopped.set()
         self.proc.send_signal(signal.SIGINT)
         out, err = self.proc.communicate(timeout=20)
         assert self.proc.returncode == 0, err
