@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test fmu lint jsdeps chromium bench clean
+.PHONY: run test test-fast fmu lint jsdeps chromium bench clean
 
 # pip's own chatter goes to a file, shown only if the install fails
 $(STAMP): pyproject.toml
@@ -45,6 +45,10 @@ chromium:
 TEST_WORKERS ?= 2
 test: fmu lint jsdeps
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope --durations=20
+
+# Everything but the tests marked sitl (a real autopilot boots) or slow (over 5 s): a developer's quick check
+test-fast: fmu lint
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope -m "not sitl and not slow" --durations=10
 
 bench: fmu
 	$(BIN)/python bench/fmu_step.py

@@ -162,3 +162,31 @@ def wait_for_ticks(path: Path, ticks: int = 200, timeout: float = 30.0) -> None:
             return
         time.sleep(0.05)
     raise AssertionError(f"{path} never held {ticks} ticks")
+
+
+# Tests over 5 s in a fresh-clone run on 2 CPUs (their fixtures' setup counted), marked `slow` here in
+# one list (`make test-fast` leaves them out); whole modules where most of their tests are.
+SLOW_MODULES = {"test_nmpc.py", "test_optimal_bound.py", "test_replay.py", "test_stop_signals.py", "test_sweep.py",
+                "test_sweep_attacks.py", "test_vehicle_controller.py", "test_vehicle_sim.py"}
+SLOW_TESTS = {
+    "test_bounded_memory.py::test_sim_and_replay_peak_memory_does_not_grow_with_the_run",
+    "test_fmu.py::test_model_exchange_with_fmpy_cvode_matches_independent_solution",
+    "test_foxglove_readers.py::test_foxglove_reads_a_hil_and_a_sitl_physics_log",
+    "test_link_emulator.py::test_a_rate_cap_holds_the_bytes_a_second",
+    "test_listener_fuzz.py::test_acv_hil_survives_a_fuzz_in_flight_and_completes",
+    "test_live_view.py::test_a_foxglove_client_watches_a_realtime_run_live",
+    "test_log_destinations.py::test_a_second_run_on_the_same_out_is_refused_while_the_first_writes",
+    "test_px4_physics.py::test_a_log_of_two_connections_is_described_as_two_runs_of_the_clock",
+    "test_sim_log.py::test_the_flown_path_is_drawn_at_least_every_2_s_in_bounded_memory",
+    "test_sitl_physics.py::test_bad_packets_are_refused_and_counted",
+    "test_sitl_physics.py::test_acv_sitl_physics_command_answers_and_logs",
+    "test_sweep_sensitivity.py::test_a_sweep_with_an_analysis_table_writes_indices_and_an_unused_key_explains_nothing",
+    "test_virtual_craft.py::test_the_virtual_craft_flies_the_figure_eight_and_is_consistent",
+}
+
+
+def pytest_collection_modifyitems(items) -> None:
+    for item in items:
+        name = f"{item.path.name}::{item.originalname}"
+        if item.path.name in SLOW_MODULES or name in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)

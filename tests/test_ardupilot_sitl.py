@@ -29,7 +29,7 @@ from hil.sitl_launcher import HOVERCRAFT_PARM, read_parm_file
 ARDUPILOT = ardupilot_binary()
 REASON = ("no ArduPilot SITL binary (set ACV_ARDUPILOT or provide ../shared/ardupilot-sitl/ardurover)"
           if ARDUPILOT is None else netns_problem())
-pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
+pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.skipif(REASON is not None, reason=REASON or "")]
 PARM = HOVERCRAFT_PARM
 DURATION = 20.0
 RATE = 50.0

@@ -10,10 +10,13 @@ import signal
 import subprocess
 import time
 
+import pytest
 from conftest import acv, counters, free_port, wait_until_armed
 
 from controller_runtime.log.reader import read_run
 from hil.link import VehicleLink
+
+pytestmark = pytest.mark.slow  # real-time runs of tens of seconds
 
 
 def _hil(port: int, out, *extra: str, duration: str = "2") -> subprocess.Popen:

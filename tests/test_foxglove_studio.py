@@ -29,7 +29,7 @@ MISSING = ("no Chromium (apt-get install chromium)" if CHROMIUM is None else
            "no Foxglove Studio (npm ci --prefix tests/js/studio)" if not (
                STUDIO / "node_modules" / "@foxglove" / "studio-base" / "assets" / "index.js").is_file() or
            not shutil.which("node") else None)
-pytestmark = pytest.mark.skipif(MISSING is not None, reason=MISSING or "")
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(MISSING is not None, reason=MISSING or "")]
 DOCS = ROOT / "docs" / "foxglove"
 MIN_PIXELS = 60  # of each path's colour in the 3D panel's canvas (a 1-2 px line: 133 and 252 seen)
 

@@ -22,6 +22,8 @@ from controller_runtime.log.reader import read_run
 from controller_runtime.runtime import run_cosim
 from controller_runtime.scenario import load_scenario, with_overrides
 
+pytestmark = pytest.mark.slow  # real-time runs of tens of seconds
+
 FACTOR = 2.0  # stated: the HIL RMS position error is within twice the simulated one at the same rate
 _port = free_port
 _frames = mavlink_frames

@@ -33,7 +33,7 @@ from hil.px4_launcher import PHYSICS_NAME, free_instance
 
 PX4 = px4_dir()
 REASON = ("no PX4 SITL (set ACV_PX4 or provide ../shared/px4-sitl)" if PX4 is None else netns_problem())
-pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
+pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.skipif(REASON is not None, reason=REASON or "")]
 LINK = "udpin:127.0.0.1:14550"  # PX4's ground-station link sends here
 
 

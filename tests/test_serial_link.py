@@ -19,6 +19,8 @@ from controller_runtime.log.reader import read_run
 from hil.link_budget import frame_bytes, plan_link
 from hil.mavlink import decode_frame, mavlink
 
+pytestmark = pytest.mark.slow  # real-time runs of tens of seconds
+
 ARDUPILOT = ardupilot_binary()
 PARM = ROOT / "hil" / "ardupilot" / "hovercraft.parm"
 BAUD = 57600
@@ -80,6 +82,7 @@ REASON = ("no ArduPilot SITL (set ACV_ARDUPILOT or provide ../shared/ardupilot-s
           if ARDUPILOT is None else netns_problem())
 
 
+@pytest.mark.sitl
 @pytest.mark.skipif(REASON is not None, reason=REASON or "")
 def test_acv_hil_flies_real_ardupilot_over_a_57600_baud_serial_link(tmp_path):
     wire = PtyRelay(BAUD)

@@ -19,6 +19,8 @@ from sitl_harness import ROOT
 
 from controller_runtime.log.reader import read_run
 
+pytestmark = pytest.mark.slow  # real-time runs of tens of seconds
+
 LIVE_S = 120.0
 
 
