@@ -114,8 +114,8 @@ class HilBridge:
         self.scenario, self.cfg, self.say = scenario, config, say
         self.cal = config.calibration or calibration_of(scenario)
         self.out = Path(out) if out else default_log_path(scenario.name, "hil")
-        if scenario.startup_work():
-            say(f"controller: {scenario.startup_work()} ...")
+        if work := scenario.startup_work():
+            say(f"controller: {work} ...")
         self.loop = ClosedLoop(scenario, bound=(self.cal.T_max, self.cal.delta_max))  # the link's range
         # An autopilot's EKF puts its local origin where the craft was when it first had a position:
         # the craft starts at the scenario's initial (x, y), so that is where LOCAL_POSITION_NED's origin lies.

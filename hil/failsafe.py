@@ -58,7 +58,7 @@ PX4_FAILSAFE = (
     FailsafeParam("COM_DL_LOSS_T", (1.0, 30.0), 5.0, "seconds without our HEARTBEAT before it fires"),
 )
 FAILSAFE = {"ardupilot": ARDUPILOT_FAILSAFE, "px4": PX4_FAILSAFE}
-DISARMS = {"FS_ACTION": 5.0, "NAV_RCL_ACT": 6.0, "NAV_DLL_ACT": 6.0}
+DISARM = {"ardupilot": 5.0, "px4": 6.0}  # the action value that disarms (FS_ACTION; NAV_RCL_ACT, NAV_DLL_ACT)
 
 
 class FailsafeMissing(UserError):
@@ -75,18 +75,17 @@ def stop_after(autopilot: str, values: dict[str, float]) -> float:
 def describe(autopilot: str, values: dict[str, float]) -> str:
     """One line for the user and the log: what the autopilot does when the bridge goes silent."""
     action = "FS_ACTION" if autopilot == "ardupilot" else "NAV_RCL_ACT"
-    what = "disarms" if values[action] == DISARMS[action] else "holds without thrust"
+    what = "disarms" if values[action] == DISARM[autopilot] else "holds without thrust"
     settings = ", ".join(f"{name} {values[name]:g}" for name in values)
     return f"if acv hil goes silent the vehicle {what} after {stop_after(autopilot, values):g} s ({settings})"
 
 
-def refusal(autopilot: str, name: str, value: float | None) -> str:
+def refusal(param: FailsafeParam, value: float | None) -> str:
     """Why the vehicle is refused for this parameter's value, in words ('' when it is fine)."""
-    param = next(p for p in FAILSAFE[autopilot] if p.name == name)
     if value is None:
-        return (f"the vehicle does not answer {name} ({param.meaning}): nothing shows that it stops the craft "
+        return (f"the vehicle does not answer {param.name} ({param.meaning}): nothing shows that it stops the craft "
                 f"if acv hil dies")
     if param.accepts(value):
         return ""
-    return (f"{name} is {value:g}, not {param.wanted()} ({param.meaning}): if acv hil dies the vehicle keeps "
+    return (f"{param.name} is {value:g}, not {param.wanted()} ({param.meaning}): if acv hil dies the vehicle keeps "
             f"its last command; set it (or pass --set-failsafe), or fly without with --no-autopilot-failsafe")

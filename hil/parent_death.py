@@ -8,12 +8,10 @@ handle opened before the fork."""
 from __future__ import annotations
 
 import ctypes
-import os
 import shutil
 import signal
 
 PR_SET_PDEATHSIG = 1
-TEMP_ROOT_ENV = "ACV_SITL_TEMP"  # the folder every temporary file of one `acv sitl` lives in
 
 try:
     _prctl = ctypes.CDLL(None, use_errno=True).prctl
@@ -27,10 +25,7 @@ def dying_with_parent(command: list[str], signum: signal.Signals = signal.SIGKIL
     return [setpriv, "--pdeathsig", signum.name.removeprefix("SIG"), "--", *command] if setpriv else command
 
 
-def die_with_parent(signum: int = signal.SIGKILL, parent: int | None = None) -> None:
-    """In a forked child: `signum` to this process when its parent exits; at once if `parent`
-    (the pid it had before the fork) is already gone."""
+def die_with_parent(signum: int = signal.SIGKILL) -> None:
+    """In a forked child: `signum` to this process when its parent exits."""
     if _prctl is not None:
         _prctl(PR_SET_PDEATHSIG, int(signum), 0, 0, 0)
-    if parent is not None and os.getppid() != parent:
-        os.kill(os.getpid(), signum)

@@ -158,7 +158,7 @@ class Preflight:
         values: dict[str, float] = {}
         for param in FAILSAFE[self.autopilot]:
             value = self.link.set_param(param.name, param.safe) if configure else self.param(param.name)
-            why = refusal(self.autopilot, param.name, value)
+            why = refusal(param, value)
             if why:
                 raise FailsafeMissing(why + (" (writing it was not taken)" if configure and value is not None
                                              else ""))

@@ -35,12 +35,13 @@ from hil.bridge import BridgeConfig, BridgeResult, HilBridge
 from hil.calibration import ActuatorCalibration
 from hil.link_emulator import Impairment, LinkEmulator
 from hil.mavlink import FRAME_MSGDEF, FRAME_SCHEMA
-from hil.parent_death import TEMP_ROOT_ENV, die_with_parent, dying_with_parent
+from hil.parent_death import die_with_parent, dying_with_parent
 from hil.preflight import Refused
 from hil.shared_flag import SharedFlag
 from hil.sitl_physics import SERVO_MSGDEF, SitlPhysics, encode_servo_cdr, serve
 
 NETNS_ENV = "ACV_SITL_NETNS"
+TEMP_ROOT_ENV = "ACV_SITL_TEMP"  # the folder every temporary file of one run in the namespace lives in
 PHYSICS_PORT = 9002
 MAVLINK_PORT = 5760
 EMULATED_PORT = 5770  # --emulate-link: the bridge connects here, the emulator to MAVLINK_PORT

@@ -24,7 +24,7 @@ from controller_runtime.runtime import Executive, PlantFMU, Task, WallClock
 from controller_runtime.runtime.realtime import realtime_settings
 from controller_runtime.scenario import Scenario
 from hil.calibration import ActuatorCalibration, calibration_of
-from hil.failsafe import DISARMS, FAILSAFE
+from hil.failsafe import FAILSAFE
 from hil.frames import spec_to_ned
 from hil.mavlink import connect, mavlink, next_message
 from hil.signing import install_signing
@@ -34,6 +34,11 @@ from hil.vehicle_telemetry import DEFAULT_INTERVALS, TelemetrySender
 
 MAX_RATE_OF_LOOP = 0.8  # Rover grants message intervals up to 0.8 x SCHED_LOOP_RATE
 FTP_NAK, FTP_UNKNOWN_COMMAND = 129, 7  # MAVLink FTP opcode and error code
+
+# the failsafe actions acv vehicle takes (hil.failsafe): Rover's Terminate (5), PX4's Terminate (5) and
+# Disarm (6) disarm; Rover's RTL (1) and Hold (2), PX4's Hold (1) and Return (2) hold, the one it flies
+DISARMING = frozenset({5.0, 6.0})
+HOLDING = frozenset({1.0, 2.0})
 
 
 @dataclass
@@ -266,11 +271,11 @@ class SimulatedVehicle:
         self.failsafe_active = True
         if not self.armed:
             return
-        if action in DISARMS.values():
+        if action in DISARMING:
             self.armed = False
             self.counters.failsafe_disarms += 1
             self.text(mavlink.MAV_SEVERITY_CRITICAL, "GCS Failsafe: disarmed")
-        elif action in (1.0, 2.0) and self.custom_mode != self.flavour.hold_mode:
+        elif action in HOLDING and self.custom_mode != self.flavour.hold_mode:
             self.custom_mode = self.flavour.hold_mode
             self.text(mavlink.MAV_SEVERITY_CRITICAL, "GCS Failsafe: hold")
 

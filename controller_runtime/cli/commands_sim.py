@@ -50,8 +50,8 @@ def _sim(args: argparse.Namespace) -> int:
         from controller_runtime.log.destinations import check_output_dir
 
         check_output_dir(Path(args.plot), "--plot")
-    if scenario.startup_work():
-        print(f"acv sim: {scenario.startup_work()} ...", flush=True)
+    if work := scenario.startup_work():
+        print(f"acv sim: {work} ...", flush=True)
     live = None
     if args.foxglove is not None:
         live = (opt.LIVE_HOST, args.foxglove)
@@ -77,8 +77,6 @@ def _sim(args: argparse.Namespace) -> int:
     if result.status != "completed":
         print(f"acv sim: {result.message}", file=sys.stderr)
     return result.exit_code
-
-
 
 
 def _replay(args: argparse.Namespace) -> int:

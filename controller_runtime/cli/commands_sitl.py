@@ -77,12 +77,10 @@ def _px4_physics(args: argparse.Namespace) -> int:
     return ExitStatus.OK
 
 
-MAX_PREDICTED_DELAY_S = 1.0  # control.underactuated's Delay: what its state predictor takes
-
-
 def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
     """An emulated link's delay added to what the vehicle controller predicts over (V-5): the
     telemetry is that much older, each command that much later, as a user measures on a link."""
+    from controller_runtime.control.underactuated import MAX_DELAY_S
     from controller_runtime.scenario import load_scenario
 
     if emulate is None or not emulate.delay_s:
@@ -92,10 +90,10 @@ def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
         return {}
     d, age = emulate.delay_s, ctrl.state_age
     longest = max(ctrl.command_delay, age.position, age.heading, age.velocity, age.yaw_rate) + d
-    if longest > MAX_PREDICTED_DELAY_S:
+    if longest > MAX_DELAY_S:
         raise UserError(f"--emulate-link {emulate.text!r}: a delay of {d:g} s makes the oldest state the vehicle "
-                        f"controller predicts over {longest:g} s old, beyond the {MAX_PREDICTED_DELAY_S:g} s it takes "
-                        "(controller.command_delay and state_age are each at most 1 s)")
+                        f"controller predicts over {longest:g} s old, beyond the {MAX_DELAY_S:g} s it takes "
+                        f"(controller.command_delay and state_age are each at most {MAX_DELAY_S:g} s)")
     return {"controller.command_delay": ctrl.command_delay + d, "controller.state_age.position": age.position + d,
             "controller.state_age.heading": age.heading + d, "controller.state_age.velocity": age.velocity + d,
             "controller.state_age.yaw_rate": age.yaw_rate + d}
@@ -149,9 +147,8 @@ def _sitl(args: argparse.Namespace) -> int:
     from hil import netns_forward
     from hil.bridge import BridgeConfig
     from hil.link_emulator import Impairment
-    from hil.parent_death import TEMP_ROOT_ENV
     from hil.preflight import Refused
-    from hil.sitl_launcher import in_private_netns, rerun_in_private_netns, run_sitl
+    from hil.sitl_launcher import TEMP_ROOT_ENV, in_private_netns, rerun_in_private_netns, run_sitl
 
     _sitl_refusals(args)
     emulate = Impairment.parse(args.emulate_link) if args.emulate_link else None
@@ -162,12 +159,15 @@ def _sitl(args: argparse.Namespace) -> int:
                           ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout,
                           failsafe="set")  # the SITL is ours: its failsafe for a silent bridge is set
     config.check()  # every option is refused here, before a namespace or SITL is made
+    # every temporary file of the run in one folder, made by the outer process and removed by both
+    # (the inner one removes it too, for an outer one killed without a chance to)
+    root = os.environ.get(TEMP_ROOT_ENV) if in_private_netns() else tempfile.mkdtemp(prefix="acv-sitl-")
+    if root:
+        os.environ[TEMP_ROOT_ENV] = tempfile.tempdir = root
     try:
-        if not in_private_netns():  # every temporary file of the run in one folder, which the run removes
-            os.environ[TEMP_ROOT_ENV] = tempfile.tempdir = tempfile.mkdtemp(prefix="acv-sitl-")
+        if not in_private_netns():
             _live_into_netns(args.foxglove)
             return rerun_in_private_netns(sys.argv[1:] if args.argv is None else args.argv)
-        tempfile.tempdir = os.environ.get(TEMP_ROOT_ENV) or None
         if args.foxglove is not None and os.environ.get(netns_forward.ENV):
             netns_forward.inner(os.environ[netns_forward.ENV])
             config.live = ("127.0.0.1", netns_forward.INNER_PORT)
@@ -184,8 +184,8 @@ def _sitl(args: argparse.Namespace) -> int:
         print(f"acv sitl: {exc}", file=sys.stderr)
         return ExitStatus.REFUSED
     finally:
-        if tempfile.tempdir and Path(tempfile.tempdir).name.startswith("acv-sitl-"):
-            shutil.rmtree(tempfile.tempdir, ignore_errors=True)  # also where the launcher was killed
+        if root:
+            shutil.rmtree(root, ignore_errors=True)
     return report_bridge(result)
 
 

@@ -54,7 +54,8 @@ from controller_runtime.control.virtual_craft import virtual_craft
 TWO_PI = 2.0 * math.pi
 
 
-Delay = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+MAX_DELAY_S = 1.0  # the longest age or command delay the state predictor takes
+Delay = Annotated[float, msgspec.Meta(ge=0.0, le=MAX_DELAY_S)]
 
 
 class StateAge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):

@@ -48,26 +48,30 @@ def summary_damage(f, size: int) -> str:
     return "" if zlib.crc32(covered) == stored else "summary CRC mismatch: the summary section is damaged"
 
 
-def against_summary(path: Path, chunks: list[ChunkKey], counts: dict[int, int], topics: dict[int, str],
-                    read_errors: tuple[type[BaseException], ...], size_limit: int) -> list[str]:
-    """The differences between a complete pass and the summary, in words ([] when they agree)."""
-    from mcap.reader import SeekingReader
+def chunk_keys(summary) -> list[ChunkKey]:
+    """The chunks of the summary's Chunk Index records, in the order they lie in the file."""
+    return [(c.message_start_time, c.message_end_time, c.uncompressed_size)
+            for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)]
 
+
+def against_summary(path: Path, summary, summary_error: str, indexed: list[ChunkKey], chunks: list[ChunkKey],
+                    counts: dict[int, int], topics: dict[int, str],
+                    read_errors: tuple[type[BaseException], ...]) -> list[str]:
+    """The differences between a complete pass and the summary (`summary`, as the pass's reader
+    read it, or why it could not), in words ([] when they agree)."""
     try:
         with open(path, "rb") as f:
             damage = summary_damage(f, path.stat().st_size)
             if damage:
                 return [damage]  # its indexes and counts cannot be trusted: nothing to compare with
-            f.seek(0)
-            summary = SeekingReader(f, record_size_limit=size_limit).get_summary()
+            if summary_error:
+                return [f"the summary cannot be read ({summary_error})"]
             if summary is None:
                 return []  # a file written without one: nothing to compare
             found = [d for d in (attachment_damage(f, i) for i in summary.attachment_indexes) if d]
     except read_errors as exc:
         return [f"the summary cannot be read ({type(exc).__name__}: {exc})"]
-    indexed = [(c.message_start_time, c.message_end_time, c.uncompressed_size)
-               for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)]
-    if indexed and indexed != chunks and len(indexed) != len(chunks):  # the order itself: LogStream, as met
+    if indexed and len(indexed) != len(chunks):  # chunks out of order are said as the pass meets them
         moved = sum(a != b for a, b in zip(indexed, chunks, strict=False)) + abs(len(indexed) - len(chunks))
         found.append(f"{len(chunks)} chunks read where the summary indexes {len(indexed)} ({moved} differ): chunks "
                      "duplicated or lost")

@@ -133,4 +133,3 @@ class LiveTee:
     def close(self) -> bool:
         """Stop the server (after the file is closed); False when a client kept it from stopping."""
         return stop_server(self.server)
-

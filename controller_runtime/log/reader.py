@@ -22,7 +22,7 @@ from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from zstandard import ZstdError
 
 from controller_runtime.errors import UserError
-from controller_runtime.log.integrity import against_summary
+from controller_runtime.log.integrity import against_summary, chunk_keys
 from controller_runtime.log.messages import CDR_LE, TICK_DTYPE, TICK_TOPIC
 
 RECORD_SIZE_LIMIT = 256 << 20  # no record of ours comes near this; a corrupt length must not allocate GBs
@@ -88,7 +88,10 @@ class LogStream:
         self._records = 0
         self._chunks: list[tuple[int, int, int]] = []  # each chunk met, as the summary's index keys it
         self._by_channel: Counter = Counter()
+        self._summary = None  # the file's summary (mcap's Summary), read once, here
+        self._summary_error = ""  # why it could not be read
         self._indexed: list[tuple[int, int, int]] | None = None  # the chunks in the summary's index, in file order
+        self._misplaced = False  # a chunk was met where the summary's index puts another (said once)
         self.preload_metadata()
 
     def scenario(self) -> dict:
@@ -108,15 +111,15 @@ class LogStream:
         try:
             with open(self.path, "rb") as f:
                 reader = SeekingReader(f, record_size_limit=RECORD_SIZE_LIMIT)
-                summary = reader.get_summary()
-                if summary is None:
+                self._summary = reader.get_summary()
+                if self._summary is None:
                     return
-                self._indexed = [(c.message_start_time, c.message_end_time, c.uncompressed_size)
-                                 for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)]
+                self._indexed = chunk_keys(self._summary)
                 for record in reader.iter_metadata():
                     self.metadata.setdefault(record.name, decode_metadata(dict(record.metadata)))
-        except _READ_ERRORS:
-            pass  # damaged: the streaming pass finds what there is
+        except _READ_ERRORS as exc:  # damaged: the streaming pass finds what there is
+            if self._summary is None:
+                self._summary_error = f"{type(exc).__name__}: {exc}"
 
     def __iter__(self) -> Iterator[Ticks | Other]:
         with open(self.path, "rb") as f:
@@ -140,8 +143,8 @@ class LogStream:
                 self._trailing(f)
         if self.complete and not self.error:
             topics = {cid: ch.topic for cid, ch in self._channels.items()}
-            self.damaged += against_summary(self.path, self._chunks, self._by_channel, topics, _READ_ERRORS,
-                                            RECORD_SIZE_LIMIT)
+            self.damaged += against_summary(self.path, self._summary, self._summary_error, self._indexed or [],
+                                            self._chunks, self._by_channel, topics, _READ_ERRORS)
         if not self.complete and not self.error:
             self.error = "the file ends before its footer"
         if self._records == 0 and self.error:
@@ -158,7 +161,8 @@ class LogStream:
         key, at = (chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size), len(self._chunks)
         self._chunks.append(key)
         if self._indexed is not None and (at >= len(self._indexed) or self._indexed[at] != key) and \
-                not any("summary's index" in d for d in self.damaged):  # said once, as it is met
+                not self._misplaced:  # said once, as it is met
+            self._misplaced = True
             self.damaged.append(f"chunk {at + 1} is not the one the summary's index puts there: chunks swapped, "
                                 "duplicated or lost")
         try:

@@ -32,20 +32,19 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
     metrics = TickMetrics()
     delays = LinkDelays(stream.topics)
     t_first = t_last = math.nan
-    n, spans, segments, start = 0, 0.0, 0, math.nan  # a clock that starts again (a reconnect) opens a segment
+    # the clock's steps between ticks: those forward add to the time spanned, one that does not (a
+    # reconnect started the clock again) begins another run of it
+    n, spans, segments = 0, 0.0, 0
     for item in stream:
         if isinstance(item, Ticks):
             metrics.update(item.rows)
             delays.ticks(item.rows, item.log_ns)
             if item.rows.size:
                 t = item.rows["t"]
-                if not n or t[0] <= t_last:
-                    spans += 0.0 if not n else t_last - start
-                    segments, start = segments + 1, float(t[0])
-                    t_first = float(t[0]) if not n else t_first
-                for k in np.flatnonzero(np.diff(t) <= 0):  # restarts inside one batch
-                    spans += float(t[k]) - start
-                    segments, start = segments + 1, float(t[k + 1])
+                steps = np.diff(t, prepend=t_last) if n else np.diff(t)
+                spans += float(steps[steps > 0].sum())
+                segments += int((steps <= 0).sum()) + (0 if n else 1)
+                t_first = t_first if n else float(t[0])
                 t_last = float(t[-1])
             n += int(item.rows.size)
         else:
@@ -59,7 +58,6 @@ def summarize(stream: LogStream, consumers: Iterable[Callable[[Other], None]] = 
         lines.append(f"scenario: {s.get('name')} ({s.get('description', '')}); controller "
                      f"{as_table(s.get('controller')).get('type')}; clock {meta.get('clock', '?')}")
     if n:
-        spans += t_last - start
         rate = (n - segments) / spans if n > segments and spans > 0 else math.nan
         restarts = (f", in {segments} runs of the clock (it started again {segments - 1} times: a reconnect)"
                     if segments > 1 else "")

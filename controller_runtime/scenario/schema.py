@@ -177,7 +177,6 @@ class ScenarioConfig(_Table):
             _check_per_period(self.controller, 1.0 / self.rate)
 
 
-
 MAX_PREDICTION_STEPS = 1000  # control periods the delay predictor walks each tick (control.delay_compensation)
 
 
