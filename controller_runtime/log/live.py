@@ -20,7 +20,7 @@ from controller_runtime.errors import UserError
 from controller_runtime.log.messages import TICK_TOPIC
 
 LIVE_TICK_HZ = 100.0
-BACKLOG = 4096  # messages per client: about 1.4 MB of /acv/tick, the largest steady channel
+BACKLOG = 4096  # messages per client: 0.77 MB of /acv/tick (188 bytes each), the steadiest channel
 STOP_S = 2.0  # the server's stop is waited for this long, then left to a daemon thread
 
 

@@ -179,7 +179,7 @@ class Served:
         return self.whole_log and not self.still_subscribed
 
 
-BACKLOG_LIMIT = 16384  # messages held per client: a client that never reads costs at most this (a few MB)
+BACKLOG_LIMIT = 16384  # messages held per client: 3.1 MB of /acv/tick, most of a log's messages
 LINGER_S = 20.0  # after the log's end, the server waits this long at most for its clients to leave
 
 
