@@ -126,3 +126,27 @@ def test_without_a_compiler_or_a_writable_folder_the_loop_runs_in_python(tmp_pat
     monkeypatch.setattr("controller_runtime.runtime.native_build._fingerprints", {})
     result = run_cosim(load_scenario("paper", overrides={"duration": 0.2}), tmp_path / "py.mcap", fmu_path=fmu3)
     assert result.status == "completed" and result.result["tick_loop"].startswith(f"Python: {why}")
+
+
+def test_the_c_library_declares_the_layout_ctypes_mirrors():
+    """layout.c's table, read from the built library, agrees with the ctypes structs field for
+    field, and declares every code Python passes or reads (the run codes among them)."""
+    table = native_loop.read_layout(ctypes.CDLL(str(LIB)))
+    codes = native_loop.check_layout(table)
+    assert table["sizeof acv_loop"] == ctypes.sizeof(native_loop.Loop) and table["acv_smc.i2"] > 0
+    assert set(native_loop.RUN_CODES) <= set(codes) and len({codes[c] for c in native_loop.RUN_CODES}) == 5
+    assert codes["ACV_ROW"] == len(native_loop.TICK_FIELDS)
+
+
+@pytest.mark.parametrize(("change", "words"), [
+    (lambda t: t.__setitem__("acv_smc.i1", t["acv_smc.i1"] + 8), "acv_smc.i1: C"),
+    (lambda t: t.__setitem__("sizeof acv_ref", t["sizeof acv_ref"] + 8), "sizeof acv_ref: C"),
+    (lambda t: t.__setitem__("acv_loop.new_field", 400), "acv_loop.new_field: in C, not in ctypes"),
+    (lambda t: t.pop("RUN_FMU_ERROR"), "RUN_FMU_ERROR: not declared in C"),
+    (lambda t: t.__setitem__("ACV_ROW", 24), "ACV_ROW: C 24"),
+])
+def test_a_binding_that_disagrees_with_its_library_is_a_clear_error(change, words):
+    table = native_loop.read_layout(ctypes.CDLL(str(LIB)))
+    change(table)
+    with pytest.raises(native_loop.NativeLayoutError, match=words):
+        native_loop.check_layout(table)

@@ -3,7 +3,7 @@ and the two sliding-mode baselines that share its structure (same guidance, same
 control, other surfaces and reaching laws: control.surfaces).
 
 Every step: guidance (4)-(9) -> velocity errors -> surfaces (12) -> equivalent control (17)-(18)
--> allocation (SPEC section 5) -> reaching terms (19)-(21) -> actuator limits -> integrators.
+-> allocation (docs/spec.md §5) -> reaching terms (19)-(21) -> actuator limits -> integrators.
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ class SlidingModeController(GuidedController):
         super().__init__(params, dt, model, limits)
         self.law = law
         self._sway_channel = params.allocation != "heading"  # the heading allocation has no sway channel
-        self._force_reaching = params.reaching == "force"
+        self.force_reaching = params.reaching == "force"
         self.reset()
 
     def reset(self) -> None:
@@ -133,11 +133,11 @@ class SlidingModeController(GuidedController):
         ge_u = law.integrand(e_u)
         ge_v = law.integrand(e_v)
         fx, fy = body_forces(self.model, u, v, r, g.ud_dot, g.vd_dot, ge_u, ge_v, law.reaching(s1), law.reaching(s2))
-        if self._force_reaching:
+        if self.force_reaching:
             fx, fy = self.reaching_forces(s1, s2, fx, fy)
             t_r = d_r = 0.0
         t_eq, d_eq = self.allocate(fx, fy, r)
-        if not self._force_reaching:
+        if not self.force_reaching:
             t_r, d_r = self.switching(s1, s2)  # eqs. (19)-(20)
         thrust, delta, t_clip, d_clip = self.limits.apply(t_eq + t_r, d_eq + d_r)
         # integrators of (12), forward Euler over the control period. Against wind-up, each is

@@ -1,12 +1,19 @@
 /* The simulated-clock cycles of acv sim in C: the structs shared with
- * controller_runtime/runtime/native_loop.py (ctypes mirrors them field for field). */
+ * controller_runtime/runtime/native_loop.py (ctypes mirrors them field for field, and checks
+ * that it does against layout.c's table each time it loads the library). */
 #ifndef ACV_NATIVE_H
 #define ACV_NATIVE_H
 
 #include <stddef.h>
 #include <stdint.h>
 
-#define ACV_ROW 23  /* log.messages.TICK_FIELDS */
+/* A tick's row, field by field: log.messages.TICK_FIELDS (checked at load, layout.c). */
+enum {
+    ROW_T, ROW_X, ROW_Y, ROW_THETA, ROW_U, ROW_V, ROW_R, ROW_X_D, ROW_Y_D, ROW_U_D, ROW_V_D,
+    ROW_X_E, ROW_Y_E, ROW_E_U, ROW_E_V, ROW_S1, ROW_S2, ROW_HEADING_D, ROW_E_HEADING, ROW_THRUST,
+    ROW_DELTA, ROW_LATENESS_US, ROW_COMPUTE_US,
+    ACV_ROW
+};
 
 enum { LAW_FIXED_TIME = 0, LAW_FINITE_TIME = 1, LAW_BOUNDARY_LAYER = 2 };
 enum { ALLOC_PAPER = 0, ALLOC_VECTORED = 1, ALLOC_HEADING = 2 };
@@ -52,6 +59,13 @@ typedef struct {
 } acv_loop;
 
 enum { RUN_DONE = 0, RUN_RING_FULL = 1, RUN_PYTHON_TICK = 2, RUN_FMU_ERROR = 3, RUN_STATE_DIVERGED = 4 };
+
+/* The layout table of layout.c: (name, value) for every struct size, field offset and code. */
+typedef struct {
+    const char *name;
+    int64_t value;
+} acv_layout_entry;
+const acv_layout_entry *acv_layout(int64_t *count);
 
 /* Python's math.hypot (CPython 3.11's vector_norm for two values), bit for bit. */
 double acv_py_hypot(double x, double y);

@@ -84,16 +84,16 @@ int acv_run(acv_loop *L, acv_smc *c, const acv_ref *ref, int64_t k, int64_t k_en
             memcpy(state, L->outputs, sizeof state);
             acv_reference(ref, t, refv);
             if (acv_smc_step(c, state, refv, L->max_thrust, row)) return RUN_PYTHON_TICK;
-            L->inputs[0] = row[19];
-            L->inputs[1] = row[20];
+            L->inputs[0] = row[ROW_THRUST];
+            L->inputs[1] = row[ROW_DELTA];
             for (int i = 0; i < 3; i++) L->inputs[2 + i] = ref->has_dist ? signal_at(ref->dist[i], t) : 0.0;
             if (set_inputs(L) > 1) return RUN_FMU_ERROR;
-            row[0] = t;
+            row[ROW_T] = t;
             t1 = now_ns();
             account(L, CONTROLLER, t1 - t0);
             t0 = t1;
-            row[21] = 0.0;  /* lateness: none on the simulated clock */
-            row[22] = (double)L->last_ns[CONTROLLER] * 1e-3;
+            row[ROW_LATENESS_US] = 0.0;  /* lateness: none on the simulated clock */
+            row[ROW_COMPUTE_US] = (double)L->last_ns[CONTROLLER] * 1e-3;
             push_row(L, row);
             t1 = now_ns();
             account(L, LOGGER, t1 - t0);

@@ -190,9 +190,10 @@ int acv_smc_step(acv_smc *c, const double st[6], const double ref[6], double max
         if (!isfinite(st[i])) return 1;
     if (!isfinite(u_d) || !isfinite(v_d) || !isfinite(s1) || !isfinite(s2) || !isfinite(bearing)) return 1;
     /* the tick's row (closed_loop.ClosedLoop.fill_row), but for t, lateness and compute time */
-    for (int i = 0; i < 6; i++) row[1 + i] = st[i];
-    row[7] = ref[0]; row[8] = ref[1]; row[9] = u_d; row[10] = v_d;
-    row[11] = x_e; row[12] = y_e; row[13] = e_u; row[14] = e_v; row[15] = s1; row[16] = s2;
-    row[17] = theta + bearing; row[18] = -bearing; row[19] = thrust; row[20] = delta;
+    for (int i = 0; i < 6; i++) row[ROW_X + i] = st[i];
+    row[ROW_X_D] = ref[0]; row[ROW_Y_D] = ref[1]; row[ROW_U_D] = u_d; row[ROW_V_D] = v_d;
+    row[ROW_X_E] = x_e; row[ROW_Y_E] = y_e; row[ROW_E_U] = e_u; row[ROW_E_V] = e_v;
+    row[ROW_S1] = s1; row[ROW_S2] = s2; row[ROW_HEADING_D] = theta + bearing; row[ROW_E_HEADING] = -bearing;
+    row[ROW_THRUST] = thrust; row[ROW_DELTA] = delta;
     return 0;
 }

@@ -16,7 +16,7 @@ from pathlib import Path
 from fmu_plant.build import default_fmu_dir
 
 SOURCE_DIR = Path(__file__).resolve().parent.parent / "native"
-SOURCES = ("sliding_mode.c", "sim_loop.c")
+SOURCES = ("sliding_mode.c", "sim_loop.c", "layout.c")
 HEADERS = ("acv_native.h",)
 # No fast-math, no contraction into fused multiply-adds: every operation rounds as Python's does.
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math", "-Wall", "-Wextra",

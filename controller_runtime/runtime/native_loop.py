@@ -15,15 +15,18 @@ from typing import Any
 from controller_runtime.control.guidance import Guidance
 from controller_runtime.control.references import CircleReference, FigureEightReference, PaperReference
 from controller_runtime.control.sliding_mode import BoundaryLayerSMC, FiniteTimeTSMC, FxTSMC
+from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.runtime.closed_loop import ClosedLoop, check_state
 from controller_runtime.runtime.native_build import ensure_native
 from controller_runtime.runtime.plant_fmu import FmuError, PlantFMU
 
-RUN_DONE, RUN_RING_FULL, RUN_PYTHON_TICK, RUN_FMU_ERROR, RUN_STATE_DIVERGED = range(5)
 CHUNK = 8192  # cycles per call: Ctrl-C, the writer's health and the stop flag are seen between calls
 TASKS = ("controller", "logger", "plant")
-LAWS = {FxTSMC: 0, FiniteTimeTSMC: 1, BoundaryLayerSMC: 2}
-ALLOCATIONS = {"paper": 0, "vectored": 1, "heading": 2}
+# the C enums' names; their values come from the library itself (layout.c), never from here
+LAWS = {FxTSMC: "LAW_FIXED_TIME", FiniteTimeTSMC: "LAW_FINITE_TIME", BoundaryLayerSMC: "LAW_BOUNDARY_LAYER"}
+ALLOCATIONS = {"paper": "ALLOC_PAPER", "vectored": "ALLOC_VECTORED", "heading": "ALLOC_HEADING"}
+REFERENCES = {PaperReference: "REF_PAPER", CircleReference: "REF_CIRCLE", FigureEightReference: "REF_FIGURE_EIGHT"}
+RUN_CODES = ("RUN_DONE", "RUN_RING_FULL", "RUN_PYTHON_TICK", "RUN_FMU_ERROR", "RUN_STATE_DIVERGED")
 _D, _I32, _I64, _P = ctypes.c_double, ctypes.c_int32, ctypes.c_int64, ctypes.c_void_p
 
 
@@ -32,7 +35,7 @@ class Smc(ctypes.Structure):
                                    "law_b", "law_g1", "law_g2", "k_T", "k_delta", "gamma", "sigma", "heading_gain",
                                    "yaw_damping", "turn_thrust", "T_max", "delta_max", "dt", "i1", "i2")),
                 *((n, _I32) for n in ("law", "allocation", "force_reaching", "sigmoid_switching", "limits_enabled",
-                                      "pad"))]
+                                      "_pad"))]
 
 
 class Ref(ctypes.Structure):
@@ -45,7 +48,56 @@ class Loop(ctypes.Structure):
                 ("max_speed", _D), ("max_yaw_rate", _D), ("max_thrust", _D), ("rows", _P), ("counts", _P),
                 ("capacity", _I64), ("divider", _I64), ("period_ns", _I64), ("budget_ns", _D * 3),
                 *((n, _I64 * 3) for n in ("runs", "overruns", "total_ns", "max_ns", "last_ns")),
-                ("cycles", _I64), ("cycle_overruns", _I64), ("cycle", _I64), ("fmi_version", _I32), ("pad", _I32)]
+                ("cycles", _I64), ("cycle_overruns", _I64), ("cycle", _I64), ("fmi_version", _I32), ("_pad", _I32)]
+
+
+class _LayoutEntry(ctypes.Structure):
+    _fields_ = [("name", ctypes.c_char_p), ("value", _I64)]
+
+
+STRUCTS = {"acv_smc": Smc, "acv_ref": Ref, "acv_loop": Loop}
+
+
+class NativeLayoutError(RuntimeError):
+    """The C library and its ctypes mirror disagree: a bug in the binding, named field by field."""
+
+
+def expected_layout() -> dict[str, int]:
+    """What the ctypes side takes the C side to be, by layout.c's names (codes excepted)."""
+    out = {}
+    for cname, struct in STRUCTS.items():
+        out[f"sizeof {cname}"] = ctypes.sizeof(struct)
+        out |= {f"{cname}.{name}": getattr(struct, name).offset for name, _ in struct._fields_}
+    return out
+
+
+def check_layout(table: dict[str, int], expected: dict[str, int] | None = None) -> dict[str, int]:
+    """The codes of the C library's layout table, once its structs agree with `expected` (the
+    ctypes side's) and it declares every code Python uses; NativeLayoutError naming each difference."""
+    expected = expected_layout() if expected is None else expected
+    wrong = [f"{k}: C {table.get(k)}, ctypes {v}" for k, v in expected.items() if table.get(k) != v]
+    wrong += [f"{k}: in C, not in ctypes" for k in table if k.startswith(("sizeof ", *(f"{c}." for c in STRUCTS)))
+              and k not in expected]
+    codes = {k: v for k, v in table.items() if not k.startswith("sizeof ") and "." not in k}
+    wanted = ("ACV_ROW", *RUN_CODES, *LAWS.values(), *ALLOCATIONS.values(), *REFERENCES.values())
+    wrong += [f"{k}: not declared in C" for k in wanted if k not in codes]
+    if codes.get("ACV_ROW", len(TICK_FIELDS)) != len(TICK_FIELDS):
+        wrong.append(f"ACV_ROW: C {codes['ACV_ROW']}, log.messages.TICK_FIELDS {len(TICK_FIELDS)}")
+    for i, name in enumerate(TICK_FIELDS):  # the row's fields where the log's schema has them
+        if codes.get(f"ROW_{name.upper()}") != i:
+            wrong.append(f"ROW_{name.upper()}: C {codes.get(f'ROW_{name.upper()}')}, log.messages.TICK_FIELDS {i}")
+    if wrong:
+        raise NativeLayoutError("the C loop's structs or codes disagree with native_loop.py: " + "; ".join(wrong))
+    return codes
+
+
+def read_layout(lib: ctypes.CDLL) -> dict[str, int]:
+    """layout.c's table, as the library reports it."""
+    lib.acv_layout.restype = ctypes.POINTER(_LayoutEntry)
+    lib.acv_layout.argtypes = [ctypes.POINTER(_I64)]
+    count = _I64()
+    entries = lib.acv_layout(ctypes.byref(count))
+    return {entries[i].name.decode(): entries[i].value for i in range(count.value)}
 
 
 def unsupported(loop: ClosedLoop, tasks: list[Any], sink: Any) -> str:
@@ -64,11 +116,11 @@ def unsupported(loop: ClosedLoop, tasks: list[Any], sink: Any) -> str:
     return ""
 
 
-def _smc(ctrl: Any) -> Smc:
+def _smc(ctrl: Any, codes: dict[str, int]) -> Smc:
     p, md, g, lim, law = ctrl.params, ctrl.model, ctrl.guidance.gains, ctrl.limits, ctrl.law
     s = Smc(m=md.m, b_f=md.b_f, d_u=md.d_u, d_v=md.d_v, d_us=md.d_us, d_vs=md.d_vs, k_x=g.k_x, l_x=g.l_x, k_y=g.k_y,
-            l_y=g.l_y, T_max=lim.T_max, delta_max=lim.delta_max, dt=ctrl.dt, law=LAWS[type(ctrl)],
-            allocation=ALLOCATIONS[p.allocation], force_reaching=int(ctrl._force_reaching),
+            l_y=g.l_y, T_max=lim.T_max, delta_max=lim.delta_max, dt=ctrl.dt, law=codes[LAWS[type(ctrl)]],
+            allocation=codes[ALLOCATIONS[p.allocation]], force_reaching=int(ctrl.force_reaching),
             limits_enabled=int(lim.enabled), sigmoid_switching=int(type(ctrl) is not BoundaryLayerSMC))
     s.law_a, s.law_b, s.law_g1, s.law_g2 = law.native_terms()  # each law names its own: none defaulted
     if type(ctrl) is not BoundaryLayerSMC:  # the boundary layer has no sigmoid switching terms
@@ -78,14 +130,14 @@ def _smc(ctrl: Any) -> Smc:
     return s
 
 
-def _ref(reference: Any, signals: Any, has_dist: bool) -> Ref:
-    r = Ref(has_dist=int(has_dist))
+def _ref(reference: Any, signals: Any, has_dist: bool, codes: dict[str, int]) -> Ref:
+    r = Ref(has_dist=int(has_dist), type=codes[REFERENCES[type(reference)]])
     if isinstance(reference, PaperReference):
-        r.type, values = 0, (reference.amplitude, reference.omega)
+        values = (reference.amplitude, reference.omega)
     elif isinstance(reference, CircleReference):
-        r.type, values = 1, (reference.radius, reference.omega, reference.phase, *reference.center)
+        values = (reference.radius, reference.omega, reference.phase, *reference.center)
     else:
-        r.type, values = 2, (reference.width, reference.height, reference.omega, *reference.center)
+        values = (reference.width, reference.height, reference.omega, *reference.center)
     r.p[:len(values)] = values
     for i, s in enumerate(signals):
         r.dist[i][:] = (s.constant, s.amplitude, s.omega, s.phase)
@@ -102,9 +154,10 @@ class NativeCycles:
     def __init__(self, lib: ctypes.CDLL, loop: ClosedLoop, plant: PlantFMU, sink: Any, tasks: list[Any],
                  scenario: Any, period_ns: int) -> None:
         self.lib, self.loop, self.plant, self.sink, self.tasks = lib, loop, plant, sink, tasks
+        self.codes = _codes[lib._name]
         self.divider, self.base_dt, self.limits = scenario.divider, 1.0 / scenario.plant_rate, scenario.divergence
-        self.smc = _smc(loop.controller)
-        self.ref = _ref(loop.reference, scenario.disturbance.signals(), scenario.disturbance.active())
+        self.smc = _smc(loop.controller, self.codes)
+        self.ref = _ref(loop.reference, scenario.disturbance.signals(), scenario.disturbance.active(), self.codes)
         rows, capacity, counts = sink.native_target()
         d = scenario.divergence
         self.c = Loop(instance=plant._set_args[0].value, set_f64=_address(plant._set), get_f64=_address(plant._get),
@@ -118,7 +171,7 @@ class NativeCycles:
 
     def run(self, executive: Any, cycles: int) -> int:
         """Cycles 0 .. cycles-1 as Executive.run does them; the counters end up in its tasks."""
-        run, c = self.lib.acv_run, self.c
+        run, c, code = self.lib.acv_run, self.c, self.codes
         k = 0
         while k < cycles and not executive._stop:
             self._load(executive)
@@ -127,18 +180,20 @@ class NativeCycles:
             finally:
                 self._store(executive)
             k = c.cycle
-            if status == RUN_DONE:
+            if status == code["RUN_DONE"]:
                 self.sink.check()
-            elif status == RUN_RING_FULL:
+            elif status == code["RUN_RING_FULL"]:
                 self.sink.native_full()
-            elif status == RUN_PYTHON_TICK:  # this one cycle as Python takes it: it raises, or goes on
+            elif status == code["RUN_PYTHON_TICK"]:  # this one cycle as Python takes it: it raises, or goes on
                 executive._loop(k + 1, k)
                 k += 1
-            elif status == RUN_FMU_ERROR:
+            elif status == code["RUN_FMU_ERROR"]:
                 raise FmuError(self.plant.last_message())
-            else:
+            elif status == code["RUN_STATE_DIVERGED"]:
                 check_state(k // self.divider, (k + 1) * self.base_dt, self.plant.outputs, self.limits)
                 raise AssertionError("the C loop's divergence check disagrees with check_state")
+            else:
+                raise NativeLayoutError(f"acv_run returned {status}, which is none of layout.c's RUN_ codes")
         return executive.stats.cycles
 
     def _load(self, executive: Any) -> None:
@@ -174,6 +229,7 @@ def native_cycles(loop: ClosedLoop, plant: PlantFMU, sink: Any, tasks: list[Any]
 
 
 _loaded: dict[str, ctypes.CDLL] = {}  # one load a process: a sweep worker's runs share it
+_codes: dict[str, dict[str, int]] = {}  # each loaded library's codes, checked at load
 
 
 def _library() -> tuple[ctypes.CDLL | None, str]:
@@ -188,5 +244,6 @@ def _library() -> tuple[ctypes.CDLL | None, str]:
         lib.acv_run.restype = ctypes.c_int
         lib.acv_run.argtypes = [ctypes.POINTER(Loop), ctypes.POINTER(Smc), ctypes.POINTER(Ref), ctypes.c_int64,
                                 ctypes.c_int64]
+        _codes[lib._name] = check_layout(read_layout(lib))  # NativeLayoutError: a bug, never a wrong number
         _loaded[str(path)] = lib
     return _loaded[str(path)], ""
