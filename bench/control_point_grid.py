@@ -1,5 +1,5 @@
 """The underactuated FxTSMC around its chosen gains on one scenario (docs/vehicle_controller.md,
-V-7): every combination of the tracked point (share of the way to the rudder's centre of
+the centre of percussion): every combination of the tracked point (share of the way to the rudder's centre of
 percussion), the sideslip's lag, the heading's share of the feedback and the observer's time,
 each flown 60 s in `acv sim`; prints the second-half RMS of each, then for each point how many of
 its combinations are within the goal, their median and their worst.

@@ -20,9 +20,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from controller_runtime.log import sitl_plant
+from controller_runtime.log import mavlink_frames, sitl_plant
 from controller_runtime.log.reader import read_run
-from hil.mavlink import decode_frame
 
 
 def main(path: str) -> int:
@@ -42,7 +41,7 @@ def main(path: str) -> int:
     parser.robust_parsing = True
     lpn, gps = [], []
     for _, data in record.messages.get("/mavlink/rx", []):
-        for m in parser.parse_buffer(decode_frame(data)[1]) or []:
+        for m in parser.parse_buffer(mavlink_frames.decode(data)[1]) or []:
             if m.get_type() == "LOCAL_POSITION_NED":
                 lpn.append((m.time_boot_ms / 1e3, m.x, m.y, m.vx, m.vy))
             elif m.get_type() == "GPS_RAW_INT":

@@ -6,7 +6,7 @@
 
 --set (a JSON value) fixes a key under every draw. How the README's "nothing better than
 0.0785 m" on the gusts was found (seeds 1 and 2, 60 each), on the centre of mass, as the scenario
-was before V-7: --set controller.control_point=0 --set controller.heading_feedback=0.3
+was before the centre of percussion: --set controller.control_point=0 --set controller.heading_feedback=0.3
 --set controller.observer_time=0.3 (the last two for the first draw; the others draw them).
 """
 

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.sitl_launcher import default_parm_files, run_in_private_netns, sitl_command
+from hil.ardupilot.sitl import default_parm_files, sitl_command
+from hil.sitl.netns import run_in_private_netns
 
 ROOT = Path(__file__).resolve().parent.parent
 FRAME_RATE = 400  # SIM_RATE_HZ of hovercraft.parm
@@ -78,14 +79,15 @@ def latency(binary: Path, seconds: float, work: Path) -> np.ndarray:
                          cwd=ROOT, capture_output=True, text=True, timeout=seconds + 180)
     if run.returncode != 0:
         raise SystemExit(f"acv sitl failed:\n{run.stdout}\n{run.stderr}")
+    from controller_runtime.log import mavlink_frames
     from controller_runtime.log.reader import read_run
-    from hil.mavlink import decode_frame, mavlink
+    from hil.mavlink.dialect import mavlink
 
     record = read_run(out)
     rx = [ns for ns, data in record.messages["/mavlink/rx"]
-          if decode_frame(data)[0] == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED]
+          if mavlink_frames.decode(data)[0] == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED]
     tx = [ns for ns, data in record.messages["/mavlink/tx"]
-          if decode_frame(data)[0] == mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE]
+          if mavlink_frames.decode(data)[0] == mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE]
     rx_times = np.array(rx)
     ages = []
     for ns in tx[50:]:

@@ -7,7 +7,7 @@ command checked within the limits; for the NMPC its solve time per plan.
                                   [--set controller.feedforward=true ...]
 
 --set KEY=VALUE (a JSON value: true, 0.02, "text") changes a key of every run, as the tables of
-docs/vehicle_controller.md (V-6) and docs/nmpc.md were measured.
+docs/vehicle_controller.md (virtual craft) and docs/nmpc.md were measured.
 
 The optimum of each scenario is `bench/optimal_bound.py`'s (minutes a scenario: run it apart).
 """

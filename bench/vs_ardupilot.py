@@ -42,10 +42,11 @@ import numpy as np
 
 from controller_runtime.log.reader import read_run
 from controller_runtime.scenario import load_scenario
-from hil.link import VehicleLink
-from hil.mavlink import ARDUPILOT_MODES, mavlink
-from hil.preflight import Preflight
-from hil.sitl_launcher import default_parm_files, read_parm_file, run_in_private_netns, sitl_command
+from hil.ardupilot.sitl import default_parm_files, read_parm_file, sitl_command
+from hil.bridge.preflight import Preflight
+from hil.mavlink.dialect import ARDUPILOT_MODES, mavlink
+from hil.mavlink.link import VehicleLink
+from hil.sitl.netns import run_in_private_netns
 
 ROOT = Path(__file__).resolve().parent.parent
 GUIDED = Path(__file__).resolve().parent / "ardupilot_guided.parm"

@@ -30,8 +30,8 @@ from vs_ardupilot import GUIDED, ROOT, _acv, _fly_rover, bench_parser, run_bench
 
 from controller_runtime.log.reader import read_run
 from controller_runtime.scenario import load_scenario
-from hil.link import VehicleLink
-from hil.mavlink import mavlink
+from hil.mavlink.dialect import mavlink
+from hil.mavlink.link import VehicleLink
 
 AUTO = Path(__file__).resolve().parent / "ardupilot_auto.parm"
 EARTH_RADIUS = 6378137.0  # m: ArduPilot's Location offsets use the same sphere at these distances

@@ -50,11 +50,12 @@ from bench.vs_ardupilot import (
 )
 from controller_runtime.log.reader import read_run
 from controller_runtime.scenario import load_scenario
-from hil.link import VehicleLink
-from hil.mavlink import mavlink, px4_custom_mode
-from hil.preflight import Preflight
-from hil.px4_launcher import default_px4, free_instance, start_px4, stop_px4
-from hil.sitl_launcher import read_parm_file, run_in_private_netns
+from hil.ardupilot.sitl import read_parm_file
+from hil.bridge.preflight import Preflight
+from hil.mavlink.dialect import mavlink, px4_custom_mode
+from hil.mavlink.link import VehicleLink
+from hil.px4.sitl import default_px4, free_instance, start_px4, stop_px4
+from hil.sitl.netns import run_in_private_netns
 
 ROOT = Path(__file__).resolve().parent.parent
 TUNING = Path(__file__).resolve().parent / "px4_offboard.params"

@@ -1,5 +1,6 @@
-"""The layout as the architecture says it is: dependencies point one way, and nothing grows
-past the size a reader can hold. Read from the sources' own import statements (ast)."""
+"""The layout as docs/architecture.md draws it: each room imports only the rooms below it, no
+module imports itself round a circle (function-local imports included), and nothing grows past
+the size a reader can hold. Read from the sources' own import statements (ast)."""
 
 from __future__ import annotations
 
@@ -24,9 +25,21 @@ ALLOWED = {
     "controller_runtime.sweep": {*BASE, "controller_runtime.control", "controller_runtime.log",
                                  "controller_runtime.scenario", "controller_runtime.runtime", "fmu_plant"},
     "controller_runtime.cli": {"controller_runtime", "hil", "fmu_plant"},
-    "hil": {*BASE, "controller_runtime.control", "controller_runtime.log",
-            "controller_runtime.scenario", "controller_runtime.runtime", "fmu_plant"},
     "fmu_plant": set(),
+}
+# hil's rooms: ArduPilot and PX4 are siblings that never import each other, and nothing below
+# them imports either; what both need lives in hil.sitl, hil.bridge, hil.mavlink or hil.craft
+RUNTIME = {*BASE, "controller_runtime.control", "controller_runtime.log", "controller_runtime.scenario",
+           "controller_runtime.runtime", "fmu_plant"}
+ALLOWED |= {
+    "hil": set(),  # the package's own __init__
+    "hil.mavlink": {*BASE, "controller_runtime.log"},
+    "hil.craft": {*BASE, "controller_runtime.scenario"},
+    "hil.bridge": {*RUNTIME, "hil.mavlink", "hil.craft"},
+    "hil.vehicle": {*RUNTIME, "hil.mavlink", "hil.craft"},
+    "hil.sitl": {*RUNTIME, "hil.bridge", "hil.mavlink", "hil.craft"},
+    "hil.ardupilot": {*RUNTIME, "hil.sitl", "hil.bridge", "hil.mavlink", "hil.craft"},
+    "hil.px4": {*RUNTIME, "hil.sitl", "hil.bridge", "hil.mavlink", "hil.craft"},
 }
 MAX_FILE_LINES = 350
 MAX_FUNCTION_LINES = 80
@@ -42,14 +55,52 @@ def _modules() -> list[tuple[str, Path]]:
     return out
 
 
+MODULES = {name for name, _ in _modules()}
+
+
 def _imports(path: Path) -> set[str]:
+    """Every module of ours `path` imports, at the top or inside a function; `from a import b`
+    imports a.b where b is a module, and a where it is a name a defines."""
     names = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             names |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module)
+            submodules = {f"{node.module}.{a.name}" for a in node.names} & MODULES
+            names |= submodules
+            if len(submodules) < len(node.names):  # something the package itself defines
+                names.add(node.module)
     return {n for n in names if n.split(".")[0] in PACKAGES}
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one node, or with a self-loop (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while (w := stack.pop()) != v:
+                component.append(w)
+            component.append(v)
+            if len(component) > 1 or v in graph.get(v, ()):
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
 
 
 def _part(module: str) -> str:
@@ -70,6 +121,26 @@ def test_imports_point_one_way(module, path):
         f"{module} belongs to no part of the layout"
     bad = sorted(t for t in _imports(path) if _part(t) != part and not _within(t, ALLOWED[part]))
     assert not bad, f"{module} ({part}) imports {bad}"
+
+
+def test_no_module_imports_itself_round_a_circle():
+    graph = {m: {t for t in _imports(p) if t in MODULES and t != m} for m, p in _modules()}
+    assert _cycles(graph) == []
+
+
+def test_no_room_imports_itself_round_a_circle():
+    rooms: dict[str, set[str]] = {}
+    for module, path in _modules():
+        part = _part(module)
+        rooms.setdefault(part, set()).update(_part(t) for t in _imports(path) if _part(t) != part)
+    assert _cycles(rooms) == []
+
+
+def test_the_autopilots_are_siblings():
+    for module, path in _modules():
+        for a, b in (("hil.ardupilot", "hil.px4"), ("hil.px4", "hil.ardupilot")):
+            if _part(module) == a:
+                assert not any(_part(t) == b for t in _imports(path)), f"{module} imports {b}"
 
 
 def test_controller_runtime_never_imports_hil_but_in_the_cli():

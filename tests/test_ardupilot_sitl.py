@@ -18,13 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import acv, acv_run, log_messages, mavlink_frames
-from sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
+from helpers.sitl_harness import HELPERS, ROOT, Netns, ardupilot_binary, netns_problem
 
 from controller_runtime.log import sitl_plant
 from controller_runtime.log.reader import as_table, read_run
 from controller_runtime.runtime import run_cosim
 from controller_runtime.scenario import load_scenario, with_overrides
-from hil.sitl_launcher import HOVERCRAFT_PARM, read_parm_file
+from hil.ardupilot.sitl import HOVERCRAFT_PARM, read_parm_file
 
 ARDUPILOT = ardupilot_binary()
 REASON = ("no ArduPilot SITL binary (set ACV_ARDUPILOT or provide ../shared/ardupilot-sitl/ardurover)"
@@ -83,7 +83,7 @@ def _timing(record) -> str:
 
 def _speeds(record) -> tuple[float, float, float]:
     """Medians over the second half: the speed the EKF reported, the same after vehicle_sitl's
-    velocity trim (V-5b, the flight's own controller's, run again on the logged states), and the
+    velocity trim (the flight's own controller's, run again on the logged states), and the
     plant's true speed."""
     trim = with_overrides(load_scenario("vehicle_sitl"), rate=RATE).build_controller().trim
     ticks = record.ticks
@@ -156,7 +156,7 @@ def test_sigterm_to_acv_hil_leaves_ardupilot_disarmed(sitl):
 
 def test_a_lost_disarm_is_sent_again_to_ardupilot(sitl):
     ns, work, _ = sitl
-    relay = ns.popen(sys.executable, str(ROOT / "tests" / "mavlink_proxy.py"), "tcp", "5770", "5760", text=True,
+    relay = ns.popen(sys.executable, str(HELPERS / "mavlink_proxy.py"), "tcp", "5770", "5760", text=True,
                      stderr=subprocess.DEVNULL)
     assert relay.stdout.readline().strip() == "ready"
     hil = _fly_until_armed(ns, work / "lost.mcap", "tcp:127.0.0.1:5770")
@@ -171,13 +171,13 @@ def test_a_lost_disarm_is_sent_again_to_ardupilot(sitl):
 
 def test_a_killed_bridge_leaves_ardupilot_disarmed_by_its_own_failsafe(sitl):
     """`kill -9` of acv hil mid-flight: nothing of ours can stop the craft, ArduPilot's GCS failsafe
-    must (hil/failsafe.py, set by hovercraft.parm). A second ground station on SERIAL1 watches
+    must (hil/mavlink/failsafe.py, set by hovercraft.parm). A second ground station on SERIAL1 watches
     the HEARTBEAT and the fan's output from before the kill. (Before the test that kills SITL.)"""
     ns, work, _ = sitl
     settings = json.loads(ns.python("sitl_gcs.py", "params", "FS_GCS_TIMEOUT", "FS_TIMEOUT").stdout.splitlines()[-1])
     bound = settings["FS_GCS_TIMEOUT"] + settings["FS_TIMEOUT"] + 1.0
     hil = _fly_until_armed(ns, work / "killed-bridge.mcap")
-    watcher = ns.popen(sys.executable, str(ROOT / "tests" / "sitl_gcs.py"), "watch", str(bound + 6), text=True)
+    watcher = ns.popen(sys.executable, str(HELPERS / "sitl_gcs.py"), "watch", str(bound + 6), text=True)
     assert watcher.stdout.readline().strip() == "watching"
     time.sleep(2.0)  # flying, with thrust
     killed = time.time()
@@ -227,7 +227,7 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     at_stop = np.mean(np.abs(late["delta"]) >= 0.5 - 1e-9)
     assert at_stop < 0.1, f"the rudder sits at a stop {at_stop:.0%} of the time: the yaw-rate loop limit-cycles"
     reported, trimmed, true = _speeds(record)
-    # V-5b on the real EKF: it reads the speed about 9 % low; what the controller acted on is the plant's
+    # The velocity trim on the real EKF: it reads the speed about 9 % low; what the controller acted on is the plant's
     assert reported < 0.96 * true and abs(trimmed - true) < 0.03 * true, (reported, trimmed, true)
     replay = acv_run("replay", str(log))
     assert replay.returncode == 0, replay.stderr
@@ -242,7 +242,7 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
 
 @pytest.mark.parametrize(("link", "loss"), [("delay 80ms 20ms loss 5%", 0.05)], ids=["80ms-5pct"])
 def test_acv_sitl_flies_through_an_emulated_degraded_link(tmp_path, link, loss):
-    """`acv sitl --emulate-link` (hil/link_emulator.py): 30 s on the circle through netem's words,
+    """`acv sitl --emulate-link` (hil/sitl/link_emulator.py): 30 s on the circle through netem's words,
     the delay added to what the controller predicts over; the emulator's own counts in the result
     match what was asked, and the bridge still tracks."""
     log, duration = tmp_path / "link.mcap", 30
@@ -271,7 +271,7 @@ def test_a_signal_to_acv_sitl_stops_everything_it_started(tmp_path, signum, grou
     the network namespace), SIGHUP to the process group as a closed SSH session sends it (the
     outer process, its netns child, the physics process, ardurover and the log writer at once), and
     SIGKILL to the outer process, which cannot pass anything on: its death reaches the child
-    (hil.parent_death), which stops in order. Nothing is left running, in /dev/shm or in /tmp."""
+    (hil.sitl.parent_death), which stops in order. Nothing is left running, in /dev/shm or in /tmp."""
     log = tmp_path / "stopped.mcap"
     rings = set(Path("/dev/shm").glob("acv_ring_*"))
     temp = tmp_path / "tmp"  # its own TMPDIR: another test's run beside it cannot decide this one

@@ -1,4 +1,4 @@
-"""The autopilot's own stop for a silent bridge (hil/failsafe.py), against `acv vehicle` (which
+"""The autopilot's own stop for a silent bridge (hil/mavlink/failsafe.py), against `acv vehicle` (which
 answers and acts on the same parameters as the autopilots; the real ones are in
 test_ardupilot_sitl.py and test_px4_sitl.py): a vehicle without one is refused with the parameter
 named, `--set-failsafe` writes it, `--no-autopilot-failsafe` flies with a warning, a killed bridge
@@ -14,7 +14,7 @@ import pytest
 from conftest import acv, counters, free_port, wait_until_armed
 
 from controller_runtime.log.reader import read_run
-from hil.link import VehicleLink
+from hil.mavlink.link import VehicleLink
 
 pytestmark = pytest.mark.slow  # real-time runs of tens of seconds
 

@@ -73,7 +73,7 @@ def test_vehicle_scenario_tracks_within_its_limits(tmp_path, fmu3):
 
 def test_a_start_the_control_rate_cannot_hold_is_reported_as_divergence(tmp_path, fmu3):
     data = copy.deepcopy(_scenario_data("paper"))
-    data["initial"]["y"] = -1.0  # SPEC section 8: unstable at 1 kHz
+    data["initial"]["y"] = -1.0  # docs/spec.md §8: unstable at 1 kHz
     result = run_cosim(parse_scenario(data), tmp_path / "diverged.mcap", fmu_path=fmu3)
     assert result.status == "diverged" and result.exit_code == 3
     assert "tick" in result.message

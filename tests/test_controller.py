@@ -1,5 +1,5 @@
 """Each equation of the controller against hand-derived values, finite differences and the
-paper's numbers (SPEC sections 3-7)."""
+paper's numbers (docs/spec.md §3-7)."""
 
 from __future__ import annotations
 
@@ -166,7 +166,7 @@ def test_lemma1_bound_holds_for_the_scalar_reaching_law():
     ({"m": 2, "n": 2}, "controller.m must be greater than n (m/n > 1), got m=2, n=2"),
     ({"m": 1, "n": 2}, "controller.m must be greater than n (m/n > 1), got m=1, n=2"),
     ({"p": 3, "q": 3}, "controller.p must be less than q (p/q < 1), got p=3, q=3"),
-    ({"p": 1, "q": 3}, "controller.p/q must exceed 1/2 (SPEC section 4), got 1/3"),
+    ({"p": 1, "q": 3}, "controller.p/q must exceed 1/2 (docs/spec.md §4), got 1/3"),
     ({"alpha": 0.0}, "controller.alpha must be a number > 0, got 0.0"),
     ({"beta": -1.0}, "controller.beta must be a number > 0, got -1.0"),
     ({"k_T": 0.0}, "controller.k_T must be a number > 0, got 0.0"),

@@ -1,5 +1,5 @@
 """The state predictor of control/delay_compensation.py: its prediction against eq. (3) solved
-by scipy's odeint (the reference of tests/plant_reference.py) with the same commands, and the
+by scipy's odeint (the reference of tests/helpers/plant_reference.py) with the same commands, and the
 vehicle controller flown over a delayed link. The link is emulated here (the plant FMU at 400 Hz,
 each state component and each command as late as a flight against ArduPilot SITL measured them),
 because the delays are the thing to vary and SITL's own cannot be set."""
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from plant_reference import PAPER, rhs
+from helpers.plant_reference import PAPER, rhs
 from scipy.integrate import odeint
 
 from controller_runtime.control.delay_compensation import StatePredictor
@@ -127,7 +127,7 @@ EKF_SPEED = 0.906 * complex(math.cos(math.radians(3.3)), math.sin(math.radians(3
 
 
 def test_a_velocity_read_low_and_turned_costs_the_track_and_the_trim_takes_it_back():
-    """V-5b: with the velocity as ArduPilot's EKF reads it (9 % low, 3.3 deg off) the predicted
+    """The velocity trim: with the velocity as ArduPilot's EKF reads it (9 % low, 3.3 deg off) the predicted
     flight loses the track; trimmed to the position's rate over 4 s (vehicle_sitl's T) it flies
     as with the true one."""
     true_rms, _ = _fly_delayed(True)

@@ -10,7 +10,7 @@ from conftest import ROOT
 
 from controller_runtime.exit_status import RUN_STATUS, ExitStatus
 from controller_runtime.runtime import EXIT_CODES as SIM_EXIT_CODES
-from hil.bridge import EXIT_CODES as HIL_EXIT_CODES
+from hil.bridge.bridge import EXIT_CODES as HIL_EXIT_CODES
 
 
 def _readme_statuses() -> list[int]:

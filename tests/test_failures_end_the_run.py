@@ -41,7 +41,7 @@ def test_acv_sim_names_the_bug_and_exits_1(tmp_path):
     import subprocess
     import sys
 
-    from sitl_harness import ROOT
+    from helpers.sitl_harness import ROOT
 
     (tmp_path / "sitecustomize.py").write_text(
         "from controller_runtime.control.sliding_mode import SlidingModeController\n"

@@ -11,7 +11,7 @@ import pytest
 from conftest import fly_plant
 from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
-from plant_reference import FRICTIONLESS_COULOMB, PAPER, solve_zoh
+from helpers.plant_reference import FRICTIONLESS_COULOMB, PAPER, solve_zoh
 
 from controller_runtime.control import STATE_NAMES
 from controller_runtime.runtime.plant_fmu import OUTPUTS, FmuError, PlantFMU

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from conftest import fly_plant
-from plant_reference import PAPER, solve_zoh
+from helpers.plant_reference import PAPER, solve_zoh
 
 from controller_runtime.control import STATE_NAMES
 from controller_runtime.runtime import fmu_library

@@ -1,7 +1,7 @@
 """The layout in the app a user opens it in: Foxglove Studio 1.48's web build (npm
 @foxglove/studio-base 1.48.0 with React 17, assembled in tests/js/studio as Studio's own web
 package does), served locally, in Debian's headless Chromium, reading a real `acv sim` log from a
-URL (tests/range_server.py serves byte ranges as Studio's remote-file source reads them).
+URL (tests/helpers/range_server.py serves byte ranges as Studio's remote-file source reads them).
 docs/foxglove/acv-studio.json loads: both paths are drawn in the 3D panel (their colours counted
 in its canvas), and the page and the data source's Problems tab list nothing. The foxglove-sdk
 format beside it (docs/foxglove/acv.json) is not one Studio reads, which is why both are shipped.
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT, acv_run
-from range_server import serve
+from helpers.range_server import serve
 
 from controller_runtime.log.messages import FLOWN_COLOR, REFERENCE_COLOR
 from controller_runtime.log.reader import read_run

@@ -1,4 +1,4 @@
-"""SPEC's frames (ENU world, FLU body) against MAVLink's (NED world, FRD body), both ways."""
+"""the paper's frames (ENU world, FLU body) against MAVLink's (NED world, FRD body), both ways."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from hil.frames import GRAVITY, NedState, heading_from_yaw, imu_frd, ned_to_spec, spec_to_ned, yaw_from_heading
+from hil.craft.frames import GRAVITY, NedState, heading_from_yaw, imu_frd, ned_to_spec, spec_to_ned, yaw_from_heading
 
 
 @pytest.mark.parametrize(("theta", "yaw"), [(0.0, math.pi / 2), (math.pi / 2, 0.0), (math.pi, -math.pi / 2),

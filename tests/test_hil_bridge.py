@@ -212,7 +212,7 @@ def test_a_bug_in_flight_still_ends_neutral_released_and_disarmed(tmp_path, monk
     """A fault in the command path (as a bad channel once raised IndexError on every send, the
     shut-down's neutral included): the run ends 'failed' naming it, and the disarm still goes out."""
     from hil import actuator_messages
-    from hil.bridge import BridgeConfig, HilBridge
+    from hil.bridge.bridge import BridgeConfig, HilBridge
 
     port = _port()
     vehicle = _acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--duration", "30")
@@ -255,13 +255,13 @@ def test_a_bug_in_flight_still_ends_neutral_released_and_disarmed(tmp_path, monk
 
 
 def test_the_loop_watchdog_names_the_call_a_stuck_loop_is_in_and_a_loop_that_comes_round_stays_quiet():
-    """hil.bridge_loop.arm_watchdog, as the bridge re-arms it at every heartbeat, in a process of
+    """hil.bridge.loop.arm_watchdog, as the bridge re-arms it at every heartbeat, in a process of
     its own: a call that keeps the loop 2 s is named on stderr; re-armed in time, nothing is written."""
-    stuck = ("import time\nfrom hil.bridge_loop import arm_watchdog\n"
+    stuck = ("import time\nfrom hil.bridge.loop import arm_watchdog\n"
              "def stuck_in_a_call():\n    time.sleep(2.0)\nassert arm_watchdog(0.5)\nstuck_in_a_call()\n")
     r = subprocess.run([sys.executable, "-c", stuck], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0 and "Timeout (0:00:00.500000)!" in r.stderr and "stuck_in_a_call" in r.stderr, r.stderr
-    rearmed = ("import time, faulthandler\nfrom hil.bridge_loop import arm_watchdog\n"
+    rearmed = ("import time, faulthandler\nfrom hil.bridge.loop import arm_watchdog\n"
                "for _ in range(20):\n    assert arm_watchdog(0.5)\n    time.sleep(0.1)\n"
                "faulthandler.cancel_dump_traceback_later()\ntime.sleep(1.0)\n")
     r = subprocess.run([sys.executable, "-c", rearmed], capture_output=True, text=True, timeout=30)

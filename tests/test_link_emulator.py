@@ -1,4 +1,4 @@
-"""The degraded link of `acv sitl --emulate-link` (hil/link_emulator.py), measured against what it
+"""The degraded link of `acv sitl --emulate-link` (hil/sitl/link_emulator.py), measured against what it
 claims: 2000 MAVLink frames (encoded by pymavlink) through it each way between two TCP ends of
 ours; the share lost is binomial around the loss asked for, the delay each frame gets has the
 mean and spread asked for, a rate cap holds the bytes a second, netem words it does not know are
@@ -16,8 +16,8 @@ import pytest
 from conftest import free_port
 
 from controller_runtime.errors import UserError
-from hil.link_emulator import Impairment, LinkEmulator
-from hil.mavlink import mavlink
+from hil.mavlink.dialect import mavlink
+from hil.sitl.link_emulator import Impairment, LinkEmulator
 
 N = 2000
 

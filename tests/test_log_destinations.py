@@ -11,6 +11,7 @@ import time
 
 import pytest
 from conftest import ROOT, acv
+from helpers.sitl_harness import HELPERS
 
 from controller_runtime.log.reader import read_run
 
@@ -33,7 +34,7 @@ def test_a_full_disk_ends_the_run_with_exit_6_and_keeps_what_was_written(tmp_pat
         run = f"{sys.executable} -m controller_runtime.cli sim --duration 60 --out {full}/x.mcap"
     else:  # SITL frames from a small sender, fast enough to fill 1 MiB within seconds
         run = (f"{sys.executable} -m controller_runtime.cli sitl-physics --listen 127.0.0.1:39102 --duration 60 "
-               f"--out {full}/x.mcap & P=$!; {sys.executable} {ROOT}/tests/sitl_sender.py 127.0.0.1:39102 30 & S=$!; "
+               f"--out {full}/x.mcap & P=$!; {sys.executable} {HELPERS}/sitl_sender.py 127.0.0.1:39102 30 & S=$!; "
                f"wait $P; rc=$?; kill $S 2>/dev/null; (exit $rc)")
     script = (f"mount -t tmpfs -o size=1m none {full} && cd {ROOT} && {{ {run}; }} > {tmp_path}/out.txt "
               f"2> {tmp_path}/err.txt; echo $? > {tmp_path}/rc; cp {full}/x.mcap {tmp_path}/kept.mcap")

@@ -41,7 +41,7 @@ def test_wheel_carries_the_fmu_sources_scenarios_and_parameters(wheel):
     from controller_runtime.runtime.native_build import SOURCES as C_SOURCES
 
     assert {f"controller_runtime/native/{name}" for name in (*C_SOURCES, *C_HEADERS)} <= names  # the C tick loop
-    assert "hil/ardupilot/hovercraft.parm" in names
+    assert {"hil/ardupilot/hovercraft.parm", "hil/px4/22100_acv_hovercraft"} <= names  # what acv sitl attaches
     assert not any(name.startswith(("tests/", "bench/", "logs/")) for name in names)
 
 

@@ -1,4 +1,4 @@
-"""V-7 (docs/vehicle_controller.md): the rudder's centre of percussion, checked on the plant FMU
+"""The rudder's centre of percussion (docs/vehicle_controller.md), checked on the plant FMU
 (the C model, not the controller's own equations), and the reference of the tracked point against
 finite differences."""
 

@@ -1,5 +1,5 @@
-"""`acv px4-physics`'s core (hil.px4_physics, hil.px4_sensors) checked against references the
-project did not write: the plant against eq. (3) solved by SciPy (tests/plant_reference.py), the
+"""`acv px4-physics`'s core (hil.px4.physics, hil.px4.sensors) checked against references the
+project did not write: the plant against eq. (3) solved by SciPy (tests/helpers/plant_reference.py), the
 sensors statistically (means, spreads, correlation), the barometer against the standard
 atmosphere written from its constants, every message round-tripped through pymavlink's own
 encoder and parser. Over TCP the test plays PX4's side of simulator_mavlink; the real PX4 on
@@ -14,15 +14,15 @@ import time
 
 import numpy as np
 import pytest
-from plant_reference import solve_zoh
+from helpers.plant_reference import solve_zoh
 
 from controller_runtime.scenario import load_scenario
-from hil.calibration import calibration_of
-from hil.frames import GRAVITY, heading_from_yaw
-from hil.mavlink import mavlink
-from hil.px4_physics import ARMED, GPS_EVERY, STALL_S, STEP_US, Px4Physics
-from hil.px4_sensors import Home, SensorModel, SensorNoise
-from hil.px4_simulator import serve
+from hil.craft.calibration import calibration_of
+from hil.craft.frames import GRAVITY, heading_from_yaw
+from hil.mavlink.dialect import mavlink
+from hil.px4.physics import ARMED, GPS_EVERY, STALL_S, STEP_US, Px4Physics
+from hil.px4.sensors import Home, SensorModel, SensorNoise
+from hil.px4.simulator import serve
 
 SCENARIO = load_scenario("vehicle")
 CAL = calibration_of(SCENARIO)
@@ -290,9 +290,9 @@ def test_a_log_of_two_connections_is_described_as_two_runs_of_the_clock(tmp_path
     ({}, "PX4 does not answer PWM_MAIN_FUNC3"),
 ])
 def test_the_pwm_of_no_thrust_is_read_from_px4s_output_functions(params, expected):
-    """What the shut-down accepts as neutral in PX4's SERVO_OUTPUT_RAW (hil.preflight, the real
+    """What the shut-down accepts as neutral in PX4's SERVO_OUTPUT_RAW (hil.bridge.preflight, the real
     PX4's two cases in test_px4_sitl.py): a motor's minimum, its centre when reversible."""
-    from hil.preflight import Preflight
+    from hil.bridge.preflight import Preflight
 
     class Params:  # the parameter protocol's answers, as VehicleLink.read_param gives them
         def read_param(self, name, timeout=1.0, tries=3):

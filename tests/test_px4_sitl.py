@@ -24,12 +24,13 @@ import time
 import numpy as np
 import pytest
 from conftest import acv, acv_run, foxglove_ticks, free_port, mavlink_frames
-from sitl_harness import ROOT, Netns, netns_problem, px4_dir, px4_rootfs
+from helpers.sitl_harness import HELPERS, Netns, netns_problem, px4_dir, px4_rootfs
 
 from controller_runtime.log import sitl_plant
+from controller_runtime.log.mavlink_frames import decode as decode_frame
 from controller_runtime.log.reader import read_run
-from hil.mavlink import decode_frame, mavlink
-from hil.px4_launcher import PHYSICS_NAME, free_instance
+from hil.mavlink.dialect import mavlink
+from hil.px4.sitl import PHYSICS_NAME, free_instance
 
 PX4 = px4_dir()
 REASON = ("no PX4 SITL (set ACV_PX4 or provide ../shared/px4-sitl)" if PX4 is None else netns_problem())
@@ -113,7 +114,7 @@ def test_a_mode_px4_refuses_after_accepting_is_reported(px4):
 
 def test_a_px4_without_a_stop_for_a_silent_bridge_is_refused_and_then_set(px4):
     """SIH's rover returns home when its manual input is lost (NAV_RCL_ACT 2): refused, exit 5,
-    the parameter named; `--set-failsafe` writes hil/failsafe.py's values and reads them back."""
+    the parameter named; `--set-failsafe` writes hil/mavlink/failsafe.py's values and reads them back."""
     ns, work = px4
     assert ns.python("px4_gcs.py", ns.onboard, "param", "NAV_RCL_ACT", "2").returncode == 0
     refused = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "2", "--out",
@@ -130,7 +131,7 @@ def test_a_killed_bridge_leaves_px4_holding_then_disarmed_by_its_own_failsafe(px
     hil = ns.acv("hil", "--connect", LINK, "--autopilot", "px4", "--duration", "60", "--set-failsafe", "--out",
                  str(work / "killed-bridge.mcap"))
     _until_armed(hil, work)
-    watcher = ns.popen(sys.executable, str(ROOT / "tests" / "px4_gcs.py"), ns.onboard, "watch", "16", text=True)
+    watcher = ns.popen(sys.executable, str(HELPERS / "px4_gcs.py"), ns.onboard, "watch", "16", text=True)
     assert watcher.stdout.readline().strip() == "watching"
     time.sleep(2.0)  # driving
     killed = time.time()
@@ -162,7 +163,7 @@ def test_a_disarm_in_the_middle_of_a_run_ends_it(tmp_path):
         assert "the vehicle disarmed during the run" in out
 
 
-# -- PX4 on our physics: `acv sitl --autopilot px4` (hil/px4_launcher.py, hil/px4_physics.py) -------------------
+# -- PX4 on our physics: `acv sitl --autopilot px4` (hil/px4/sitl.py, hil/px4/physics.py) -------------------
 
 FLIGHT_S = 30.0
 
@@ -188,7 +189,7 @@ def _px4_positions(record) -> np.ndarray:
 @pytest.fixture(scope="module")
 def px4_flight(tmp_path_factory):
     """One flight, watched live by a Foxglove client in our namespace (`--foxglove` carries the
-    port out of acv sitl's: hil/netns_forward.py)."""
+    port out of acv sitl's: hil/sitl/netns_forward.py)."""
     work = tmp_path_factory.mktemp("px4-physics")
     log, port = work / "px4.mcap", free_port(socket.SOCK_STREAM)
     (work / "tmp").mkdir()  # its own TMPDIR, which the run must leave empty
@@ -228,7 +229,7 @@ def test_px4s_estimate_follows_the_fmus_state(px4_flight):
     record = read_run(log)
     plant, px4 = _plant(record), _px4_positions(record)
     armed = px4[px4[:, 0] >= record.tick_log_ns[0]]
-    north = np.interp(armed[:, 0], plant[:, 0], plant[:, 2])  # SPEC y is north, x east
+    north = np.interp(armed[:, 0], plant[:, 0], plant[:, 2])  # the paper's y is north, x east
     east = np.interp(armed[:, 0], plant[:, 0], plant[:, 1])
     moved_plant = np.hypot(north[-1] - north[0], east[-1] - east[0])
     assert moved_plant > 1.0  # it flew

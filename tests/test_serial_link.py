@@ -1,8 +1,8 @@
 """`acv hil` over a 57600-baud serial link to real ArduPilot Rover SITL (SERIAL1 on one end of a
-pseudo-terminal pair, the bridge on the other, tests/pty_relay.py the wire between them at 5760
+pseudo-terminal pair, the bridge on the other, tests/helpers/pty_relay.py the wire between them at 5760
 B/s each way): the bridge says what it asks for and switches off the rest, the log's /mavlink/rx
 and /mavlink/tx stay within the wire's 5760 B/s in every second of the flight, and the circle is
-flown. The rate planning itself (hil/link_budget.py) is checked against the frame sizes of a
+flown. The rate planning itself (hil/mavlink/link_budget.py) is checked against the frame sizes of a
 MAVLink reader we did not write (pymavlink's own encoder)."""
 
 from __future__ import annotations
@@ -12,12 +12,13 @@ import time
 import numpy as np
 import pytest
 from conftest import acv, acv_run
-from pty_relay import PtyRelay
-from sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
+from helpers.pty_relay import PtyRelay
+from helpers.sitl_harness import ROOT, Netns, ardupilot_binary, netns_problem
 
+from controller_runtime.log.mavlink_frames import decode as decode_frame
 from controller_runtime.log.reader import read_run
-from hil.link_budget import frame_bytes, plan_link
-from hil.mavlink import decode_frame, mavlink
+from hil.mavlink.dialect import mavlink
+from hil.mavlink.link_budget import frame_bytes, plan_link
 
 pytestmark = pytest.mark.slow  # real-time runs of tens of seconds
 

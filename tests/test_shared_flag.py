@@ -1,4 +1,4 @@
-"""hil.shared_flag: the launchers' stop and ready flags stay usable whatever happens to the
+"""hil.sitl.shared_flag: the launchers' stop and ready flags stay usable whatever happens to the
 helper process polling them; a multiprocessing.Event does not (its semaphore stays taken by a
 helper killed while polling it, and the launcher's set() then waits forever)."""
 
@@ -11,7 +11,7 @@ import signal
 import threading
 import time
 
-from hil.shared_flag import SharedFlag
+from hil.sitl.shared_flag import SharedFlag
 
 
 def _poll(flag: SharedFlag, seen: SharedFlag) -> None:

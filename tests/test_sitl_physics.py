@@ -18,9 +18,9 @@ from conftest import acv, free_port
 from controller_runtime.log.reader import read_run
 from controller_runtime.runtime import PlantFMU
 from controller_runtime.scenario import load_scenario, parse_scenario
-from hil.calibration import ActuatorCalibration, calibration_of
-from hil.frames import GRAVITY
-from hil.sitl_physics import LATE_WINDOW, PEER_SILENCE_S, RESTART_SILENCE_S, SitlPhysics, serve
+from hil.ardupilot.json_physics import LATE_WINDOW, PEER_SILENCE_S, RESTART_SILENCE_S, SitlPhysics, serve
+from hil.craft.calibration import ActuatorCalibration, calibration_of
+from hil.craft.frames import GRAVITY
 
 ROOT = Path(__file__).resolve().parent.parent
 REQUIRED = ("timestamp", "imu", "position", "velocity", "attitude")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from conftest import acv, free_port, log_messages, mavlink_frames, wait_for_ticks, wait_until_armed
+from helpers.sitl_harness import HELPERS
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
@@ -22,7 +23,6 @@ from pymavlink import mavutil
 from controller_runtime.log.reader import read_run
 
 EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
-HERE = Path(__file__).resolve().parent
 
 
 class Watcher:
@@ -95,7 +95,7 @@ def test_a_stop_signal_leaves_the_craft_disarmed_and_the_log_finished(tmp_path, 
 def test_a_lost_disarm_is_sent_again_or_reported(tmp_path, drop):
     port, relay_port = free_port(), free_port()
     vehicle = _vehicle(port)
-    relay = subprocess.Popen([sys.executable, str(HERE / "mavlink_proxy.py"), "udp", str(relay_port), str(port),
+    relay = subprocess.Popen([sys.executable, str(HELPERS / "mavlink_proxy.py"), "udp", str(relay_port), str(port),
                               "--drop-disarms", str(drop)], stdout=subprocess.PIPE, text=True)
     assert relay.stdout.readline().strip() == "ready"
     watcher = Watcher(port)

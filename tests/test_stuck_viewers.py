@@ -1,5 +1,5 @@
 """A viewer never costs a run anything (log/live.py, log/replay.py): Foxglove clients that
-subscribe to everything and then never read (tests/stuck_viewer.py) watch a 120 s wall-clock run
+subscribe to everything and then never read (tests/helpers/stuck_viewer.py) watch a 120 s wall-clock run
 and a replay. The live run completes with its log whole and the clients counted in acv.result;
 the replay ends within 30 s of the log's end, and at once on Ctrl-C."""
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 from conftest import acv, acv_run, free_port
-from sitl_harness import ROOT
+from helpers.sitl_harness import HELPERS
 
 from controller_runtime.log.reader import read_run
 
@@ -25,7 +25,7 @@ LIVE_S = 120.0
 
 
 def _stuck(port: int, hold: float) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, str(ROOT / "tests" / "stuck_viewer.py"), str(port), str(hold)],
+    proc = subprocess.Popen([sys.executable, str(HELPERS / "stuck_viewer.py"), str(port), str(hold)],
                             stdout=subprocess.PIPE, text=True)
     return proc
 

@@ -93,7 +93,7 @@ def test_a_bad_sweep_file_is_refused_by_key_before_anything_runs(tmp_path, chang
 
 def test_a_diverging_run_is_a_row_not_a_crash(tmp_path):
     text = ('scenario = "paper"\n[overrides]\nduration = 2.0\n[sweep]\nmode = "grid"\n[sweep.vary]\n'
-            '"initial.y" = [-0.5, -1.0]\n')  # SPEC section 8: from y(0) = -1 m a 1 kHz loop diverges
+            '"initial.y" = [-0.5, -1.0]\n')  # docs/spec.md §8: from y(0) = -1 m a 1 kHz loop diverges
     run = _sweep(tmp_path, text, "div", "--workers", "1")
     assert run.returncode == 0, run.stderr
     table = _table(tmp_path, "div")

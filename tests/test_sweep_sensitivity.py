@@ -1,7 +1,7 @@
 """Sobol' indices from the saltelli design: against the Ishigami function's analytic indices
 (the standard test of sensitivity estimators: Ishigami & Homma 1990, a = 7, b = 0.1), and from a
 real `acv sweep` whose table has a key the controller never reads (Table 2's lambda, recorded
-and unused: SPEC section 6), which must explain nothing."""
+and unused: docs/spec.md §6), which must explain nothing."""
 
 from __future__ import annotations
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hil.actuator_messages import ActuatorSender, ErrorFeedback
-from hil.calibration import ActuatorCalibration
-from hil.vehicle_flavours import flavour
+from hil.bridge.actuator_messages import ActuatorSender, ErrorFeedback
+from hil.craft.calibration import ActuatorCalibration
+from hil.vehicle.flavours import flavour
 
 
 def ardupilot_percent(pwm: int, trim: int = 1500, pwm_min: int = 1000, pwm_max: int = 2000) -> int:

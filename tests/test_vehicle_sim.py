@@ -27,7 +27,7 @@ class Vehicle:
 
     def gcs(self, sysid: int = 255):
         """A ground station: its HEARTBEAT at 2 Hz from a thread of its own, as a real one sends it
-        (the vehicle's failsafe for a silent ground station, hil/failsafe.py, is on)."""
+        (the vehicle's failsafe for a silent ground station, hil/mavlink/failsafe.py, is on)."""
         conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{self.port}", source_system=sysid, source_component=190)
         beat = lambda: conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,  # noqa: E731
                                                mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)

@@ -1,4 +1,4 @@
-"""The virtual craft the FxTSMC feeds forward (control/virtual_craft.py, V-6): its samples are
+"""The virtual craft the FxTSMC feeds forward (control/virtual_craft.py): its samples are
 eq. (3)'s own kinematics (velocity the derivative of position, checked by finite differences),
 it flies the reference within millimetres, and a reference
 equal by value is flown once per process."""

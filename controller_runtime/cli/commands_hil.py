@@ -27,8 +27,8 @@ def _host_port(text: str, default_port: int) -> tuple[str, int]:
 def _vehicle(args: argparse.Namespace) -> int:
     from controller_runtime.scenario import load_scenario
     from fmu_plant.build import ensure_fmu
-    from hil.signing import load_signing_key
-    from hil.vehicle_sim import SimulatedVehicle, run_vehicle
+    from hil.mavlink.signing import load_signing_key
+    from hil.vehicle.sim import SimulatedVehicle, run_vehicle
 
     scenario = load_scenario(args.scenario, args.config)
     try:
@@ -53,9 +53,9 @@ def _vehicle(args: argparse.Namespace) -> int:
 
 def _serial_link(url: str, baud: int | None, autopilot: str, method: str | None, rate: float, signed: bool):
     """(the pymavlink URL, the link's budget): a serial device with a baud rate (`--baud` or
-    MAVProxy's `DEVICE,BAUD`) gets rates that fit its wire (hil.link_budget); other links none."""
-    from hil.actuator_messages import METHODS
-    from hil.link_budget import plan_link
+    MAVProxy's `DEVICE,BAUD`) gets rates that fit its wire (hil.mavlink.link_budget); other links none."""
+    from hil.bridge.actuator_messages import METHODS
+    from hil.mavlink.link_budget import plan_link
 
     device, _, given = url.partition(",")
     serial = url.split(":", 1)[0] not in opt.URL_SCHEMES
@@ -75,8 +75,8 @@ def _serial_link(url: str, baud: int | None, autopilot: str, method: str | None,
 
 def _hil(args: argparse.Namespace) -> int:
     from controller_runtime.scenario import load_scenario, with_overrides
-    from hil.bridge import BridgeConfig, HilBridge
-    from hil.signing import load_signing_key
+    from hil.bridge.bridge import BridgeConfig, HilBridge
+    from hil.mavlink.signing import load_signing_key
 
     scenario = with_overrides(load_scenario(args.scenario, args.config), None, args.rate)
     url, plan = _serial_link(args.connect, args.baud, args.autopilot, args.method, scenario.rate,
@@ -107,7 +107,7 @@ def _say(text: str) -> None:
 
 def report_bridge(result) -> int:
     """The summary of a HIL run (acv hil, acv sitl), and its exit status."""
-    from hil.link import DROPPED_KINDS
+    from hil.mavlink.link import DROPPED_KINDS
 
     r = result.result
     dropped = {k: result.counts.get(k, 0) for k in DROPPED_KINDS}

@@ -84,7 +84,7 @@ def _replay(args: argparse.Namespace) -> int:
     ExitStatus.DAMAGED_LOG (only UNSAFE outranks it), so a script can tell."""
     from controller_runtime.log import replay
     from controller_runtime.log.reader import LogStream
-    from hil.traffic import MavlinkTraffic
+    from hil.mavlink.traffic import MavlinkTraffic
 
     path = Path(args.log)
     _check_destinations(args)
@@ -119,10 +119,10 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _resend(args: argparse.Namespace, path: Path) -> int:
-    """--mavlink: the recorded frames sent again, then what they left undone (hil.replay_send);
+    """--mavlink: the recorded frames sent again, then what they left undone (hil.bridge.replay_send);
     10 when the disarm was not confirmed, which outranks the signal that stopped the replay."""
     from controller_runtime.log.reader import LogStream
-    from hil.replay_send import send_recorded
+    from hil.bridge.replay_send import send_recorded
 
     sent = send_recorded(LogStream(path), args.mavlink, args.speed)
     print(f"mavlink: sent {sent.frames} frames to {args.mavlink}", flush=True)

@@ -17,7 +17,7 @@ def _physics_inputs(args: argparse.Namespace, default_port: int, kind: str):
     calibration with the channels asked for, log path)."""
     from controller_runtime.runtime import default_log_path
     from controller_runtime.scenario import load_scenario
-    from hil.calibration import calibration_of
+    from hil.craft.calibration import calibration_of
 
     scenario = load_scenario(args.scenario, args.config)
     host, port = _host_port(args.listen, default_port)
@@ -30,7 +30,7 @@ def _cannot_listen(host: str, port: int, exc: OSError) -> UserError:
 
 
 def _sitl_physics(args: argparse.Namespace) -> int:
-    from hil.sitl_physics import run_sitl_physics
+    from hil.ardupilot.json_physics import run_sitl_physics
 
     scenario, host, port, calibration, out = _physics_inputs(args, 9002, "sitl")
     print(f"acv sitl-physics: listening on {host}:{port} for ArduPilot SITL (--model JSON), steering channel "
@@ -54,7 +54,7 @@ def _sitl_physics(args: argparse.Namespace) -> int:
 
 
 def _px4_physics(args: argparse.Namespace) -> int:
-    from hil.px4_simulator import run_px4_physics
+    from hil.px4.simulator import run_px4_physics
 
     scenario, host, port, calibration, out = _physics_inputs(args, 4560, "px4")
     print(f"acv px4-physics: listening on TCP {host}:{port} for PX4 SITL (simulator_mavlink), rudder on output "
@@ -78,7 +78,7 @@ def _px4_physics(args: argparse.Namespace) -> int:
 
 
 def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
-    """An emulated link's delay added to what the vehicle controller predicts over (V-5): the
+    """An emulated link's delay added to what the vehicle controller predicts over (the delay predictor): the
     telemetry is that much older, each command that much later, as a user measures on a link."""
     from controller_runtime.control.underactuated import MAX_DELAY_S
     from controller_runtime.scenario import load_scenario
@@ -97,25 +97,6 @@ def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
     return {"controller.command_delay": ctrl.command_delay + d, "controller.state_age.position": age.position + d,
             "controller.state_age.heading": age.heading + d, "controller.state_age.velocity": age.velocity + d,
             "controller.state_age.yaw_rate": age.yaw_rate + d}
-
-
-def _live_into_netns(port: int | None) -> None:
-    """--foxglove on acv sitl: the outer namespace's 127.0.0.1:port joined to the writer's server
-    inside the private one (hil.netns_forward), through a Unix socket the child learns by name."""
-    if port is None:
-        return
-    import os
-    import tempfile
-
-    from hil import netns_forward
-
-    path = os.path.join(tempfile.mkdtemp(prefix="acv-foxglove-"), "live.sock")
-    os.environ[netns_forward.ENV] = path
-    try:
-        netns_forward.outer(port, path)
-    except OSError as exc:
-        raise UserError(f"--foxglove cannot serve on {opt.LIVE_HOST}:{port}: {exc.strerror or exc}") from None
-    _say(opt.live_view_line(port))
 
 
 def _sitl_scenario(args: argparse.Namespace, emulate):
@@ -140,15 +121,12 @@ def _sitl_refusals(args: argparse.Namespace) -> None:
 
 
 def _sitl(args: argparse.Namespace) -> int:
-    import os
-    import shutil
-    import tempfile
-
-    from hil import netns_forward
-    from hil.bridge import BridgeConfig
-    from hil.link_emulator import Impairment
-    from hil.preflight import Refused
-    from hil.sitl_launcher import TEMP_ROOT_ENV, in_private_netns, rerun_in_private_netns, run_sitl
+    from hil.ardupilot.sitl import ArduPilotSitl, default_ardupilot
+    from hil.bridge.bridge import BridgeConfig
+    from hil.bridge.preflight import Refused
+    from hil.px4.sitl import Px4Sitl, default_px4
+    from hil.sitl import flight, netns
+    from hil.sitl.link_emulator import Impairment
 
     _sitl_refusals(args)
     emulate = Impairment.parse(args.emulate_link) if args.emulate_link else None
@@ -159,47 +137,21 @@ def _sitl(args: argparse.Namespace) -> int:
                           ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout,
                           failsafe="set")  # the SITL is ours: its failsafe for a silent bridge is set
     config.check()  # every option is refused here, before a namespace or SITL is made
-    # every temporary file of the run in one folder, made by the outer process and removed by both
-    # (the inner one removes it too, for an outer one killed without a chance to)
-    root = os.environ.get(TEMP_ROOT_ENV) if in_private_netns() else tempfile.mkdtemp(prefix="acv-sitl-")
-    if root:
-        os.environ[TEMP_ROOT_ENV] = tempfile.tempdir = root
-    try:
-        if not in_private_netns():
-            _live_into_netns(args.foxglove)
-            return rerun_in_private_netns(sys.argv[1:] if args.argv is None else args.argv)
-        if args.foxglove is not None and os.environ.get(netns_forward.ENV):
-            netns_forward.inner(os.environ[netns_forward.ENV])
-            config.live = ("127.0.0.1", netns_forward.INNER_PORT)
-        out = Path(args.out) if args.out else None
-        if args.autopilot == "px4":
-            from hil.px4_launcher import default_px4, run_px4_sitl
+    autopilot = (Px4Sitl(default_px4(args.px4)) if args.autopilot == "px4" else
+                 ArduPilotSitl(default_ardupilot(args.ardupilot), args.speedup, tuple(map(Path, args.param_file))))
+    autopilot.check()  # and again inside the namespace, where it runs
 
-            result = run_px4_sitl(scenario, default_px4(args.px4), config, out, say=_say)
-        else:
-            binary = Path(args.ardupilot) if args.ardupilot else _default_ardupilot()
-            result = run_sitl(scenario, binary, config, out, boot_speedup=args.speedup,
-                              extra_parms=tuple(Path(p) for p in args.param_file), say=_say, emulate=emulate)
+    def fly(live):
+        config.live = live
+        return flight.fly(autopilot, scenario, config, Path(args.out) if args.out else None, say=_say, emulate=emulate)
+
+    try:
+        result = netns.run_namespaced(sys.argv[1:] if args.argv is None else args.argv, fly, args.foxglove,
+                                      on_live=lambda port: _say(opt.live_view_line(port)))
     except Refused as exc:
         print(f"acv sitl: {exc}", file=sys.stderr)
         return ExitStatus.REFUSED
-    finally:
-        if root:
-            shutil.rmtree(root, ignore_errors=True)
-    return report_bridge(result)
-
-
-def _default_ardupilot() -> Path:
-    import os
-
-    from controller_runtime.errors import UserError
-
-    checkout = Path(__file__).resolve().parents[2]
-    for candidate in (os.environ.get("ACV_ARDUPILOT"), "../shared/ardupilot-sitl/ardurover",
-                      checkout.parent / "shared" / "ardupilot-sitl" / "ardurover"):
-        if candidate and Path(candidate).is_file():
-            return Path(candidate).resolve()
-    raise UserError("give --ardupilot PATH (ArduPilot's SITL binary, ardurover) or set ACV_ARDUPILOT")
+    return result if isinstance(result, int) else report_bridge(result)
 
 
 def add(sub) -> None:

@@ -85,7 +85,7 @@ def add_live_view(parser) -> None:
 
 def add_failsafe(parser) -> None:
     """--set-failsafe / --no-autopilot-failsafe of acv hil: the autopilot's own stop for a silent
-    bridge (hil.failsafe), required by default."""
+    bridge (hil.mavlink.failsafe), required by default."""
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--set-failsafe", action="store_true",
                        help="write the autopilot's failsafe for a lost ground station (disarm when acv hil goes "

@@ -5,7 +5,7 @@
 | guidance | eqs. (4)-(9), with the exact derivatives of u_d, v_d |
 | surfaces | sliding surfaces (12) and reaching laws (13): fixed-time, finite-time, boundary layer |
 | equivalent_control | eqs. (17)-(18): the body forces of the equivalent control |
-| allocation | SPEC section 5: (T, delta) for those forces (paper, vectored, heading) |
+| allocation | docs/spec.md §5: (T, delta) for those forces (paper, vectored, heading) |
 | sliding_mode | the FxTSMC and baselines: (12)-(21) composed, reaching terms (19)-(21), anti-windup |
 | notation | sig^g, sign, sgm of eq. (21) |
 | bounds | Lemma 1 (T_max = 2.0 s), Theorem 3 (2 T_max = 4.0 s), eqs. (27)-(28) |

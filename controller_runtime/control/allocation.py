@@ -1,4 +1,4 @@
-"""Allocation of the body forces (F_x, F_y) of (17)-(18) to thrust and rudder (SPEC section 5).
+"""Allocation of the body forces (F_x, F_y) of (17)-(18) to thrust and rudder (docs/spec.md §5).
 
 - 'paper' [choice]: meets b_f T cos(delta) = F_x and b_f T sin(delta) = F_y exactly with
   cos(delta) >= 0 and T signed (the paper's arcsin branch): delta = atan(F_y/F_x).
@@ -8,7 +8,7 @@
   (never negative), plus up to `turn_thrust` N while the desired velocity lies behind the beam
   so the rudder has flow to turn with; the rudder turns the nose toward `bearing`, the
   direction of the desired velocity in the body frame (positive delta turns the craft
-  clockwise, SPEC section 1), with yaw-rate damping. F_y is not used."""
+  clockwise, docs/spec.md §1), with yaw-rate damping. F_y is not used."""
 
 from __future__ import annotations
 

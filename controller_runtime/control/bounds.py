@@ -1,4 +1,4 @@
-"""Fixed-time settling bounds of Lemma 1 and Theorems 2-3 (SPEC section 7)."""
+"""Fixed-time settling bounds of Lemma 1 and Theorems 2-3 (docs/spec.md §7)."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ reaching law (13) on the nominal model of eq. (3),
     b_f T cos(delta) = d_us sign(u) + d_u u - m v r + m du_d/dt - m (g(e_u) + g(S1))   (17)
     b_f T sin(delta) = d_vs sign(v) + d_v v + m u r + m dv_d/dt - m (g(e_v) + g(S2))   (18)
 
-returned as (F_x, F_y); control.allocation turns them into (T_eq, delta_eq) [SPEC section 5]."""
+returned as (F_x, F_y); control.allocation turns them into (T_eq, delta_eq) [docs/spec.md §5]."""
 
 from __future__ import annotations
 

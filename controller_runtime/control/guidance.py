@@ -1,5 +1,5 @@
 """Guidance law, eqs. (4)-(9): desired body velocities from the position errors, with their
-exact time derivatives (SPEC section 3), which the equivalent control (17)-(18) needs."""
+exact time derivatives (docs/spec.md §3), which the equivalent control (17)-(18) needs."""
 
 from __future__ import annotations
 

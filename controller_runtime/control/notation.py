@@ -1,4 +1,4 @@
-"""SPEC's notation: the real odd power sig^g(z) = sign(z)|z|^g, sign(z) with sign(0) = 0, and the
+"""The notation of docs/spec.md: the real odd power sig^g(z) = sign(z)|z|^g, sign(z) with sign(0) = 0, and the
 bounded sigmoid sgm(S) of eq. (21) that stands in for sign in the reaching terms (19)-(20)."""
 
 from __future__ import annotations

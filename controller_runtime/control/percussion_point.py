@@ -1,4 +1,4 @@
-"""The point the translation tracks (docs/vehicle_controller.md, V-7): P, l ahead of the centre of
+"""The point the translation tracks (docs/vehicle_controller.md, the centre of percussion): P, l ahead of the centre of
 mass on the nose's line. At the centre of percussion of the rudder, l = J / (m a), the rudder's
 side force and the torque it comes with cancel in P's lateral acceleration: from eq. (3),
 
@@ -6,7 +6,7 @@ side force and the torque it comes with cancel in P's lateral acceleration: from
                         b_f T sin delta (1/m - l a/J) + (F_wv - D_v) / m + l (M_wr - D_r) / J)
 
 so the rudder moves P across only by turning the thrust (the rudder -> P path has no zeros), where
-the centre of mass first moves the wrong way (a right-half-plane zero, V-6). The reference P
+the centre of mass first moves the wrong way (a right-half-plane zero). The reference P
 tracks is the reference's own, carried l ahead along its course turned by the craft's mean
 sideslip: the sideslip through a first-order lag of sideslip_time, slow, since P's reference
 turning with the heading would turn the heading further (positive feedback). m and J scale
@@ -25,7 +25,7 @@ def percussion_distance(model: VehicleModel) -> float:
 
 
 class PercussionPoint:
-    """P = (x, y) + l (cos theta, sin theta), l = `lead` [m], and its reference (V-7), preallocated."""
+    """P = (x, y) + l (cos theta, sin theta), l = `lead` [m], and its reference, preallocated."""
 
     __slots__ = ("_sideslip", "dt", "lead", "model", "ref", "tau")
 

@@ -1,5 +1,5 @@
 """PID on the velocity errors: the model-free baseline behind the same interface as the
-sliding-mode controllers (same guidance (4)-(9), same allocations of SPEC section 5)."""
+sliding-mode controllers (same guidance (4)-(9), same allocations of docs/spec.md §5)."""
 
 from __future__ import annotations
 

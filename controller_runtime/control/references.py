@@ -1,7 +1,7 @@
 """Reference trajectories (x_d, y_d) with exact first and second derivatives.
 
 Each reference fills a preallocated list ``out`` with
-``[x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot]`` at time t (world frame of SPEC section 1).
+``[x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot]`` at time t (world frame of docs/spec.md §1).
 Its parameters are a table of the scenario (`[reference]`, `type` picks the shape).
 """
 
@@ -29,7 +29,7 @@ class _Params(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field
 
 
 class PaperParams(_Params, tag="paper"):
-    """SPEC section 8 [choice]: xd_dot = A sin(w t), yd_dot = A cos(w t) from the origin."""
+    """docs/spec.md §8 [choice]: xd_dot = A sin(w t), yd_dot = A cos(w t) from the origin."""
 
     amplitude: float = 0.1
     omega: Positive = 1.0

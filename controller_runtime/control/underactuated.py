@@ -6,15 +6,15 @@ hovercraft moves by pointing its thrust, so, as in Aguiar, Cremean & Hespanha ("
 tracking for a nonlinear underactuated hovercraft", IEEE CDC 2003), the force the translation
 needs is made by turning the nose toward it. docs/vehicle_controller.md writes it all out.
 
-- (V-1) guidance: constant bearing (control.constant_bearing): v_d, its derivative, and from
+- guidance: constant bearing (control.constant_bearing): v_d, its derivative, and from
   them the paper's u_d, v_d (eqs. 6-7) and their derivatives.
-- (V-2) translation: the velocity error e = (u - u_d, v - v_d) and S = e + int g(e), eq. (12)
+- translation surface: the velocity error e = (u - u_d, v - v_d) and S = e + int g(e), eq. (12)
   with g applied to the vector's length (radial, so it does not depend on the frame), the
   integral kept in the body frame (what it learns, a steady side force, is body-fixed); the
   force that makes dS/dt = -g(S) (13) on eq. (3)'s nominal model, in the world frame:
       F = m a_d - m R(theta) (g(e) + g(S) + (k_T/m) sgm(|S|) S/|S|) + R(theta) (drag - d^)
   with d^ the disturbance observer's estimate of (F_wu, F_wv).
-- (V-3) heading: psi_d, the direction of F_h = F_ff + w (F - F_ff), F_ff the force holding v_d
+- heading law: psi_d, the direction of F_h = F_ff + w (F - F_ff), F_ff the force holding v_d
   takes (m a_d plus the drag at v_d, less d^) and w = heading_feedback, with its along-course
   part at least forward_force (the nose never turns back to brake: the fan cannot); through a
   second-order command filter (Farrell et al., IEEE TAC 2009); a fixed-time kinematic law
@@ -23,13 +23,13 @@ needs is made by turning the nose toward it. docs/vehicle_controller.md writes i
   from eq. (3) with (13) and the reaching term is
       M_z = d_rs sign r + d_r r - M^ + J r_d_dot - J (g(e_r) + g(S2)) - k_M sgm(S2),
   made by the rudder: -a b_f T sin(delta) = M_z.
-- (V-4) thrust and rudder within the limits by construction: T cos(delta) = F . (cos theta,
+- allocation: thrust and rudder within the limits by construction: T cos(delta) = F . (cos theta,
   sin theta) / b_f, delta = asin(-M_z / (a b_f T)) clipped to delta_max; the rudder turns the
   craft only while the fan blows, so T may rise to what a turn needs, up to steerage_thrust.
 - Anti-windup: an integral is held while its actuator is at a limit and integrating would push
   it further.
-- (V-7, with control_point) V-1 and V-2 on the point J/(m a) ahead of the centre of mass, where
-  the rudder's side force and its torque cancel (control.percussion_point).
+- centre of percussion (control_point): the guidance and the translation surface on the point
+  J/(m a) ahead of the centre of mass, where the rudder's side force and its torque cancel (control.percussion_point).
 """
 
 from __future__ import annotations
@@ -84,13 +84,13 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     translation's feedback the nose turns for; observer_time [s] (0: no disturbance observer);
     command_delay [s], from a command sent to the actuator, and state_age [s] of each part of the
     state, over a link: each is predicted over its age plus the command's delay
-    (delay_compensation, V-5; all 0: acted on as measured); feedforward: the virtual craft's
-    path, heading, yaw rate and yaw acceleration fed forward (control.virtual_craft, V-6);
+    (delay_compensation: the delay predictor; all 0: acted on as measured); feedforward: the virtual craft's
+    path, heading, yaw rate and yaw acceleration fed forward (control.virtual_craft);
     coulomb_smoothing [m/s, rad/s]: the Coulomb terms' sign taken as tanh(z / this) (0: the
     sign itself); velocity_trim [s]: the measured velocity trimmed to the measured position's
-    rate over this time (control.velocity_trim, V-5b; 0: as measured); control_point: how far
+    rate over this time (control.velocity_trim; 0: as measured); control_point: how far
     ahead of the centre of mass the point the translation tracks is, in units of J/(m a) (1: the
-    rudder's centre of percussion, 0: the centre of mass; control.percussion_point, V-7), and
+    rudder's centre of percussion, 0: the centre of mass; control.percussion_point), and
     sideslip_time [s], the lag of the sideslip that point's reference turns with."""
 
     p: PositiveInt = 2
@@ -131,8 +131,9 @@ def wrap(angle: float) -> float:
 
 
 class UnderactuatedFxTSMC(GuidedController):
-    """The controller of vehicle mode (module docstring: V-1..V-4). Logged as the paper's
-    controller is, but s2 is the yaw-rate surface and heading_d, e_heading the heading loop's."""
+    """The controller of vehicle mode (module docstring: guidance, translation surface, heading law,
+    allocation). Logged as the paper's controller is, but s2 is the yaw-rate surface and heading_d,
+    e_heading the heading loop's."""
 
     name = "underactuated_fxtsmc"
 
@@ -168,7 +169,7 @@ class UnderactuatedFxTSMC(GuidedController):
         self.psi_f, self.psi_f_dot = math.nan, 0.0  # the command filter of the heading target
         self.last: tuple[float, float, float, float, float] | None = None  # u, v, r and the force made
         self.dist = (0.0, 0.0, 0.0)  # the disturbance observer's estimate
-        self._e = self._s = self._gu = self._gv = 0.0  # |e|, |S|, g(e) of this step (V-2)
+        self._e = self._s = self._gu = self._gv = 0.0  # |e|, |S|, g(e) of this step (translation surface)
         self.predictor.reset()
         if self.trim is not None:
             self.trim.reset()
@@ -176,7 +177,7 @@ class UnderactuatedFxTSMC(GuidedController):
             self.point.reset()
 
     def yaw_rate_reference(self, e_psi: float, r: float, psi_dot: float) -> tuple[float, float]:
-        """(r_d, r_d_dot) of (V-3): r_d_dot from the slope of g_psi, taken at |e_psi| >= heading_eps
+        """(r_d, r_d_dot) of the heading law: r_d_dot from the slope of g_psi, taken at |e_psi| >= heading_eps
         (the feed-forward's own derivative, from the reference's curvature, is left out)."""
         p = self.params
         r_d = psi_dot - self.heading_law.integrand(e_psi)
@@ -187,20 +188,20 @@ class UnderactuatedFxTSMC(GuidedController):
         return r_d, -slope * (r - psi_dot)
 
     def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
-        if self.trim is not None:  # (V-5b)
+        if self.trim is not None:  # (velocity trim)
             state = self.trim.correct(state)
         x, y, theta, u, v, r = self.predictor.predict(state)  # as measured when nothing is delayed
         p, md, law = self.params, self.model, self.law
         track = ref
-        if self.virtual is not None:  # (V-6): the translation follows the virtual craft
+        if self.virtual is not None:  # the translation follows the virtual craft
             heading_v, r_v, r_v_dot = self.virtual.reference(t, self._vref)
             track = self._vref
         c, s = math.cos(theta), math.sin(theta)
         du, dv, dr = self.observe(u, v, r)
         if self.point is None:
-            self.guidance.update(x, y, theta, u, v, r, track)  # (V-1)
-            fx, fy, ffx, ffy = self.translation(c, s, u, v, du, dv)  # (V-2)
-        else:  # (V-7): V-1 and V-2 on the point l ahead, its rows of eq. (3) added to the force
+            self.guidance.update(x, y, theta, u, v, r, track)  # (guidance)
+            fx, fy, ffx, ffy = self.translation(c, s, u, v, du, dv)  # (translation surface)
+        else:  # the centre of percussion: guidance and translation on the point l ahead, its rows of eq. (3) added
             lr, pt = self.point.lead * r, self.point
             self.guidance.update(x + pt.lead * c, y + pt.lead * s, theta, u, v + lr, r, pt.reference(theta, track))
             fx, fy, ffx, ffy = self.translation(c, s, u, v, du, dv, lr)
@@ -210,8 +211,8 @@ class UnderactuatedFxTSMC(GuidedController):
         w = p.heading_feedback
         hx, hy = ffx + w * (fx - ffx), ffy + w * (fy - ffy)  # F_h
         if self.virtual is None:
-            psi_d, psi_dot, psi_ddot = self.command_filter(self.heading_target(hx, hy))  # (V-3)
-        else:  # (V-6): the virtual craft's heading, turned as far as the feedback turns F_h from F_ff
+            psi_d, psi_dot, psi_ddot = self.command_filter(self.heading_target(hx, hy))  # (heading law)
+        else:  # the virtual craft's heading, turned as far as the feedback turns F_h from F_ff
             corr, corr_dot, corr_ddot = self.command_filter(wrap(math.atan2(hy, hx) - math.atan2(ffy, ffx)))
             psi_d, psi_dot, psi_ddot = heading_v + corr, r_v + corr_dot, r_v_dot + corr_ddot
         e_psi = wrap(theta - psi_d)
@@ -222,7 +223,7 @@ class UnderactuatedFxTSMC(GuidedController):
         mz = (md.d_rs * self._sign(r) + md.d_r * r - dr + md.J * (rd_dot + psi_ddot) - md.J * (ge_r + law.reaching(s2))
               - p.k_M * sgm(s2, p.gamma, p.sigma))
         want_x, want_y = (c * fx + s * fy) / md.b_f, -mz / (md.a * md.b_f)  # T cos(delta), T sin(delta)
-        thrust, delta = self.allocate(want_x, want_y)  # (V-4)
+        thrust, delta = self.allocate(want_x, want_y)  # (allocation)
         self.last = (u, v, r, md.b_f * thrust * math.cos(delta), md.b_f * thrust * math.sin(delta))
         self.hold_or_integrate(thrust, delta, want_x, want_y, ge_r)
         d = self.record(ref, self._e, e_r, self._s, s2, want_x, math.atan2(want_y, max(want_x, 1e-12)),
@@ -235,8 +236,8 @@ class UnderactuatedFxTSMC(GuidedController):
 
     def translation(self, c: float, s: float, u: float, v: float, du: float, dv: float,
                     lr: float = 0.0) -> tuple[float, float, float, float]:
-        """(V-2): the world force F the translation needs, and F_ff, what holding v_d takes; lr
-        the sway of the tracked point over the centre of mass's (V-7), whose drag the craft feels."""
+        """The translation surface: the world force F the translation needs, and F_ff, what holding v_d takes; lr
+        the sway of the tracked point over the centre of mass's (centre of percussion), whose drag the craft feels."""
         p, md, g, law = self.params, self.model, self.guidance, self.law
         e_u, e_v = u - g.u_d, v + lr - g.v_d
         e_mag = math.hypot(e_u, e_v)
@@ -295,8 +296,8 @@ class UnderactuatedFxTSMC(GuidedController):
         return chi_d + math.atan2(across, max(along, self.params.forward_force))
 
     def hold_or_integrate(self, thrust: float, delta: float, want_x: float, want_y: float, ge_r: float) -> None:
-        """Forward Euler on the integrals of (V-2) and (V-3), each held while its actuator is at a
-        limit and integrating would push it further (anti-windup): for S the thrust along the
+        """Forward Euler on the integrals of the translation surface and the heading law, each held
+        while its actuator is at a limit and integrating would push it further (anti-windup): for S the thrust along the
         heading (across it the force comes from turning, not from a limit), for S2 the rudder."""
         got_x, got_y = thrust * math.cos(delta), thrust * math.sin(delta)
         tol = 1e-9 * (1.0 + abs(want_x) + abs(want_y))
@@ -308,7 +309,7 @@ class UnderactuatedFxTSMC(GuidedController):
             self.i2 += self.dt * ge_r  # a larger S2 asks for more T sin(delta)
 
     def allocate(self, fx: float, fy: float) -> tuple[float, float]:
-        """(V-4): T cos(delta) = fx and T sin(delta) = fy (the side force the rudder's torque
+        """The allocation: T cos(delta) = fx and T sin(delta) = fy (the side force the rudder's torque
         comes with) exactly where the limits allow; else the rudder at its limit, the thrust
         what the surge asks at that angle, or what the turn needs up to steerage_thrust."""
         lim = self.limits

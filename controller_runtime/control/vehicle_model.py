@@ -14,7 +14,7 @@ STATE_NAMES = ("x", "y", "theta", "u", "v", "r")  # eq. (3): world position, hea
 class VehicleModel(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Nominal parameters of eq. (3), used by the equivalent control (17)-(18).
 
-    m, J and a are the paper's; b_f and the friction coefficients are SPEC section 2's labelled
+    m, J and a are the paper's; b_f and the friction coefficients are docs/spec.md §2's labelled
     assumptions (the paper takes them from its references without printing them)."""
 
     m: Positive = 0.585

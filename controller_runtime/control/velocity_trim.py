@@ -1,5 +1,5 @@
 """The measured velocity trimmed to the measured position's own rate (docs/vehicle_controller.md,
-V-5b). Over a link the velocity and the position come from an estimator that need not keep them
+the velocity trim). Over a link the velocity and the position come from an estimator that need not keep them
 consistent: ArduPilot's EKF3 in SITL reports the speed 9 % low and turned 3.3 deg while its own
 positions advance at the true speed. A controller that believes the velocity acts on an error
 that is not there. The trim is a second-order complementary observer of the position, driven by the

@@ -1,4 +1,4 @@
-"""The reference as the craft can fly it (docs/vehicle_controller.md, V-6): a virtual craft on
+"""The reference as the craft can fly it (docs/vehicle_controller.md, the virtual craft): a virtual craft on
 eq. (3) of the nominal model, without disturbance, flown along the reference by the NMPC
 (control.nmpc) from the reference's own start (its position, its course as the heading, its
 speed), sampled at the control period. What the underactuated FxTSMC feeds forward comes from

@@ -3,7 +3,7 @@ plant, measured on an `acv sitl` log: each tick's state against the plant's true
 `/sitl/plant` at the tick's log time minus a lag, each command against what the plant applied at
 the tick's time plus a lag; for each signal the lag (0..300 ms, in 5 ms steps) that leaves the
 smallest error once the steady offset is taken out. These are the `state_age` and `command_delay`
-of the vehicle controller's prediction (docs/vehicle_controller.md, V-5).
+of the vehicle controller's prediction (docs/vehicle_controller.md, the delay predictor).
 
 Streams, in bounded memory: the plant's last seconds in a window, the ticks not yet matched in
 a queue, and per signal and lag three running sums.

@@ -1,6 +1,6 @@
 """/sitl/plant: the plant's true state in an `acv sitl` log, one CDR message per physics step,
 (t, x, y, theta, u, v, r, thrust, delta) as float64: written by the SITL physics processes
-(hil/sitl_launcher.py, hil/px4_launcher.py), read by the link delays (log/link_delays.py), the
+(hil/ardupilot/sitl.py, hil/px4/sitl.py), read by the link delays (log/link_delays.py), the
 benches and the tests."""
 
 from __future__ import annotations

@@ -60,7 +60,7 @@ class Disturbance(_Table):
 
 
 class Initial(_Table):
-    """Initial state of the plant (SPEC section 1 frames)."""
+    """Initial state of the plant (docs/spec.md §1 frames)."""
 
     x: float = 0.0
     y: float = 0.0
@@ -95,7 +95,7 @@ class FmuOptions(_Table):
 
 
 class DivergenceLimits(_Table):
-    """Beyond these the closed loop is declared divergent and the run stops (SPEC section 8)."""
+    """Beyond these the closed loop is declared divergent and the run stops (docs/spec.md §8)."""
 
     max_position: Positive = 1e4  # m
     max_speed: Positive = 1e3  # m/s
@@ -124,7 +124,7 @@ class ThrottleChannel(_ChannelTable):
 
 
 class Calibration(_Table):
-    """PWM of the MAVLink links and the SITL servo frames (hil.calibration gives it behaviour):
+    """PWM of the MAVLink links and the SITL servo frames (hil.craft.calibration gives it behaviour):
     T = T_max sign(n) |n|^thrust_exponent for the throttle's normalized n."""
 
     thrust_exponent: Annotated[float, Meta(gt=0.0, le=10.0)] = 1.0

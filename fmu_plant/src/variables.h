@@ -7,8 +7,8 @@
  * X(vr_name, vr, "name", type, causality, variability, initial, start, "unit", derivative_of,
  *   "description")
  *
- * Frames (SPEC section 1): x east, y north, theta counter-clockwise from x; body u forward,
- * v to the left, r counter-clockwise. Parameter defaults marked [assumed] are SPEC's labelled
+ * Frames (docs/spec.md §1): x east, y north, theta counter-clockwise from x; body u forward,
+ * v to the left, r counter-clockwise. Parameter defaults marked [assumed] are docs/spec.md's labelled
  * assumptions: the paper takes them from its references without printing them.
  */
 #ifndef ACV_VARIABLES_H

@@ -4,7 +4,7 @@ SITL sends its servo outputs as little-endian binary frames to UDP 9002: `<HHI16
 18458) or `<HHI32H` (magic 29569): magic, frame rate [Hz], frame count, PWM [us]. Each new frame
 advances the plant by its frame period and is answered, to the sender, with one JSON object on
 its own line: timestamp, IMU gyro and specific force (body FRD), NED position and velocity, and
-attitude, converted from SPEC's frames by hil.frames.
+attitude, converted from the paper's frames by hil.craft.frames.
 
 Lockstep: a repeated frame count is a resend, answered again without advancing; a change of
 frame rate (SITL ramps it up while it boots) is followed from that frame on. A jump of more than
@@ -32,16 +32,16 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from controller_runtime.log.messages import DELTA, THRUST, TICK_FIELDS
+from controller_runtime.log import sitl_outputs
 from controller_runtime.runtime import PlantFMU
 from controller_runtime.scenario import Scenario
-from hil.calibration import ActuatorCalibration
-from hil.frames import imu_frd, yaw_from_heading
+from fmu_plant.build import ensure_fmu
+from hil.craft.calibration import ActuatorCalibration
+from hil.craft.frames import imu_frd, yaw_from_heading
+from hil.sitl.physics_log import log_step, open_physics_log, served
 
 MAGIC_16, MAGIC_32 = 18458, 29569
 FORMATS = {MAGIC_16: struct.Struct("<HHI16H"), MAGIC_32: struct.Struct("<HHI32H")}
-SERVO_MSGDEF = "uint16 frame_rate\nuint32 frame_count\nuint16[] pwm\n"
-ZERO_ROW = [0.0] * len(TICK_FIELDS)
 LATE_WINDOW = 50  # frames: a lower count this close behind the last one is late, not a restart...
 RESTART_SILENCE_S = 0.5  # ...unless SITL was silent this long before it (a restart takes longer)
 PEER_SILENCE_S = 2.0  # SITL resends an unanswered frame every second: a peer silent this long is gone
@@ -75,9 +75,8 @@ def parse_servo_packet(data: bytes) -> ServoFrame:
 
 
 def encode_servo_cdr(frame: ServoFrame) -> bytes:
-    """CDR (little endian) of SERVO_MSGDEF, for the log's /sitl/servo channel."""
-    n = len(frame.pwm)
-    return struct.pack(f"<4sH2xII{n}H", b"\x00\x01\x00\x00", frame.frame_rate, frame.frame_count, n, *frame.pwm)
+    """The frame as the log's /sitl/servo keeps it (controller_runtime.log.sitl_outputs)."""
+    return sitl_outputs.encode_servo(frame.frame_rate, frame.frame_count, frame.pwm)
 
 
 def _fresh(frame: ServoFrame) -> bool:
@@ -199,7 +198,7 @@ class SitlPhysics:
 
     def _apply(self, frame: ServoFrame) -> None:
         """The frame's servo outputs as (T, delta); an output that is off (PWM 0, as while SITL
-        boots) or outside its calibrated range is neutral (hil.calibration)."""
+        boots) or outside its calibrated range is neutral (hil.craft.calibration)."""
         cal = self.calibration
         steer = frame.pwm[cal.steering.channel - 1]
         throttle = frame.pwm[cal.throttle.channel - 1]
@@ -247,53 +246,20 @@ def serve(physics: SitlPhysics, host: str, port: int, duration: float | None = N
     return physics.counters
 
 
-def served(serve_call) -> str:
-    """How a logged physics server's run ended (acv sitl-physics, acv px4-physics): 'completed';
-    the stop's status on Ctrl-C, SIGTERM or SIGHUP (a server's normal end); 'log_failed' when the
-    log could not be written. The caller finishes the log whatever happens."""
-    from controller_runtime.log.writer import LogWriteError
-    from controller_runtime.runtime.stop_signals import stop_of
-
-    try:
-        serve_call()
-    except KeyboardInterrupt as exc:
-        return stop_of(exc).status
-    except LogWriteError:
-        return "log_failed"
-    return "completed"
-
-
 def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host: str, port: int,
                      out: Path, duration: float | None = None, stop=lambda: False, ready=None,
                      fmu_path: Path | None = None) -> Counters:
     """`acv sitl-physics`: serve SITL and log every frame (/acv/tick with the plant's state and
     the applied commands, /sitl/servo with the raw PWM); the log is finished however it ends."""
-    from controller_runtime.log.writer import LogSpec, RunLog
-    from controller_runtime.runtime import run_metadata
-    from controller_runtime.runtime.realtime import control_cpu_split
-    from fmu_plant.build import ensure_fmu
-
     fmu = fmu_path or ensure_fmu(scenario.fmu.fmi)
-    spec = LogSpec(path=out, start_ns=time.time_ns(),
-                   metadata=run_metadata(scenario, "sitl", "driven by SITL frames", calibration=calibration.describe(),
-                                         role="physics backend of ArduPilot SITL (JSON)"),
-                   attachments=[(scenario.source_name or "scenario.toml", "application/toml", scenario.source.encode()),
-                                (fmu.name, "application/zip", fmu.read_bytes())],
-                   extra_channels=[("/sitl/servo", "acv_msgs/msg/SitlServo", "cdr", SERVO_MSGDEF)],
-                   writer_cpus=control_cpu_split()[1])
+    log = open_physics_log(scenario, calibration, fmu, out, "driven by SITL frames",
+                           "physics backend of ArduPilot SITL (JSON)", sitl_outputs.SERVO_CHANNEL)
     physics = SitlPhysics(fmu, scenario, calibration)
-    log = RunLog(spec, realtime=True)
-    row = log.row
+    start_ns = log.spec.start_ns
 
     def on_step(frame: ServoFrame, t: float, thrust: float, delta: float, outputs) -> None:
-        row[:] = ZERO_ROW
-        row[0] = t
-        row[1:7] = outputs[0:6]
-        row[THRUST], row[DELTA] = thrust, delta
-        log.push()
-        log.frame("/sitl/servo", spec.start_ns + round(t * 1e9), encode_servo_cdr(frame))
-        if physics.counters.frames % 256 == 0:
-            log.check()  # a run that cannot be recorded stops (LogWriteError), it does not fly on unlogged
+        log_step(log, t, thrust, delta, outputs, physics.counters.frames)
+        log.frame(sitl_outputs.SERVO_TOPIC, start_ns + round(t * 1e9), encode_servo_cdr(frame))
 
     physics.on_step = on_step
     status = "completed"
@@ -307,4 +273,3 @@ def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host:
                             "peer_changes": c.peer_changes, "refused": c.refused})
         c.log_error = result.get("error", "")
     return c
-

@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 import time
 
-from hil.calibration import ActuatorCalibration
-from hil.mavlink import mavlink
+from hil.craft.calibration import ActuatorCalibration
+from hil.mavlink.dialect import mavlink
 
 METHODS = {"ardupilot": ("rc_override", "manual_control"),
            "px4": ("manual_control", "set_actuator", "actuator_control_target")}

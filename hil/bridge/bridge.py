@@ -1,10 +1,10 @@
 """`acv hil`: the controller in wall-clock time against a real autopilot (or SITL, or `acv
 vehicle`) over MAVLink. State comes from LOCAL_POSITION_NED + ATTITUDE, commands go out as
-actuator messages (hil.actuator_messages), every frame both ways is logged to MCAP.
+actuator messages (hil.bridge.actuator_messages), every frame both ways is logged to MCAP.
 
 Safety, for a person standing next to the craft: our HEARTBEAT at 1 Hz; nothing but it is sent
 before the vehicle's heartbeat; telemetry rates, parameters and readiness checked, MANUAL and
-arming confirmed by ACK and HEARTBEAT (hil.preflight); commands streamed every tick, bounded by
+arming confirmed by ACK and HEARTBEAT (hil.bridge.preflight); commands streamed every tick, bounded by
 the calibration; stale or implausible telemetry makes the command neutral and, if it lasts,
 ends the run; a vehicle that leaves MANUAL, disarms or reports a failsafe ends the run with its
 own status; whatever ends the run (the end, Ctrl-C, an error, a bug): neutral, overrides
@@ -21,31 +21,25 @@ from typing import Any
 
 from controller_runtime.errors import UserError
 from controller_runtime.exit_status import RUN_STATUS, ExitStatus
+from controller_runtime.log import mavlink_frames
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
 from controller_runtime.runtime import ClosedLoop, Executive, default_log_path, reference_path, run_metadata
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.runtime.stop_signals import stop_of
 from controller_runtime.scenario import Scenario
-from hil.actuator_messages import METHODS, ActuatorSender
-from hil.calibration import ActuatorCalibration, calibration_of
-from hil.frames import NedState, ned_to_spec
-from hil.link import VehicleLink
-from hil.link_budget import LinkPlan
-from hil.mavlink import ARDUPILOT_MODES, FRAME_MSGDEF, FRAME_SCHEMA, encode_frame, mavlink, px4_custom_mode
-from hil.preflight import Preflight, Refused
-from hil.safe_stop import SafeStop, StopReport
+from hil.bridge.actuator_messages import METHODS, ActuatorSender
+from hil.bridge.loop import BridgeLoop, RunEnded
+from hil.bridge.preflight import Preflight, Refused
+from hil.bridge.safe_stop import SafeStop, StopReport
+from hil.craft.calibration import ActuatorCalibration, calibration_of
+from hil.craft.frames import NedState, ned_to_spec
+from hil.mavlink.dialect import ARDUPILOT_MODES, mavlink, px4_custom_mode
+from hil.mavlink.link import VehicleLink
+from hil.mavlink.link_budget import LinkPlan
 
 EXIT_CODES = {s: code for s, code in RUN_STATUS.items() if s != "diverged"}  # what acv hil ends with
 STALE_WARNING_FRACTION = 0.05
-
-
-class RunEnded(Exception):
-    """The vehicle ended the run (mode changed, disarmed, failsafe, telemetry lost)."""
-
-    def __init__(self, status: str, message: str) -> None:
-        super().__init__(message)
-        self.status = status
 
 
 @dataclass
@@ -69,8 +63,8 @@ class BridgeConfig:
     origin: str = "initial"  # where LOCAL_POSITION_NED's origin is: the scenario's initial (x, y), or "world"
     calibration: ActuatorCalibration | None = None
     live: tuple[str, int] | None = None  # (host, port): the log served live over Foxglove's protocol
-    link_plan: LinkPlan | None = None  # a serial link's budget (hil.link_budget): rates that fit the wire
-    failsafe: str = "require"  # the autopilot's stop for a silent bridge (hil.failsafe): require, set or off
+    link_plan: LinkPlan | None = None  # a serial link's budget (hil.mavlink.link_budget): rates that fit the wire
+    failsafe: str = "require"  # the autopilot's stop for a silent bridge (hil.mavlink.failsafe): require, set or off
 
     def check(self) -> None:
         if self.autopilot not in METHODS:
@@ -133,7 +127,7 @@ class HilBridge:
     # -- what the link hands us ----------------------------------------------------------------
     def _frame(self, topic: str, data: bytes) -> None:
         if self.log is not None:
-            self.log.frame(topic, time.time_ns(), encode_frame(data))
+            self.log.frame(topic, time.time_ns(), mavlink_frames.encode(data))
 
     def _text(self, severity: int, text: str) -> None:
         """Every STATUSTEXT goes to /acv/log (and PreArm reasons and warnings to the user)."""
@@ -167,8 +161,7 @@ class HilBridge:
                                              command_bound=[self.cal.T_max, self.cal.delta_max]),
                        attachments=[(self.scenario.source_name or "scenario.toml", "application/toml",
                                      self.scenario.source.encode()), (fmu.name, "application/zip", fmu.read_bytes())],
-                       extra_channels=[("/mavlink/rx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF),
-                                       ("/mavlink/tx", FRAME_SCHEMA, "cdr", FRAME_MSGDEF)],
+                       extra_channels=mavlink_frames.CHANNELS,
                        reference_path=reference_path(self.scenario, cfg.duration), writer_cpus=control_cpu_split()[1],
                        live=cfg.live)
 
@@ -265,7 +258,7 @@ class HilBridge:
         link.keep_alive = lambda: None
 
     def state(self) -> list[float] | None:
-        """The vehicle's state in SPEC's frames, or None when stale or implausible."""
+        """The vehicle's state in the paper's frames, or None when stale or implausible."""
         t, now = self.link.tel, time.monotonic()
         if t.position is None or t.attitude is None:
             return None
@@ -288,7 +281,6 @@ class HilBridge:
             raise RunEnded("mode_changed", f"the vehicle left MANUAL (custom mode now {t.custom_mode})")
 
     def _loop(self, sender: ActuatorSender) -> int:
-        from hil.bridge_loop import BridgeLoop
 
         loop = BridgeLoop(self, sender)
         self.executive = loop.executive
@@ -296,7 +288,7 @@ class HilBridge:
 
     def _shut_down(self, sender: ActuatorSender | None) -> None:
         """Neutral, overrides released, disarmed when asked, each confirmed by the vehicle where
-        it can be (hil.safe_stop): whatever ended the run."""
+        it can be (hil.bridge.safe_stop): whatever ended the run."""
         if sender is None or self.link is None or self.cfg.dry_run:
             return
         neutral = ((self.cal.throttle.to_pwm(self.cal.thrust_to_norm(0.0)),) if self.cfg.autopilot == "ardupilot"

@@ -12,9 +12,17 @@ import time
 from controller_runtime.errors import DivergenceError
 from controller_runtime.log.messages import COMPUTE, DELTA, LATENESS, STALE, THRUST
 from controller_runtime.runtime import Executive, Task, WallClock
-from hil.actuator_messages import ActuatorSender
+from hil.bridge.actuator_messages import ActuatorSender
 
 WATCHDOG_S = 3.0  # re-armed at every heartbeat (1 s): two missed beats and more
+
+
+class RunEnded(Exception):
+    """The vehicle ended the run (mode changed, disarmed, failsafe, telemetry lost)."""
+
+    def __init__(self, status: str, message: str) -> None:
+        super().__init__(message)
+        self.status = status
 
 
 def arm_watchdog(timeout_s: float = WATCHDOG_S) -> bool:
@@ -50,7 +58,6 @@ class BridgeLoop:
         """A late cycle is logged; one later than the telemetry timeout ends the run: the process
         itself was stalled (SIGSTOP, swapping, a starved CPU), so the craft went uncommanded and
         what it does now was decided by nobody."""
-        from hil.bridge import RunEnded
 
         timeout = self.bridge.cfg.telemetry_timeout
         if late_ns > timeout * 1e9:
@@ -63,7 +70,6 @@ class BridgeLoop:
         self.skips_logged += 1
 
     def cycle(self, k: int) -> None:
-        from hil.bridge import RunEnded
 
         b, sender, row = self.bridge, self.sender, self.bridge.log.row
         b.link.receive()

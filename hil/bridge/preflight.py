@@ -12,10 +12,10 @@ import time
 from collections.abc import Callable
 
 from controller_runtime.errors import UserError
-from hil.failsafe import FAILSAFE, FailsafeMissing, describe, refusal
-from hil.link import VehicleLink
-from hil.link_budget import KEEP, STATUS_HZ
-from hil.mavlink import ARDUPILOT_MODES, PX4_MODES, mavlink
+from hil.mavlink.dialect import ARDUPILOT_MODES, PX4_MODES, mavlink
+from hil.mavlink.failsafe import FAILSAFE, FailsafeMissing, describe, refusal
+from hil.mavlink.link import VehicleLink
+from hil.mavlink.link_budget import KEEP, STATUS_HZ
 
 EKF_NEEDED = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_POS_HORIZ_ABS)
 EKF_BAD = mavlink.EKF_CONST_POS_MODE | mavlink.EKF_UNINITIALIZED
@@ -24,7 +24,7 @@ RATE_WINDOW_S = 1.0
 COMMAND_TRIES = 3  # a mode change or arming is resent when no COMMAND_ACK came (a datagram lost)
 COMMAND_TIMEOUT_S = 2.0
 CONFIRM_S = 3.0  # for the HEARTBEAT to show what was acknowledged
-SERVO_TELEMETRY_HZ = 10.0  # SERVO_OUTPUT_RAW, by which the shut-down confirms neutral (hil.safe_stop)
+SERVO_TELEMETRY_HZ = 10.0  # SERVO_OUTPUT_RAW, by which the shut-down confirms neutral (hil.bridge.safe_stop)
 STEERING_FUNCTIONS = {26: "GroundSteering"}
 THROTTLE_FUNCTIONS = {70: "Throttle", 73: "ThrottleLeft", 74: "ThrottleRight"}
 PX4_MOTOR1, PX4_MOTORS = 101, 12  # PX4's output functions Motor 1..12 (PWM_MAIN_FUNCn)
@@ -41,7 +41,7 @@ class Preflight:
 
     # -- telemetry ---------------------------------------------------------------------------
     def quiet_other_streams(self, listen_s: float = 1.5) -> list[str]:
-        """On a link with a budget (hil.link_budget): every message the vehicle streams that the
+        """On a link with a budget (hil.mavlink.link_budget): every message the vehicle streams that the
         bridge does not use is switched off on this link (SET_MESSAGE_INTERVAL -1). Returns their
         names."""
         self.link.pump(listen_s)
@@ -152,7 +152,7 @@ class Preflight:
         return warnings
 
     def check_failsafe(self, configure: bool) -> str:
-        """The autopilot's own stop for a silent bridge (hil.failsafe): set to its safe values and
+        """The autopilot's own stop for a silent bridge (hil.mavlink.failsafe): set to its safe values and
         read back when `configure`, else read back; FailsafeMissing (exit 5, the parameter named)
         where the vehicle would keep its last command. Returns what the vehicle will do, in words."""
         values: dict[str, float] = {}

@@ -3,7 +3,7 @@ recorded, and the craft left as safe as a live run leaves it.
 
 The replay follows what its own frames did to the vehicle: an ARM not yet followed by a DISARM,
 RC channels overridden and not yet released. However the replay ends (the log's end, Ctrl-C,
-SIGTERM, a failed link), whatever it left is undone through hil.safe_stop: the overridden
+SIGTERM, a failed link), whatever it left is undone through hil.bridge.safe_stop: the overridden
 channels released (the replay knows no calibration, so releasing them to the RC input is its
 neutral) and the disarm confirmed by the vehicle's HEARTBEAT, or exit 10."""
 
@@ -14,10 +14,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from controller_runtime.errors import UserError
+from controller_runtime.log import mavlink_frames
 from controller_runtime.log.reader import LogStream, Other
-from hil.link import VehicleLink
-from hil.mavlink import connect, decode_frame, frame_header, mavlink
-from hil.safe_stop import SafeStop, StopReport
+from hil.bridge.safe_stop import SafeStop, StopReport
+from hil.mavlink.dialect import connect, mavlink
+from hil.mavlink.link import VehicleLink
 
 VEHICLE_WAIT_S = 3.0  # the vehicle's HEARTBEAT, for the shut-down's confirmations
 WATCHED = (mavlink.MAVLINK_MSG_ID_COMMAND_LONG, mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE)
@@ -40,7 +41,7 @@ class ReplayState:
     parser: Any = field(default_factory=_parser, repr=False)  # decodes the frames it watches
 
     def add(self, frame: bytes) -> None:
-        if frame_header(frame)[0] not in WATCHED:
+        if mavlink_frames.frame_header(frame)[0] not in WATCHED:
             return
         for msg in self.parser.parse_buffer(frame) or []:
             if msg.get_type() == "COMMAND_LONG" and msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -88,7 +89,7 @@ def send_recorded(stream: LogStream, url: str, speed: float = 1.0) -> Resent:
     try:
         t0_log = t0_wall = 0.0
         for item in stream:
-            if not isinstance(item, Other) or item.topic != "/mavlink/tx":
+            if not isinstance(item, Other) or item.topic != mavlink_frames.TX_TOPIC:
                 continue
             if conn is None:
                 conn = connect(url, source_system=255, source_component=190)
@@ -96,7 +97,7 @@ def send_recorded(stream: LogStream, url: str, speed: float = 1.0) -> Resent:
             delay = t0_wall + (item.log_ns - t0_log) / 1e9 / speed - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            frame = decode_frame(item.data)[1]
+            frame = mavlink_frames.decode(item.data)[1]
             conn.write(frame)
             state.add(frame)
             result.frames += 1

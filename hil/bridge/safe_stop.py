@@ -20,7 +20,7 @@ import contextlib
 import time
 from dataclasses import dataclass, field
 
-from hil.mavlink import mavlink
+from hil.mavlink.dialect import mavlink
 
 NEUTRAL_CONFIRM_S = 1.0
 DISARM_CONFIRM_S = 6.0

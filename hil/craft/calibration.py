@@ -3,7 +3,7 @@ the same for `acv hil` (commands out), `acv vehicle` and `acv sitl-physics` (ser
 Its numbers are the scenario's `[calibration]` table (declared and checked in
 controller_runtime.scenario.schema); T_max and delta_max are the scenario's `[limits]`.
 
-ArduPilot and PX4 treat positive steering as a right (clockwise) turn; a positive delta of SPEC
+ArduPilot and PX4 treat positive steering as a right (clockwise) turn; a positive delta of the paper
 pushes the stern left and turns the craft clockwise, so positive delta is positive steering.
 Throttle is bidirectional around its trim, as on ArduPilot Rover (trim = no thrust). A PWM of 0
 (an output that is off, as SITL sends while booting) or outside [pwm_min, pwm_max] is no

@@ -1,6 +1,6 @@
-"""The one place where SPEC's frames meet MAVLink's.
+"""The one place where the paper's frames meet MAVLink's.
 
-SPEC (section 1): world x east, y north, heading theta counter-clockwise from east; body u
+The paper's frames (docs/spec.md §1): world x east, y north, heading theta counter-clockwise from east; body u
 forward, v to the left, r counter-clockwise (ENU / FLU). MAVLink and ArduPilot: world NED
 (north, east, down), yaw clockwise from north; body FRD (forward, right, down)."""
 
@@ -18,12 +18,12 @@ def wrap_pi(angle: float) -> float:
 
 
 def yaw_from_heading(theta: float) -> float:
-    """SPEC heading (CCW from east) -> NED yaw (CW from north)."""
+    """paper heading (CCW from east) -> NED yaw (CW from north)."""
     return wrap_pi(math.pi / 2 - theta)
 
 
 def heading_from_yaw(yaw: float) -> float:
-    """NED yaw (CW from north) -> SPEC heading (CCW from east)."""
+    """NED yaw (CW from north) -> paper heading (CCW from east)."""
     return wrap_pi(math.pi / 2 - yaw)
 
 
@@ -48,7 +48,7 @@ def spec_to_ned(x: float, y: float, theta: float, u: float, v: float, r: float) 
 def ned_to_spec(n: NedState, origin: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float, float, float, float,
                                                                                 float]:
     """(x, y, theta, u, v, r) from NED position, velocity, yaw and yaw rate; `origin` is where the
-    NED frame's origin lies in SPEC's world frame (x, y)."""
+    NED frame's origin lies in the paper's world frame (x, y)."""
     theta = heading_from_yaw(n.yaw)
     c, s = math.cos(theta), math.sin(theta)
     x_dot, y_dot = n.ve, n.vn

@@ -7,7 +7,6 @@ RC_CHANNELS_OVERRIDE and message signing need MAVLink 2. Import pymavlink throug
 from __future__ import annotations
 
 import os
-import struct
 
 os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
@@ -64,33 +63,5 @@ def next_message(conn):
     return mavlink.MAVLink_bad_data(partial, "truncated frame")
 
 
-def frame_header(buf: bytes | bytearray) -> tuple[int, int, int]:
-    """(msgid, sysid, compid) read from a raw MAVLink 1 or 2 frame's header, whatever the message
-    (pymavlink reports unknown ids as -2 and garbage as -1); (-1, 0, 0) if it is no frame."""
-    if len(buf) >= 10 and buf[0] == 0xFD:
-        return int.from_bytes(buf[7:10], "little"), buf[5], buf[6]
-    if len(buf) >= 6 and buf[0] == 0xFE:
-        return buf[5], buf[3], buf[4]
-    return -1, 0, 0
-
-
-FRAME_MSGDEF = "int32 msgid\nuint8 sysid\nuint8 compid\nuint8[] data\n"
-FRAME_SCHEMA = "acv_msgs/msg/MavlinkFrame"
-
-
-def encode_frame(data: bytes | bytearray) -> bytes:
-    """CDR of FRAME_MSGDEF for the log's /mavlink/rx and /mavlink/tx: msgid at 0, sysid 4,
-    compid 5, padding to 8, then the frame's bytes. Any frame can be logged, known or not."""
-    msgid, sysid, compid = frame_header(data)
-    return struct.pack(f"<4siBB2xI{len(data)}s", b"\x00\x01\x00\x00", msgid, sysid, compid, len(data), bytes(data))
-
-
-def decode_frame(payload: bytes) -> tuple[int, bytes]:
-    """(msgid, raw frame) of a logged /mavlink/* message."""
-    (msgid,) = struct.unpack_from("<i", payload, 4)
-    (n,) = struct.unpack_from("<I", payload, 12)
-    return msgid, payload[16:16 + n]
-
-
-__all__ = ["ARDUPILOT_MODES", "FRAME_MSGDEF", "FRAME_SCHEMA", "PX4_MODES", "connect", "decode_frame",
-           "encode_frame", "frame_header", "mavlink", "mavutil", "px4_custom_mode", "px4_mode_name"]
+__all__ = ["ARDUPILOT_MODES", "PX4_MODES", "connect", "mavlink", "mavutil", "next_message", "px4_custom_mode",
+           "px4_mode_name"]

@@ -15,8 +15,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from hil.mavlink import connect, mavlink, next_message
-from hil.signing import install_signing
+from controller_runtime.log import mavlink_frames
+from hil.mavlink.dialect import connect, mavlink, next_message
+from hil.mavlink.signing import install_signing
 
 ACK_SETTLE_S = 0.4  # PX4 answers a refused mode ACCEPTED first and the real result right after
 # PX4 sends and takes integer parameters bytewise: the int32's bytes in PARAM_VALUE's float field
@@ -78,7 +79,7 @@ class VehicleLink:
         if dry_run:  # nothing leaves this process: every send becomes a no-op
             self.conn.mav.send = lambda *a, **k: None
         else:
-            self.conn.mav.set_send_callback(lambda msg: self.on_frame("/mavlink/tx", bytes(msg.get_msgbuf())))
+            self.conn.mav.set_send_callback(lambda msg: self.on_frame(mavlink_frames.TX_TOPIC, bytes(msg.get_msgbuf())))
         self.mav = self.conn.mav
         self.target_system = 0
         self.target_component = 1
@@ -116,7 +117,7 @@ class VehicleLink:
         if kind == "BAD_DATA":
             self.tel.count("bad_data")
             return False
-        self.on_frame("/mavlink/rx", bytes(msg.get_msgbuf()))
+        self.on_frame(mavlink_frames.RX_TOPIC, bytes(msg.get_msgbuf()))
         if kind.startswith("UNKNOWN_"):
             self.tel.count("unknown_ids")
             return False

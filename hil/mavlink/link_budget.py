@@ -8,7 +8,7 @@ readiness and failsafe checks) and HEARTBEAT; to the vehicle, one command a tick
 largest MAVLink 2 size (10 header bytes, the whole payload, 2 checksum bytes, 13 more when signed).
 The rate is the largest whole number of hertz, at most the one asked for, at which both directions
 stay within MARGIN of the wire; everything else the vehicle streams on that link is switched off
-(hil.preflight), and what is left over covers the replies to commands and the STATUSTEXTs.
+(hil.bridge.preflight), and what is left over covers the replies to commands and the STATUSTEXTs.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hil.mavlink import mavlink
+from hil.mavlink.dialect import mavlink
 
 MARGIN = 0.8  # of the wire's bytes a second, each way
 HEADER, CHECKSUM, SIGNATURE = 10, 2, 13

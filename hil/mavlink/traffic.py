@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from collections import Counter
 
+from controller_runtime.log import mavlink_frames
 from controller_runtime.log.reader import Other
-from hil.mavlink import decode_frame, mavlink
+from hil.mavlink.dialect import mavlink
 
-TOPICS = ("/mavlink/rx", "/mavlink/tx")
+TOPICS = mavlink_frames.TOPICS
 
 
 class MavlinkTraffic:
@@ -18,7 +19,7 @@ class MavlinkTraffic:
 
     def add(self, item: Other) -> None:
         if item.topic in self.counts:
-            msgid, _ = decode_frame(item.data)
+            msgid, _ = mavlink_frames.decode(item.data)
             cls = mavlink.mavlink_map.get(msgid)
             self.counts[item.topic][cls.msgname if cls else f"id {msgid}"] += 1
 

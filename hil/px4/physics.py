@@ -1,6 +1,6 @@
 """The hovercraft FMU as PX4's simulator (`simulator_mavlink`, the interface jMAVSim and Gazebo
 Classic use): PX4 connects to our TCP port 4560, we send HIL_SENSOR, HIL_GPS and
-HIL_STATE_QUATERNION (hil.px4_sensors), PX4 sends HIL_ACTUATOR_CONTROLS.
+HIL_STATE_QUATERNION (hil.px4.sensors), PX4 sends HIL_ACTUATOR_CONTROLS.
 
 Time is the plant's. PX4 runs in lockstep: its clock is HIL_SENSOR's time_usec (it sets its
 clock from each one), so it never runs ahead of the plant. One HIL_SENSOR period (4 ms, the 250 Hz
@@ -15,7 +15,7 @@ the wall clock (1 for a flight against a controller on the wall clock).
 
 Outputs (the airframe in hil/px4/, `PWM_MAIN_FUNCn`): the rudder on the scenario's steering
 channel (a servo, -1..1), the fan on its throttle channel (a non-reversible motor, 0..1), the
-same channel numbers and the same calibration as ArduPilot's (hil.calibration): T = T_max * n^exp,
+same channel numbers and the same calibration as ArduPilot's (hil.craft.calibration): T = T_max * n^exp,
 delta = delta_max * n. What is not a valid command is neutral and counted: controls not finite or
 outside [-1, 1], the armed flag clear, PX4 silent for STALL_S while armed (a stall), a message
 from another system than the PX4 that connected first. A closed connection is counted; the next
@@ -27,9 +27,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from hil.calibration import ActuatorCalibration
-from hil.mavlink import mavlink
-from hil.px4_sensors import Home, SensorModel, SensorNoise
+from hil.craft.calibration import ActuatorCalibration
+from hil.mavlink.dialect import mavlink
+from hil.px4.sensors import Home, SensorModel, SensorNoise
 
 STEP_US = 4000  # one HIL_SENSOR period [us]: 250 Hz
 GPS_EVERY = 25  # steps: 10 Hz

@@ -2,7 +2,7 @@
 (accelerometer, gyro, magnetometer, barometer), HIL_GPS and HIL_STATE_QUATERNION (ground truth).
 
 The craft moves in a plane at the home's altitude. Body vectors are FRD and the world NED, from
-SPEC's frames through hil.frames. The accelerometer reads specific force (-g on z at rest), the
+the paper's frames through hil.craft.frames. The accelerometer reads specific force (-g on z at rest), the
 magnetometer the home's field turned into the body by the heading, the barometer the standard
 atmosphere's pressure at the home's altitude. Noise and biases are drawn from one seeded
 generator, so a run is repeatable. Their sizes (SensorNoise) are chosen, not measured: the IMU's
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hil.frames import imu_frd, yaw_from_heading
-from hil.mavlink import mavlink
+from hil.craft.frames import imu_frd, yaw_from_heading
+from hil.mavlink.dialect import mavlink
 
 EARTH_RADIUS = 6_378_137.0  # m (WGS-84 equatorial), for the flat-earth map around the home
 ACCEL, GYRO, MAG, BARO = 0x0007, 0x0038, 0x01C0, 0x1A00  # HIL_SENSOR.fields_updated groups

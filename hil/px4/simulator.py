@@ -1,5 +1,5 @@
 """The TCP server PX4's `simulator_mavlink` connects to (port 4560), around the core in
-hil.px4_physics: each step's sensors sent, PX4's messages taken, the plant advanced and paced at
+hil.px4.physics: each step's sensors sent, PX4's messages taken, the plant advanced and paced at
 `speed` times the wall clock; and `acv px4-physics`, that server with a log of every step.
 
 PX4 connects; we send. A PX4 that disconnects is counted and waited for again; the next one
@@ -7,12 +7,17 @@ gets a fresh plant. A send waits SEND_TIMEOUT_S at most for PX4 to read (a froze
 
 from __future__ import annotations
 
+import select
 import socket
 import time
 from pathlib import Path
 
-from hil.mavlink import mavlink
-from hil.px4_physics import STEP_US, WAIT_S, Px4Physics
+from controller_runtime.log import sitl_outputs
+from fmu_plant.build import ensure_fmu
+from hil.mavlink.dialect import mavlink
+from hil.px4.airframe import AIRFRAME
+from hil.px4.physics import STEP_US, WAIT_S, Px4Physics
+from hil.sitl.physics_log import log_step, open_physics_log, served
 
 PORT = 4560
 SEND_TIMEOUT_S = 5.0  # PX4 has read nothing this long: it is gone
@@ -28,8 +33,6 @@ def _pace(t0: float, k: int, speed: float) -> None:
 
 def _send_all(conn: socket.socket, data: bytes) -> None:
     """All of `data` on a non-blocking socket, waiting SEND_TIMEOUT_S at most for PX4 to read."""
-    import select
-
     view = memoryview(data)
     while view:
         try:
@@ -114,40 +117,15 @@ def run_px4_physics(scenario, calibration, host: str, port: int, out: Path, dura
                     speed: float = 1.0, seed: int = 1, stop=lambda: False, ready=None, fmu_path: Path | None = None):
     """`acv px4-physics`: serve PX4 and log every step (/acv/tick with the plant's state and the
     applied commands, /sitl/controls with PX4's raw controls); the log is finished however it ends."""
-    from controller_runtime.log.messages import DELTA, THRUST, TICK_FIELDS
-    from controller_runtime.log.writer import LogSpec, RunLog
-    from controller_runtime.runtime import run_metadata
-    from controller_runtime.runtime.realtime import control_cpu_split
-    from fmu_plant.build import ensure_fmu
-    from hil.px4_launcher import AIRFRAME, CONTROLS_MSGDEF, encode_controls_cdr
-    from hil.sitl_physics import served
-
     fmu = fmu_path or ensure_fmu(scenario.fmu.fmi)
-    spec = LogSpec(path=out, start_ns=time.time_ns(),
-                   metadata=run_metadata(scenario, "sitl", "driven by PX4's HIL_SENSOR clock",
-                                         calibration=calibration.describe(), seed=seed,
-                                         role="simulator of PX4 SITL (simulator_mavlink)"),
-                   attachments=[(scenario.source_name or "scenario.toml", "application/toml", scenario.source.encode()),
-                                (fmu.name, "application/zip", fmu.read_bytes()),
-                                (AIRFRAME.name, "text/plain", AIRFRAME.read_bytes())],
-                   extra_channels=[("/sitl/controls", "acv_msgs/msg/Px4Controls", "cdr", CONTROLS_MSGDEF)],
-                   writer_cpus=control_cpu_split()[1])
+    log = open_physics_log(scenario, calibration, fmu, out, "driven by PX4's HIL_SENSOR clock",
+                           "simulator of PX4 SITL (simulator_mavlink)", sitl_outputs.CONTROLS_CHANNEL,
+                           attachments=(AIRFRAME,), seed=seed)
     physics = Px4Physics(fmu, scenario, calibration, seed=seed)
-    log = RunLog(spec, realtime=True)
-    row, zero, c = log.row, [0.0] * len(TICK_FIELDS), physics.counters
-
-    def on_step(t: float, thrust: float, delta: float, outputs) -> None:
-        row[:] = zero
-        row[0] = t
-        row[1:7] = outputs[0:6]
-        row[THRUST], row[DELTA] = thrust, delta
-        log.push()
-        if c.steps % 256 == 0:
-            log.check()  # a run that cannot be recorded stops (LogWriteError), it does not fly on unlogged
-
-    physics.on_step = on_step
-    physics.on_controls = lambda t, mode, controls: log.frame("/sitl/controls", spec.start_ns + round(t * 1e9),
-                                                              encode_controls_cdr(t, mode, controls))
+    c, start_ns = physics.counters, log.spec.start_ns
+    physics.on_step = lambda t, thrust, delta, outputs: log_step(log, t, thrust, delta, outputs, c.steps)
+    physics.on_controls = lambda t, mode, controls: log.frame(sitl_outputs.CONTROLS_TOPIC, start_ns + round(t * 1e9),
+                                                              sitl_outputs.encode_controls(t, mode, controls))
     status = "completed"
     try:
         status = served(lambda: serve(physics, host, port, speed=speed, duration=duration, stop=stop, ready=ready))

@@ -1,11 +1,12 @@
-"""`acv sitl --autopilot px4`: PX4 SITL booted on our physics (hil.px4_physics), as `acv sitl`
-does for ArduPilot. PX4 runs from a scratch rootfs: a writable copy of the shared etc/ with our
-airframe (hil/px4/22100_acv_hovercraft) added, and a bin/ of links to the one px4 binary for
-each px4-* command its start-up script calls. Nothing is written into the shared folder.
+"""PX4 SITL as `acv sitl --autopilot px4` flies it (hil.sitl.flight), on our physics (hil.px4.physics,
+served by hil.px4.simulator). PX4 runs from a scratch rootfs: a writable copy of the shared etc/
+with our airframe (hil.px4.airframe) added, and a bin/ of links to the one px4 binary for each
+px4-* command its start-up script calls. Nothing is written into the shared folder.
 
-PX4 connects to the physics on TCP 4560 + its instance number as soon as it has started simulator_mavlink, then
-boots in lockstep with it; its ground-station link sends to UDP 14550, where the bridge listens.
-It stops on SIGINT (then SIGTERM, then SIGKILL), while its physics still answers."""
+PX4 connects to the physics on TCP 4560 + its instance number as soon as it has started
+simulator_mavlink, then boots in lockstep with it; its ground-station link sends to UDP 14550,
+where the bridge listens. It stops on SIGINT (then SIGTERM, then SIGKILL), while its physics
+still answers; /sitl/controls holds every HIL_ACTUATOR_CONTROLS it sent."""
 
 from __future__ import annotations
 
@@ -17,14 +18,17 @@ import socket
 import subprocess
 import time
 from pathlib import Path
+from typing import ClassVar
 
-from hil.parent_death import die_with_parent, dying_with_parent
-from hil.physics_watch import PhysicsWatch
-from hil.preflight import Refused
-from hil.shared_flag import SharedFlag
+from controller_runtime.errors import UserError
+from controller_runtime.log import sitl_outputs, sitl_plant
+from hil.bridge.preflight import Refused
+from hil.px4.airframe import AIRFRAME, MODEL
+from hil.px4.physics import Px4Physics
+from hil.px4.simulator import PORT, serve
+from hil.sitl.flight import Autopilot, PhysicsFlags
+from hil.sitl.parent_death import dying_with_parent
 
-AIRFRAME = Path(__file__).resolve().parent / "px4" / "22100_acv_hovercraft"
-MODEL = "acv_hovercraft"
 GCS_URL = "udpin:127.0.0.1:14550"  # PX4's ground-station link sends here
 STOP_S = 10.0
 PHYSICS_NAME = "acv-px4-physics"
@@ -32,9 +36,7 @@ PHYSICS_NAME = "acv-px4-physics"
 
 def default_px4(explicit: str | None = None) -> Path:
     """The PX4 SITL folder (bin/px4 and etc/): --px4, $ACV_PX4, or ../shared/px4-sitl."""
-    from controller_runtime.errors import UserError
-
-    checkout = Path(__file__).resolve().parents[1]
+    checkout = Path(__file__).resolve().parents[2]
     for candidate in (explicit, os.environ.get("ACV_PX4"), "../shared/px4-sitl",
                       checkout.parent / "shared" / "px4-sitl"):
         if candidate and (Path(candidate) / "bin" / "px4").is_file():
@@ -112,110 +114,47 @@ def stop_px4(proc: subprocess.Popen | None) -> None:
             proc.wait(timeout=wait)
 
 
-CONTROLS_MSGDEF = "float64 t\nuint8 mode\nfloat32[] controls\n"
+class Px4Sitl(Autopilot):
+    name, label, process_name = "px4", "PX4", PHYSICS_NAME
+    console_suffix = ".px4.txt"
+    attachment = AIRFRAME
+    channels: ClassVar[list[tuple]] = [sitl_outputs.CONTROLS_CHANNEL]
+    url = GCS_URL
 
+    def __init__(self, px4: Path) -> None:
+        self.px4 = Path(px4)
+        self.instance: int | None = None
 
-def encode_controls_cdr(t: float, mode: int, controls: tuple[float, ...]) -> bytes:
-    """CDR (little endian) of CONTROLS_MSGDEF, for the log's /sitl/controls channel."""
-    import struct
+    @property
+    def path(self) -> Path:
+        return self.px4
 
-    n = len(controls)
-    return struct.pack(f"<4sdB3xI{n}f", b"\x00\x01\x00\x00", t, mode, n, *controls)
+    def check(self) -> None:
+        self.instance = free_instance()  # its simulator port is PORT + instance
 
+    def serve(self, fmu, scenario, calibration, frames, flags: PhysicsFlags):
+        """PX4 served at 1x the wall clock, each step logged with the wall clock."""
+        physics = Px4Physics(fmu, scenario, calibration)
+        c = physics.counters
 
-def _physics_main(fmu: Path, scenario, calibration, log, port, stop, last, ready, connections, report) -> None:
-    """The physics process (named acv-px4-physics, as `ps` and `pgrep` show it): PX4 served at
-    1x the wall clock, each step logged with the wall clock."""
-    from controller_runtime.log import sitl_plant
-    from controller_runtime.runtime import stop_signals
-    from hil.px4_physics import Px4Physics
-    from hil.px4_simulator import serve
+        def on_step(t: float, thrust: float, delta: float, out) -> None:
+            frames.frame(sitl_plant.TOPIC, time.time_ns(), sitl_plant.encode(t, out, thrust, delta))
+            flags.connections.value = c.connections  # one writer: shared memory without a lock, for the launcher
 
-    die_with_parent()  # a killed launcher takes its physics with it
-    stop_signals.ignore_in_helper()  # the launcher stops us, after PX4
-    with contextlib.suppress(OSError):
-        Path("/proc/self/comm").write_text(PHYSICS_NAME)
-    physics = Px4Physics(fmu, scenario, calibration)
-    c = physics.counters
-    frames = log.helper(0)  # a channel of its own: a crash here cannot break the log
+        physics.on_step = on_step
+        physics.on_controls = lambda t, mode, controls: frames.frame(
+            sitl_outputs.CONTROLS_TOPIC, time.time_ns(), sitl_outputs.encode_controls(t, mode, controls))
+        return serve(physics, "127.0.0.1", PORT + self.instance, speed=1.0, stop=flags.stop.is_set,
+                     ready=lambda address: flags.ready.set(), last=flags.last.is_set)
 
-    def on_step(t: float, thrust: float, delta: float, out) -> None:
-        frames.frame(sitl_plant.TOPIC, time.time_ns(), sitl_plant.encode(t, out, thrust, delta))
-        connections.value = c.connections  # one writer: shared memory without a lock, for the launcher
+    def start(self, work: Path, console: Path, say) -> subprocess.Popen:
+        say(f"PX4: {self.px4 / 'bin' / 'px4'} (instance {self.instance}) in {work}, airframe {AIRFRAME.name}, on "
+            f"acv's physics (TCP {PORT + self.instance})")
+        return start_px4(self.px4, work, console, self.instance)
 
-    physics.on_step = on_step
-    physics.on_controls = lambda t, mode, controls: frames.frame("/sitl/controls", time.time_ns(),
-                                                                 encode_controls_cdr(t, mode, controls))
-    try:
-        serve(physics, "127.0.0.1", port, speed=1.0, stop=stop.is_set, ready=lambda address: ready.set(),
-              last=last.is_set)
-    finally:
-        frames.close()
-        report.send({k: v for k, v in vars(c).items()})
-
-
-def run_px4_sitl(scenario, px4: Path, config, out: Path | None, say=print):
-    """Inside a private network namespace: our physics, PX4 and the bridge, stopped in order."""
-    import multiprocessing as mp
-    import tempfile
-
-    from fmu_plant.build import ensure_fmu
-    from hil.bridge import HilBridge
-    from hil.calibration import calibration_of
-    from hil.sitl_launcher import open_sitl_log
-
-    config.url = GCS_URL
-    bridge = HilBridge(scenario, config, out, say)
-    fmu = ensure_fmu(scenario.fmu.fmi)
-    log = open_sitl_log(scenario, config, bridge, fmu, autopilot="px4", sitl=str(px4),
-                        attachment=AIRFRAME, channels=[("/sitl/controls", "acv_msgs/msg/Px4Controls", "cdr",
-                                                        CONTROLS_MSGDEF)])
-    from hil.px4_simulator import PORT
-
-    instance = free_instance()
-    ctx = mp.get_context("fork")
-    stop, last, ready = SharedFlag(ctx), SharedFlag(ctx), SharedFlag(ctx)  # no lock a killed physics could keep
-    connections = ctx.Value("i", 0, lock=False)
-    report_in, report_out = ctx.Pipe(duplex=False)
-    physics = ctx.Process(target=_physics_main, name="acv-px4-physics",
-                          args=(fmu, scenario, calibration_of(scenario), log, PORT + instance, stop, last, ready,
-                                connections, report_out))
-    work = Path(tempfile.mkdtemp(prefix="acv-px4-"))
-    console = bridge.out.with_name(bridge.out.stem + ".px4.txt")
-    proc, result, counters, watch = None, None, {}, None
-    try:
-        physics.start()
-        report_out.close()  # the child's end only: a child killed mid-report is an EOF here, never a wait
-        watch = PhysicsWatch(physics, "PX4")
-        if not ready.wait(30):
-            raise Refused("the physics backend did not start")
-        say(f"PX4: {px4 / 'bin' / 'px4'} (instance {instance}) in {work}, airframe {AIRFRAME.name}, on acv's "
-            f"physics (TCP {PORT + instance})")
-        proc = watch.autopilot = start_px4(px4, work, console, instance)
-        wait_connected(connections, proc)
+    def wait_connected(self, proc: subprocess.Popen, flags: PhysicsFlags, say) -> None:
+        wait_connected(flags.connections, proc)
         say("PX4: connected to its simulator, booting in lockstep")
-        result = bridge.run(log=log)
-    finally:
-        lost = watch.close() if watch is not None else ""
-        if lost:
-            say(f"physics: {lost}")
-            log.event(None, "error", lost)
-        last.set()
+
+    def stop(self, proc: subprocess.Popen | None) -> None:
         stop_px4(proc)
-        stop.set()
-        if physics.pid is not None:
-            with contextlib.suppress(EOFError, OSError):  # killed before or while it reported
-                if report_in.poll(10 if physics.is_alive() else 0):
-                    counters = report_in.recv()
-            physics.join(timeout=5)
-            if physics.is_alive():
-                physics.kill()
-        notes = counters.pop("notes", [])
-        final = log.close({**getattr(bridge, "control_result", {}), "sitl_console": console.name,
-                           **{f"physics_{k}": v for k, v in counters.items()}, "physics_notes": "; ".join(notes)})
-        shutil.rmtree(work, ignore_errors=True)
-    for note in notes:
-        say(f"physics: {note}")
-    result.result = final
-    say(f"PX4 console: {console.resolve()}")
-    return result

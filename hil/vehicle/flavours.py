@@ -12,8 +12,8 @@ steering centred): HOLD on ArduPilot, AUTO.LOITER on PX4."""
 
 from __future__ import annotations
 
-from hil.calibration import ChannelCalibration
-from hil.mavlink import ARDUPILOT_MODES, PX4_MODES, mavlink, px4_custom_mode
+from hil.craft.calibration import ChannelCalibration
+from hil.mavlink.dialect import ARDUPILOT_MODES, PX4_MODES, mavlink, px4_custom_mode
 
 MANUAL_CONTROL_FRESH_S = 0.5
 

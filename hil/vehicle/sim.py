@@ -1,9 +1,9 @@
 """`acv vehicle`: a MAVLink 2 vehicle backed by the hovercraft FMU, in wall-clock time, that
-behaves as the autopilot it imitates does (hil.vehicle_flavours: ArduPilot Rover or PX4), so the
+behaves as the autopilot it imitates does (hil.vehicle.flavours: ArduPilot Rover or PX4), so the
 HIL bridge and any ground station (MAVProxy, MAVSDK, QGroundControl) can be tested against
 something that behaves like a craft.
 
-It answers the parameter protocol (hil.vehicle_params), mode changes by DO_SET_MODE and SET_MODE
+It answers the parameter protocol (hil.vehicle.params), mode changes by DO_SET_MODE and SET_MODE
 with the autopilot's own mode numbers, arming, message intervals (refused above 0.8 x its loop
 rate, as Rover does), RC_CHANNELS_OVERRIDE (only from the GCS id; 0 releases, 65535 leaves;
 lapsing after RC_OVERRIDE_TIME), MANUAL_CONTROL, and on PX4 DO_SET_ACTUATOR and
@@ -23,19 +23,19 @@ from dataclasses import dataclass, field
 from controller_runtime.runtime import Executive, PlantFMU, Task, WallClock
 from controller_runtime.runtime.realtime import realtime_settings
 from controller_runtime.scenario import Scenario
-from hil.calibration import ActuatorCalibration, calibration_of
-from hil.failsafe import FAILSAFE
-from hil.frames import spec_to_ned
-from hil.mavlink import connect, mavlink, next_message
-from hil.signing import install_signing
-from hil.vehicle_flavours import flavour
-from hil.vehicle_params import ParameterTable
-from hil.vehicle_telemetry import DEFAULT_INTERVALS, TelemetrySender
+from hil.craft.calibration import ActuatorCalibration, calibration_of
+from hil.craft.frames import spec_to_ned
+from hil.mavlink.dialect import connect, mavlink, next_message
+from hil.mavlink.failsafe import FAILSAFE
+from hil.mavlink.signing import install_signing
+from hil.vehicle.flavours import flavour
+from hil.vehicle.params import ParameterTable
+from hil.vehicle.telemetry import DEFAULT_INTERVALS, TelemetrySender
 
 MAX_RATE_OF_LOOP = 0.8  # Rover grants message intervals up to 0.8 x SCHED_LOOP_RATE
 FTP_NAK, FTP_UNKNOWN_COMMAND = 129, 7  # MAVLink FTP opcode and error code
 
-# the failsafe actions acv vehicle takes (hil.failsafe): Rover's Terminate (5), PX4's Terminate (5) and
+# the failsafe actions acv vehicle takes (hil.mavlink.failsafe): Rover's Terminate (5), PX4's Terminate (5) and
 # Disarm (6) disarm; Rover's RTL (1) and Hold (2), PX4's Hold (1) and Return (2) hold, the one it flies
 DISARMING = frozenset({5.0, 6.0})
 HOLDING = frozenset({1.0, 2.0})
@@ -80,8 +80,8 @@ class SimulatedVehicle:
         self.last_override = -math.inf  # when the last command arrived (any kind)
         self.last_manual_control = -math.inf
         self.last_gcs_heartbeat = -math.inf
-        self.failsafe_active = False  # the loss now going on was acted on (hil.failsafe)
-        self.failsafe = {p.name: p.safe for p in FAILSAFE[self.autopilot]}  # hil.failsafe's names and values
+        self.failsafe_active = False  # the loss now going on was acted on (hil.mavlink.failsafe)
+        self.failsafe = {p.name: p.safe for p in FAILSAFE[self.autopilot]}  # hil.mavlink.failsafe's names and values
         self.k = 0
         self.thrust = self.delta = 0.0
         self.telemetry = TelemetrySender(self, origin)
@@ -249,7 +249,7 @@ class SimulatedVehicle:
         else:
             self._ack(msg, cmd, mavlink.MAV_RESULT_UNSUPPORTED)
 
-    # -- the failsafe for a silent ground station (hil.failsafe) ------------------------------
+    # -- the failsafe for a silent ground station (hil.mavlink.failsafe) ------------------------------
     def _failsafe_action(self, now: float) -> float | None:
         """The action due now (the autopilot's parameter value), or None."""
         fs, silent = self.failsafe, now - self.last_gcs_heartbeat

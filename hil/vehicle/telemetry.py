@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from hil.mavlink import mavlink
+from hil.mavlink.dialect import mavlink
 
 EARTH_RADIUS = 6_378_137.0
 # message id -> default interval [s]

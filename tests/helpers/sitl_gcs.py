@@ -16,11 +16,11 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from hil.link import VehicleLink
-from hil.mavlink import mavlink
-from hil.preflight import Preflight
+from hil.bridge.preflight import Preflight
+from hil.mavlink.dialect import mavlink
+from hil.mavlink.link import VehicleLink
 
 
 def main() -> int:

@@ -13,7 +13,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
+HELPERS = Path(__file__).resolve().parent  # the scripts the tests run as processes
 SHARED = ROOT.parent / "shared"
 _names = itertools.count()
 
@@ -65,7 +66,7 @@ class Netns:
         return self.popen(sys.executable, "-m", "controller_runtime.cli", *args, cwd=ROOT, text=True, **kwargs)
 
     def python(self, script: str, *args: str, timeout: float = 180) -> subprocess.CompletedProcess:
-        return subprocess.run(["ip", "netns", "exec", self.name, sys.executable, str(ROOT / "tests" / script), *args],
+        return subprocess.run(["ip", "netns", "exec", self.name, sys.executable, str(HELPERS / script), *args],
                               cwd=ROOT, capture_output=True, text=True, timeout=timeout)
 
     def __exit__(self, *exc) -> None:
