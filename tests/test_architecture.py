@@ -165,3 +165,13 @@ def test_the_log_names_the_state_as_the_controller_does():
     from controller_runtime.runtime.plant_fmu import OUTPUTS
 
     assert TICK_FIELDS[1:7] == STATE_NAMES == OUTPUTS[:6]
+
+
+def test_each_autopilot_is_one_class_of_the_flight_interface():
+    from hil.ardupilot.sitl import ArduPilotSitl
+    from hil.px4.sitl import Px4Sitl
+    from hil.sitl.flight import Autopilot
+
+    for cls in (ArduPilotSitl, Px4Sitl):
+        assert issubclass(cls, Autopilot) and not cls.__abstractmethods__, cls
+        assert len(cls.process_name.encode()) <= 15, cls.process_name  # what Linux keeps of a process's name

@@ -12,6 +12,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -236,6 +237,57 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     assert 60 <= found["position"] <= 250 and 20 <= found["yaw rate"] <= 100 and 20 <= found["rudder"] <= 90, found
     assert {"/acv/tick", "/sitl/servo", "/sitl/plant", "/mavlink/rx", "/mavlink/tx", "/acv/log"} <= set(record.counts)
     assert (tmp_path / "sitl.sitl.txt").read_text().count("Starting sketch 'Rover'") == 1
+    counters = record.result()  # the physics's counters, as the one flight routine reports them for both autopilots
+    assert counters["physics_frames"] > 20 * 400 * 0.9 and counters["physics_refused"] == "", counters
+    left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    assert not left, "acv sitl left processes behind"
+
+
+def _descendant(pid: int, name: str) -> int | None:
+    """The process called `name` among pid's descendants (its children's children...), if any."""
+    parents = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            comm = stat.read_text().split("(", 1)[1].rsplit(")", 1)[0]
+        except (OSError, IndexError):
+            continue
+        parents[int(stat.parent.name)] = (int(fields[1]), comm)
+    for child, (parent, comm) in parents.items():
+        p = parent
+        while p > 1 and p != pid:
+            p = parents.get(p, (0, ""))[0]
+        if p == pid and comm == name:
+            return child
+    return None
+
+
+def test_a_lost_physics_ends_the_ardupilot_run_and_stops_sitl(tmp_path):
+    """The physics watch of the one flight routine, on ArduPilot: its physics killed mid-flight,
+    SITL is killed at once, the run ends on lost telemetry, neutral, its log complete."""
+    log = tmp_path / "lost.mcap"
+    proc = acv("sitl", "--ardupilot", str(ARDUPILOT), "--duration", "60", "--out", str(log))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 150
+    while time.monotonic() < deadline and "armed\n" not in lines and proc.poll() is None:
+        time.sleep(0.5)
+    time.sleep(3)  # flying
+    physics = _descendant(proc.pid, "acv-ap-physics")
+    assert physics is not None, "".join(lines)
+    os.kill(physics, signal.SIGKILL)
+    err = proc.stderr.read()
+    proc.wait(timeout=120)
+    reader.join(timeout=5)
+    out = "".join(lines)
+    assert proc.returncode == 10, out + err  # telemetry lost; SITL, killed, cannot confirm the disarm
+    assert "Traceback" not in out + err and "no fresh telemetry" in out + err
+    assert "the physics process ended unasked (exit code -9): SITL killed at once" in out, out
+    record = read_run(log)
+    assert record.complete
+    ticks = record.ticks
+    assert np.all(ticks["thrust"][-10:] == 0.0) and np.all(ticks["lateness_us"][-10:] == -1)  # neutral
     left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
     assert not left, "acv sitl left processes behind"
 

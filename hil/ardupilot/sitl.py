@@ -61,7 +61,7 @@ def default_parm_files(binary: Path, extra: list[Path]) -> list[Path]:
 
 
 class ArduPilotSitl(Autopilot):
-    name, label, process_name = "ardupilot", "SITL", "acv-sitl-physics"
+    name, label, process_name = "ardupilot", "SITL", "acv-ap-physics"
     console_suffix = ".sitl.txt"
     attachment = HOVERCRAFT_PARM
     channels: ClassVar[list[tuple]] = [sitl_outputs.SERVO_CHANNEL]

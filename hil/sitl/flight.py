@@ -59,7 +59,7 @@ class Autopilot(ABC):
 
     name: str  # the log's `autopilot`: ardupilot, px4
     label: str  # how messages name it
-    process_name: str  # the physics process's name, as ps and pgrep show it
+    process_name: str  # the physics process's name, as ps and pgrep show it (15 characters at most)
     console_suffix: str  # its console's file, beside the log
     attachment: Path  # its configuration, attached to the log
     channels: ClassVar[list[tuple]]  # its physics's own log channels (LogSpec.extra_channels)

@@ -36,7 +36,8 @@ class PhysicsWatch:
         if proc is not None and proc.poll() is None:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGKILL)  # frozen without its clock: it would not stop on a signal
-            what = f"{self.name} killed at once (without its simulator it spins a CPU at real-time priority)"
+            what = (f"{self.name} killed at once (without its physics it flies on nothing, and PX4 then spins a "
+                    "CPU at real-time priority)")
         # the sentinel fires when the child's pipes close, a moment before it can be reaped: wait for its exit code
         self.physics.join(timeout=2.0)
         self.message = f"the physics process ended unasked (exit code {self.physics.exitcode}): {what}"
