@@ -21,6 +21,7 @@ class ExitStatus(IntEnum):
     FAILSAFE = 9  # the vehicle reported a failsafe
     UNSAFE = 10  # the craft may still be armed: outranks every other status
     DAMAGED_LOG = 11  # acv replay: the log is damaged or truncated
+    PLANT_FAILED = 12  # the plant FMU failed: an error status, a non-finite output, a terminate request
     HUNG_UP = 128 + signal.SIGHUP  # 129
     INTERRUPTED = 128 + signal.SIGINT  # 130, Ctrl-C
     BROKEN_PIPE = 128 + signal.SIGPIPE  # 141, the reader of stdout left
@@ -29,6 +30,7 @@ class ExitStatus(IntEnum):
 
 # how a run ends (its acv.result "status") -> the command's exit status
 RUN_STATUS = {"completed": ExitStatus.OK, "failed": ExitStatus.FAILED, "diverged": ExitStatus.DIVERGED,
+              "plant_failed": ExitStatus.PLANT_FAILED,
               "telemetry_lost": ExitStatus.TELEMETRY_LOST, "refused": ExitStatus.REFUSED,
               "log_failed": ExitStatus.LOG_FAILED, "mode_changed": ExitStatus.MODE_CHANGED,
               "disarmed": ExitStatus.DISARMED, "failsafe": ExitStatus.FAILSAFE, "unsafe": ExitStatus.UNSAFE,

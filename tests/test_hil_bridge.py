@@ -211,7 +211,7 @@ def test_signed_link_works_and_an_unsigned_bridge_is_refused(tmp_path):
 def test_a_bug_in_flight_still_ends_neutral_released_and_disarmed(tmp_path, monkeypatch):
     """A fault in the command path (as a bad channel once raised IndexError on every send, the
     shut-down's neutral included): the run ends 'failed' naming it, and the disarm still goes out."""
-    from hil import actuator_messages
+    from hil.bridge import actuator_messages
     from hil.bridge.bridge import BridgeConfig, HilBridge
 
     port = _port()

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import faulthandler
 import os
 import sys
 
@@ -38,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     from controller_runtime.runtime import stop_signals
 
     args = build_parser().parse_args(argv)
+    with contextlib.suppress(AttributeError, ValueError, OSError):  # stderr may be no file
+        faulthandler.enable()  # a crash in native code (a plant FMU's library) says where it happened
     stop_signals.install()
     try:
         return args.func(args)

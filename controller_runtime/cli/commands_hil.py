@@ -9,6 +9,7 @@ from pathlib import Path
 from controller_runtime.cli import options as opt
 from controller_runtime.errors import UserError
 from controller_runtime.exit_status import ExitStatus
+from controller_runtime.runtime.plants import plant_fmu_path
 
 
 def _host_port(text: str, default_port: int) -> tuple[str, int]:
@@ -26,13 +27,12 @@ def _host_port(text: str, default_port: int) -> tuple[str, int]:
 
 def _vehicle(args: argparse.Namespace) -> int:
     from controller_runtime.scenario import load_scenario
-    from fmu_plant.build import ensure_fmu
     from hil.mavlink.signing import load_signing_key
     from hil.vehicle.sim import SimulatedVehicle, run_vehicle
 
     scenario = load_scenario(args.scenario, args.config)
     try:
-        vehicle = SimulatedVehicle(args.listen, scenario, ensure_fmu(scenario.fmu.fmi), autopilot=args.autopilot,
+        vehicle = SimulatedVehicle(args.listen, scenario, plant_fmu_path(scenario), autopilot=args.autopilot,
                                    system_id=args.sysid, gcs_id=args.gcs_sysid,
                                    override_timeout=args.override_timeout, origin=(args.lat, args.lon),
                                    physics_rate=args.rate,

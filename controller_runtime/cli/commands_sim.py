@@ -1,4 +1,4 @@
-"""`acv fmu build`, `acv sim` and `acv replay`."""
+"""`acv fmu build`, `acv fmu inspect`, `acv sim` and `acv replay`."""
 
 from __future__ import annotations
 
@@ -26,6 +26,16 @@ def _fmu_build(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise UserError(f"build: cannot write to {exc.filename or args.out}: {exc.strerror or exc}") from None
         print(path if rebuilt else f"{path} (up to date)")
+    return ExitStatus.OK
+
+
+def _fmu_inspect(args: argparse.Namespace) -> int:
+    from controller_runtime.runtime.fmu_inspect import describe_fmu
+
+    path = Path(args.file)
+    if not path.is_file():
+        raise UserError(f"fmu inspect: {path}: no such file")
+    print("\n".join(describe_fmu(path)))
     return ExitStatus.OK
 
 
@@ -192,13 +202,16 @@ def _check_destinations(args: argparse.Namespace) -> None:
 
 def add(sub) -> None:
 
-    fmu = sub.add_parser("fmu", help="the hovercraft plant FMU")
+    fmu = sub.add_parser("fmu", help="the built-in plant FMU, and inspecting any FMU")
     fmu_sub = fmu.add_subparsers(dest="fmu_command", required=True)
     build = fmu_sub.add_parser("build", help="compile and pack the FMU from its C sources")
     build.add_argument("--fmi", type=int, choices=(2, 3), help="FMI version (default: both)")
     build.add_argument("--out", help="output directory (default: build/fmu of the checkout)")
     build.add_argument("--force", action="store_true", help="rebuild even when the sources have not changed")
     build.set_defaults(func=_fmu_build)
+    inspect = fmu_sub.add_parser("inspect", help="what an FMU offers, for the scenario's [fmu] table")
+    inspect.add_argument("file", help="an FMU (.fmu)")
+    inspect.set_defaults(func=_fmu_inspect)
 
     sim = sub.add_parser("sim", help="co-simulate the controller with the plant FMU and log the run to MCAP")
     sim.add_argument("--scenario", default="paper", help="built-in scenario (paper, vehicle, ...)")

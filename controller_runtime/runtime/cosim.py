@@ -22,12 +22,13 @@ from controller_runtime.runtime.executive import Executive, SimulatedClock, Task
 from controller_runtime.runtime.metadata import default_log_path, reference_path, run_metadata
 from controller_runtime.runtime.native_loop import native_cycles
 from controller_runtime.runtime.plant_fmu import FmuError, PlantFMU
+from controller_runtime.runtime.plants import open_plant, plant_fmu_path
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.runtime.stop_signals import stop_of
 from controller_runtime.scenario import Scenario
 
-EXIT_CODES = {s: RUN_STATUS[s] for s in ("completed", "failed", "diverged", "log_failed", "interrupted",
-                                         "terminated", "hung_up")}  # what acv sim ends with
+EXIT_CODES = {s: RUN_STATUS[s] for s in ("completed", "failed", "diverged", "plant_failed", "log_failed",
+                                         "interrupted", "terminated", "hung_up")}  # what acv sim ends with
 MAX_SKIP_EVENTS = 1000
 
 
@@ -62,11 +63,9 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
               fmu_path: Path | None = None, log: bool = True, live: tuple[str, int] | None = None) -> RunResult:
     """Run the closed loop. With log=False nothing is written: the metrics are kept in memory.
     With live = (host, port) the log's writer also serves it over Foxglove's protocol (log.live)."""
-    from fmu_plant.build import ensure_fmu
-
-    fmu_path = fmu_path or ensure_fmu(scenario.fmu.fmi)
+    fmu_path = fmu_path or plant_fmu_path(scenario)
     log_path = Path(out) if out else default_log_path(scenario.name)
-    plant = PlantFMU(fmu_path, scenario.plant_parameters())
+    plant = open_plant(scenario, fmu_path)
     try:
         sink = RunLog(_spec(scenario, fmu_path, log_path, realtime, progress, control_cpu_split()[1], live),
                       realtime=realtime) if log else MetricsSink()
@@ -91,9 +90,9 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
         status, message = stop.status, f"{stop.description}; the log is finished"
     except DivergenceError as exc:
         status, message = "diverged", f"diverged: {exc}{_after_skips(executive)}"
-    except FmuError as exc:
+    except FmuError as exc:  # the FMU's failure, in its own words
         tick = (executive.cycle // scenario.divider) if executive else 0
-        status, message = "diverged", f"diverged: tick {tick}: the plant FMU stopped: {exc}"
+        status, message = "plant_failed", f"the plant FMU failed at tick {tick}: {exc}"
     except LogWriteError as exc:
         status, message = "log_failed", str(exc)
     except Exception as exc:  # a bug: the run still ends, the log finished and its writer gone, the error named
@@ -106,7 +105,7 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
     ticks = next(t.runs for t in executive.tasks if t.name == "controller") if executive else 0
     if status != "completed" and status != "log_failed":
         t_end = executive.cycle * base_dt if executive else 0.0
-        sink.event(t_end, "error" if status in ("diverged", "failed") else "warning", message)
+        sink.event(t_end, "error" if status in ("diverged", "failed", "plant_failed") else "warning", message)
     stats = executive.stats.report() if executive else {}
     control_result = {"status": status, "message": message, "ticks": ticks, "wall_s": wall, "scheduler": rt_note,
                       "tick_loop": executive.tick_loop if executive else "",

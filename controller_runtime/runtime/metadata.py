@@ -27,13 +27,11 @@ def run_metadata(scenario: Scenario, clock: str, scheduler: str, **extra: Any) -
     revision, found in its own process while the run starts)."""
     import fmpy
 
-    from fmu_plant.variables import read_config
+    from controller_runtime.runtime.plants import plant_identity
 
-    cfg = read_config()
     return {"scenario": scenario.resolved(), "scenario_name": scenario.name, "acv_cosim_version": __version__,
-            "fmpy_version": fmpy.__version__, "fmu_model_version": cfg["MODEL_VERSION"],
-            "fmu_instantiation_token": cfg["INSTANTIATION_TOKEN"], "fmi_version": scenario.fmu.fmi,
-            "clock": clock, "scheduler": scheduler, "tick_fields": list(TICK_FIELDS),
+            "fmpy_version": fmpy.__version__, **plant_identity(scenario), "clock": clock, "scheduler": scheduler,
+            "tick_fields": list(TICK_FIELDS),
             **extra}
 
 

@@ -219,7 +219,8 @@ class NativeCycles:
 def native_cycles(loop: ClosedLoop, plant: PlantFMU, sink: Any, tasks: list[Any], scenario: Any,
                   period_ns: int) -> tuple[NativeCycles | None, str]:
     """(the C loop for this run, '') or (None, why the loop runs in Python)."""
-    why = unsupported(loop, tasks, sink)
+    why = unsupported(loop, tasks, sink) or ("" if isinstance(plant, PlantFMU) and plant.binding.builtin else
+                                             "a plant FMU of the user's own, or through model exchange")
     if why:
         return None, why
     lib, why = _library()

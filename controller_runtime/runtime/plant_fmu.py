@@ -1,8 +1,12 @@
-"""The HovercraftPlant FMU stepped in co-simulation through fmpy's low-level API.
+"""A plant FMU stepped in co-simulation through fmpy's low-level API: the built-in HovercraftPlant,
+or a user's FMU bound to the same roles (runtime.plant_binding).
 
 Value references are resolved once and every per-tick call goes through preallocated ctypes
 arrays straight to the FMI functions fmpy loaded, so a tick costs three foreign calls and no
-allocation. Any FMI error becomes :class:`FmuError` carrying the FMU's own log message.
+allocation. Any FMI error becomes :class:`FmuError` carrying the FMU's own log message; so do a
+request to terminate and, from a user's FMU, an output that is not finite. A user's FMU without
+the state rates gets x_dot, y_dot from eq. (3)'s kinematics and u_dot, v_dot, r_dot from the
+change of u, v, r over the last step (what a simulated IMU reads).
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ import collections
 import contextlib
 import ctypes
 import itertools
+import math
 import weakref
 from collections.abc import Mapping
 from pathlib import Path
@@ -18,9 +23,14 @@ from typing import Any
 
 from controller_runtime.control.vehicle_model import STATE_NAMES
 from controller_runtime.runtime import fmu_library
+from controller_runtime.runtime.plant_binding import INPUT_ROLES, OUTPUT_ROLES, PlantBinding
 
-INPUTS = ("T", "delta", "F_wu", "F_wv", "M_wr")
+INPUTS = ("T", "delta", "F_wu", "F_wv", "M_wr")  # the built-in's names of the input roles, in slot order
 OUTPUTS = (*STATE_NAMES, "x_dot", "y_dot", "u_dot", "v_dot", "r_dot")
+OUTPUT_ROLES_NAMES = tuple(OUTPUT_ROLES)
+
+
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal")
 
 
 class FmuError(RuntimeError):
@@ -40,6 +50,31 @@ def _fmi2_log(env, instance_name, status, category, message) -> None:
         owner.messages.append(message.decode("utf-8", "replace"))
 
 
+def fmi2_callbacks(owner: Any, instance_name: str) -> Any:
+    """FMI 2 callbacks whose logger appends the FMU's messages to `owner.messages` (keep them alive)."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+    from fmpy.logging import addLoggerProxy
+
+    cb = fmi2CallbackFunctions()
+    _FMI2_INSTANCES[instance_name] = owner
+    cb.logger = fmi2CallbackLoggerTYPE(_fmi2_log)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(cb))
+    return cb
+
+
+def unique_name(instance_name: str) -> str:
+    """An instance name no other instance of this process has (module comment above)."""
+    return f"{instance_name}#{next(_names)}"
+
+
 def fmi_functions(fmu: Any) -> dict[str, Any]:
     """The FMI functions fmpy loaded from the FMU's binary, by name, as ctypes function pointers.
 
@@ -55,13 +90,54 @@ def _bare(fn: Any) -> Any:
     return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
 
 
-class PlantFMU:
+class BoundOutputs:
+    """The outputs of a user's FMU put in the runtime's slots (`outputs`, ordered as OUTPUTS), each
+    checked finite, and the state rates it does not give derived (module docstring)."""
+
+    outputs: ctypes.Array
+    out_names: list[str]
+    binding: PlantBinding
+    time: float
+
+    def _init_outputs(self) -> None:
+        self._out_slots = [i for i, role in enumerate(OUTPUT_ROLES) if self.binding.outputs[role]]
+        self.out_names = [self.binding.outputs[role] for role in OUTPUT_ROLES if self.binding.outputs[role]]
+        self.outputs = (ctypes.c_double * len(OUTPUTS))()
+        self._rates_at, self._last_uvr = None, (0.0, 0.0, 0.0)
+
+    def last_message(self) -> str:
+        raise NotImplementedError
+
+    def _fill(self, raw) -> ctypes.Array:
+        out = self.outputs
+        for i, slot in enumerate(self._out_slots):
+            value = raw[i]
+            if value != value or value in (math.inf, -math.inf):
+                raise FmuError(f"its output {self.out_names[i]} ({OUTPUT_ROLES_NAMES[slot]}) is {value} at "
+                               f"t = {self.time:.6g} s: {self.last_message()}")
+            out[slot] = value
+        b = self.binding.outputs
+        if not b["x_dot"] or not b["y_dot"]:
+            c, s = math.cos(out[2]), math.sin(out[2])
+            out[6], out[7] = c * out[3] - s * out[4], s * out[3] + c * out[4]
+        if not (b["u_dot"] and b["v_dot"] and b["r_dot"]) and self._rates_at != self.time:
+            if self._rates_at is not None and self.time > self._rates_at:
+                h = self.time - self._rates_at
+                for k, role in enumerate(("u_dot", "v_dot", "r_dot")):
+                    if not b[role]:
+                        out[8 + k] = (out[3 + k] - self._last_uvr[k]) / h
+            self._rates_at, self._last_uvr = self.time, (out[3], out[4], out[5])
+        return out
+
+
+class PlantFMU(BoundOutputs):
     """One co-simulation instance of the plant FMU (FMI 2 or 3, from its model description)."""
 
     def __init__(self, fmu_path: str | Path, parameters: Mapping[str, float | bool] | None = None,
-                 start_time: float = 0.0, instance_name: str = "plant") -> None:
+                 start_time: float = 0.0, instance_name: str = "plant", binding: PlantBinding | None = None) -> None:
         self.path = Path(fmu_path)
-        instance_name = f"{instance_name}#{next(_names)}"
+        self.binding = binding or PlantBinding.of_builtin()
+        instance_name = unique_name(instance_name)
         self.messages: collections.deque[str] = collections.deque(maxlen=64)  # the FMU's newest log lines
         self._fmu = None
         self._loaded: fmu_library.LoadedFMU | None = fmu_library.acquire(self.path, instance_name)
@@ -83,26 +159,11 @@ class PlantFMU:
             raise FmuError(f"the FMU has no parameter named {', '.join(unknown)}")
         slave = loaded.slave
         if self.fmi_version == 3:
-            slave.instantiate(logMessage=self._on_log3)
+            slave.instantiate(logMessage=self._on_log3, loggingOn=not self.binding.builtin)
             self._fmu = slave
         else:
-            from fmpy import calloc, free
-            from fmpy.fmi2 import (
-                fmi2CallbackAllocateMemoryTYPE,
-                fmi2CallbackFreeMemoryTYPE,
-                fmi2CallbackFunctions,
-                fmi2CallbackLoggerTYPE,
-            )
-            from fmpy.logging import addLoggerProxy
-
-            cb = fmi2CallbackFunctions()
-            _FMI2_INSTANCES[instance_name] = self
-            cb.logger = fmi2CallbackLoggerTYPE(_fmi2_log)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(ctypes.byref(cb))
-            self._callbacks = cb
-            slave.instantiate(callbacks=cb)
+            self._callbacks = fmi2_callbacks(self, instance_name)
+            slave.instantiate(callbacks=self._callbacks, loggingOn=not self.binding.builtin)
             self._fmu = slave
         self._call(self._enter_initialization, start_time)
         for name, value in parameters.items():
@@ -120,10 +181,16 @@ class PlantFMU:
 
     def _bind_fast_path(self) -> None:
         vr_t = ctypes.c_uint32 if self.fmi_version == 3 else ctypes.c_uint
-        self._in_vr = (vr_t * len(INPUTS))(*(self.variables[n].valueReference for n in INPUTS))
-        self._out_vr = (vr_t * len(OUTPUTS))(*(self.variables[n].valueReference for n in OUTPUTS))
-        self.inputs = (ctypes.c_double * len(INPUTS))()
-        self.outputs = (ctypes.c_double * len(OUTPUTS))()
+        b = self.binding
+        self._in_slots = [i for i, role in enumerate(INPUT_ROLES) if b.inputs[role]]
+        in_names = [b.inputs[role] for role in INPUT_ROLES if b.inputs[role]]
+        self._init_outputs()
+        self._in_vr = (vr_t * len(in_names))(*(self.variables[n].valueReference for n in in_names))
+        self._out_vr = (vr_t * len(self.out_names))(*(self.variables[n].valueReference for n in self.out_names))
+        self.inputs = (ctypes.c_double * len(in_names))()
+        self._raw = self.outputs if b.builtin else (ctypes.c_double * len(self.out_names))()
+        if not b.builtin:  # a user's FMU: every output checked finite, missing roles filled in
+            self.set_inputs, self.read_outputs = self._set_some, self._read_some
         f = fmi_functions(self._fmu)
         v3 = self.fmi_version == 3
         # The same C functions through pointers without argtypes, called with ctypes objects made
@@ -134,9 +201,9 @@ class PlantFMU:
         self._step_time, self._step_size = ctypes.c_double(), ctypes.c_double()
         comp = self._fmu.component
         comp = comp if isinstance(comp, ctypes.c_void_p) else ctypes.c_void_p(comp)
-        n_in, n_out = ctypes.c_size_t(len(INPUTS)), ctypes.c_size_t(len(OUTPUTS))  # size_t in FMI 2 and 3
+        n_in, n_out = ctypes.c_size_t(len(in_names)), ctypes.c_size_t(len(self.out_names))  # size_t in FMI 2 and 3
         self._set_args = (comp, self._in_vr, n_in, self.inputs, *((n_in,) if v3 else ()))
-        self._get_args = (comp, self._out_vr, n_out, self.outputs, *((n_out,) if v3 else ()))
+        self._get_args = (comp, self._out_vr, n_out, self._raw, *((n_out,) if v3 else ()))
         if v3:
             self._flags = [ctypes.c_bool() for _ in range(3)]
             self._last_time = ctypes.c_double()
@@ -195,12 +262,24 @@ class PlantFMU:
         if self._set(*self._set_args) > 1:
             raise FmuError(self.last_message())
 
+    def _set_some(self, thrust: float, delta: float, f_wu: float = 0.0, f_wv: float = 0.0, m_wr: float = 0.0) -> None:
+        """set_inputs for a user's FMU that has only some of the inputs."""
+        values, buf = (thrust, delta, f_wu, f_wv, m_wr), self.inputs
+        for i, slot in enumerate(self._in_slots):
+            buf[i] = values[slot]
+        status = self._set(*self._set_args)
+        if status > 1:
+            raise FmuError(f"setting its inputs returned {STATUS[min(status, 4)]}: {self.last_message()}")
+
     def do_step(self, dt: float) -> None:
         """Advance the plant by dt from its current time."""
         self._step_time.value = self.time
         self._step_size.value = dt
-        if self._step(*self._step_args) > 1:
-            raise FmuError(self.last_message())
+        status = self._step(*self._step_args)
+        if status > 1:
+            raise FmuError(f"doStep at t = {self.time:.6g} s returned {STATUS[min(status, 4)]}: {self.last_message()}")
+        if self.fmi_version == 3 and self._flags[1].value:
+            raise FmuError(f"the FMU asked to terminate the simulation at t = {self.time:.6g} s: {self.last_message()}")
 
     def advance_to(self, t_end: float) -> None:
         """doStep from the current time to t_end (time is given, never accumulated)."""
@@ -212,6 +291,13 @@ class PlantFMU:
         if self._get(*self._get_args) > 1:
             raise FmuError(self.last_message())
         return self.outputs
+
+    def _read_some(self) -> ctypes.Array:
+        """read_outputs for a user's FMU (BoundOutputs)."""
+        status = self._get(*self._get_args)
+        if status > 1:
+            raise FmuError(f"getting its outputs returned {STATUS[min(status, 4)]}: {self.last_message()}")
+        return self._fill(self._raw)
 
     # -- FMU state ----------------------------------------------------------------------------
     def save_state(self) -> bytes:

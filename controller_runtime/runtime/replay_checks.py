@@ -107,15 +107,33 @@ def resimulate(stream: LogStream, tolerance: float) -> tuple[float, int, str]:
         raise UserError(f"{stream.path} holds no ticks to resimulate")
     table = scenario.table
     table["initial"] = {k: float(first[k][0]) for k in STATE_NAMES}
-    scenario = with_overrides(parse_scenario(table), duration=scenario.duration, rate=scenario.rate)
-    if round(float(first["t"][0]) * scenario.rate) != 0:  # the first chunk is lost or moved
-        return math.nan, 0, "the ticks from the start are missing (a damaged chunk): nothing to compare them with"
     with tempfile.TemporaryDirectory() as tmp:
+        _logged_fmu(stream, table, Path(tmp))
+        scenario = with_overrides(parse_scenario(table), duration=scenario.duration, rate=scenario.rate)
+        if round(float(first["t"][0]) * scenario.rate) != 0:  # the first chunk is lost or moved
+            return math.nan, 0, "the ticks from the start are missing (a damaged chunk): nothing to compare them with"
         result = run_cosim(scenario, Path(tmp) / "resimulated.mcap")
         logged, why = LogStream(stream.path), []
         worst, n = _compare(logged, LogStream(result.log_path), why)
     stopped = f"{why[0]} after {n} ticks: the ticks after it are not compared" if why else ""
     return worst, n, stopped
+
+
+def _logged_fmu(stream: LogStream, table: dict, folder: Path) -> None:
+    """A user's FMU is rerun from the copy the log carries, not from whatever its path holds now."""
+    fmu = table.get("fmu", {})
+    if not fmu.get("path"):
+        return
+    name = Path(fmu["path"]).name
+    data = stream.attachments.get(name)
+    if data is None:  # attachments come first in an acv log; read on in case this one's do not
+        for _ in stream:
+            pass
+        data = stream.attachments.get(name)
+    if data is None:
+        raise UserError(f"{stream.path} flew the FMU {name} but does not carry it: nothing to resimulate with")
+    (folder / name).write_bytes(data)
+    fmu["path"] = str(folder / name)
 
 
 def _fresh_ticks(stream: LogStream, why: list[str] | None = None):

@@ -102,8 +102,16 @@ def dotted(overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _fmu_beside(data: dict[str, Any], path: Path) -> None:
+    """[fmu] path, relative to the file that names it (a file it extends included)."""
+    fmu = data.get("fmu")
+    if isinstance(fmu, dict) and isinstance(fmu.get("path"), str) and fmu["path"]:
+        fmu["path"] = str((path.parent / fmu["path"]).resolve())
+
+
 def _resolve(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict[str, Any], str]:
     data, text = read_toml(path)
+    _fmu_beside(data, path)
     base_name = data.pop("extends", None)
     if base_name is None:
         return data, text

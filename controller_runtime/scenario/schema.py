@@ -88,10 +88,43 @@ class ModelMismatch(_Table):
     friction: Positive = 1.0
 
 
+VariableName = Annotated[str, Meta(max_length=1000)]
+
+
+class FmuVariables(_Table):
+    """[fmu.variables]: the user's FMU's variable for each role the runtime drives (runtime.plant_binding);
+    a role left out takes the built-in's name where the FMU has it; "" says the FMU has none."""
+
+    thrust: VariableName | None = None
+    rudder: VariableName | None = None
+    F_wu: VariableName | None = None
+    F_wv: VariableName | None = None
+    M_wr: VariableName | None = None
+    x: VariableName | None = None
+    y: VariableName | None = None
+    theta: VariableName | None = None
+    u: VariableName | None = None
+    v: VariableName | None = None
+    r: VariableName | None = None
+    x_dot: VariableName | None = None
+    y_dot: VariableName | None = None
+    u_dot: VariableName | None = None
+    v_dot: VariableName | None = None
+    r_dot: VariableName | None = None
+
+
 class FmuOptions(_Table):
+    """[fmu]: the plant. The built-in HovercraftPlant (fmi chooses 2 or 3; h_internal and
+    sign_epsilon are its own), or `path`, a user's FMU (relative to the scenario file), bound by
+    `variables`, started from `start` (its own names), through `interface` cs or me."""
+
     fmi: Literal[2, 3] = 3
     h_internal: Annotated[float, Meta(ge=1e-9, le=0.1)] = 1e-4  # the FMU takes at most 1e9 steps a tick
     sign_epsilon: NonNegative = 0.0
+    path: Annotated[str, Meta(max_length=4096)] = ""
+    interface: Literal["cs", "me"] = "cs"
+    variables: FmuVariables = field(default_factory=FmuVariables)
+    start: dict[VariableName, float | bool] = field(default_factory=dict)
 
 
 class DivergenceLimits(_Table):

@@ -259,6 +259,15 @@ def _quiet_at_shutdown() -> None:  # in a worker of our own cluster, as the swee
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
 
 
+def _shipped_fmu(client, spec):
+    """A user's plant FMU, sent to every worker once (a remote one has no copy of the file):
+    (its name, a future of its bytes); None for the built-in plant, which each worker builds."""
+    path = spec.scenario_for(spec.rows[0]).fmu.path if spec.rows else ""
+    if not path:
+        return None
+    return Path(path).name, client.scatter(Path(path).read_bytes(), broadcast=True)
+
+
 def _collect(client, todo, keep_logs, rows, out_dir, spec, report, progress, t0) -> None:
     """Tasks of up to MAX_RUNS_PER_TASK runs, at most IN_FLIGHT_PER_WORKER a worker at a time:
     each task's scenario tables are built as it is handed out, so memory does not grow with the
@@ -266,6 +275,7 @@ def _collect(client, todo, keep_logs, rows, out_dir, spec, report, progress, t0)
     from dask.distributed import as_completed
 
     client.run(warm_worker)
+    fmu = _shipped_fmu(client, spec)
     workers = max(1, len(client.scheduler_info().get("workers", {})))
     size = max(1, min(MAX_RUNS_PER_TASK, len(todo) // (4 * workers)))
     chunks = iter(range(0, len(todo), size))
@@ -280,7 +290,7 @@ def _collect(client, todo, keep_logs, rows, out_dir, spec, report, progress, t0)
         runs = todo[start:start + size]
         tables = [spec.scenario_for(spec.rows[i]).table for i in runs]  # decoded here: the worker only runs
         logs = [str(log_dir / f"{i}.mcap") if keep_logs else None for i in runs]
-        future = client.submit(run_rows, runs, tables, logs, pure=False)
+        future = client.submit(run_rows, runs, tables, logs, fmu, pure=False)
         futures.add(future)
         pending.add(future)
 

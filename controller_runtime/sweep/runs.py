@@ -4,6 +4,7 @@ message; nothing a run does stops the sweep."""
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -45,10 +46,30 @@ def run_row(run: int, table: dict[str, Any], log_path: str | None = None) -> dic
     return row
 
 
-def run_rows(runs: list[int], tables: list[dict[str, Any]], log_paths: list[str | None]) -> list[dict[str, Any]]:
+def run_rows(runs: list[int], tables: list[dict[str, Any]], log_paths: list[str | None],
+             fmu: tuple[str, bytes] | None = None) -> list[dict[str, Any]]:
     """Several runs in one Dask task, one after another: a task per run keeps the worker's event
-    loop busy beside the run (15 % slower runs, bench/sweep.py)."""
+    loop busy beside the run (15 % slower runs, bench/sweep.py). `fmu`: a user's plant FMU as the
+    client sent it (name, bytes), flown from this worker's own copy of it."""
+    if fmu is not None:
+        local = worker_copy(*fmu)
+        tables = [{**t, "fmu": {**t.get("fmu", {}), "path": str(local)}} for t in tables]
     return [run_row(run, table, log) for run, table, log in zip(runs, tables, log_paths, strict=True)]
+
+
+def worker_copy(name: str, data: bytes) -> Path:
+    """The FMU's bytes in this worker's folder, written once per content (a digest in the name)."""
+    import hashlib
+    import tempfile
+
+    digest = hashlib.sha256(data).hexdigest()[:16]
+    path = Path(tempfile.gettempdir()) / "acv-sweep-fmus" / f"{digest}-{Path(name).name}"
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        part = path.with_suffix(f".{os.getpid()}.part")
+        part.write_bytes(data)
+        os.replace(part, path)
+    return path
 
 
 def warm_worker() -> None:

@@ -34,8 +34,8 @@ from pathlib import Path
 
 from controller_runtime.log import sitl_outputs
 from controller_runtime.runtime import PlantFMU
+from controller_runtime.runtime.plants import open_plant, plant_fmu_path
 from controller_runtime.scenario import Scenario
-from fmu_plant.build import ensure_fmu
 from hil.craft.calibration import ActuatorCalibration
 from hil.craft.frames import imu_frd, yaw_from_heading
 from hil.sitl.physics_log import log_step, open_physics_log, served
@@ -118,7 +118,7 @@ class SitlPhysics:
     def _reset(self) -> None:
         if self.plant is not None:
             self.plant.close()
-        self.plant = PlantFMU(self.fmu_path, self.scenario.plant_parameters(), instance_name="sitl")
+        self.plant = open_plant(self.scenario, self.fmu_path, instance_name="sitl")
         self.last_count: int | None = None
         self.rate: int | None = None
         self.t_rate0 = 0.0  # time at which the current frame rate began
@@ -251,7 +251,7 @@ def run_sitl_physics(scenario: Scenario, calibration: ActuatorCalibration, host:
                      fmu_path: Path | None = None) -> Counters:
     """`acv sitl-physics`: serve SITL and log every frame (/acv/tick with the plant's state and
     the applied commands, /sitl/servo with the raw PWM); the log is finished however it ends."""
-    fmu = fmu_path or ensure_fmu(scenario.fmu.fmi)
+    fmu = fmu_path or plant_fmu_path(scenario)
     log = open_physics_log(scenario, calibration, fmu, out, "driven by SITL frames",
                            "physics backend of ArduPilot SITL (JSON)", sitl_outputs.SERVO_CHANNEL)
     physics = SitlPhysics(fmu, scenario, calibration)

@@ -25,6 +25,7 @@ from controller_runtime.log import mavlink_frames
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
 from controller_runtime.runtime import ClosedLoop, Executive, default_log_path, reference_path, run_metadata
+from controller_runtime.runtime.plants import plant_fmu_path
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.runtime.stop_signals import stop_of
 from controller_runtime.scenario import Scenario
@@ -151,10 +152,9 @@ class HilBridge:
 
     # -- the run -----------------------------------------------------------------------------
     def _spec(self) -> LogSpec:
-        from fmu_plant.build import ensure_fmu
 
         cfg = self.cfg
-        fmu = ensure_fmu(self.scenario.fmu.fmi)  # the plant a resimulation of this run uses
+        fmu = plant_fmu_path(self.scenario)  # the plant a resimulation of this run uses
         return LogSpec(path=self.out, start_ns=time.time_ns(),
                        metadata=run_metadata(self.scenario, "wall", "wall clock", link=cfg.url, autopilot=cfg.autopilot,
                                              method=cfg.method, dry_run=cfg.dry_run, calibration=self.cal.describe(),

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from controller_runtime.runtime.plants import open_plant
 from hil.craft.calibration import ActuatorCalibration
 from hil.mavlink.dialect import mavlink
 from hil.px4.sensors import Home, SensorModel, SensorNoise
@@ -78,10 +79,8 @@ class Px4Physics:
 
     def start(self) -> None:
         """A fresh plant and sensors, for a PX4 that has just connected."""
-        from controller_runtime.runtime import PlantFMU
-
         self.close()
-        self.plant = PlantFMU(self.fmu_path, self.scenario.plant_parameters(), instance_name="px4")
+        self.plant = open_plant(self.scenario, self.fmu_path, instance_name="px4")
         self.sensors_model = SensorModel(self.home, self.noise, self.seed + self.counters.connections)
         self.counters.connections += 1
         self.k = 0

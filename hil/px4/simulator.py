@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from controller_runtime.log import sitl_outputs
-from fmu_plant.build import ensure_fmu
+from controller_runtime.runtime.plants import plant_fmu_path
 from hil.mavlink.dialect import mavlink
 from hil.px4.airframe import AIRFRAME
 from hil.px4.physics import STEP_US, WAIT_S, Px4Physics
@@ -117,7 +117,7 @@ def run_px4_physics(scenario, calibration, host: str, port: int, out: Path, dura
                     speed: float = 1.0, seed: int = 1, stop=lambda: False, ready=None, fmu_path: Path | None = None):
     """`acv px4-physics`: serve PX4 and log every step (/acv/tick with the plant's state and the
     applied commands, /sitl/controls with PX4's raw controls); the log is finished however it ends."""
-    fmu = fmu_path or ensure_fmu(scenario.fmu.fmi)
+    fmu = fmu_path or plant_fmu_path(scenario)
     log = open_physics_log(scenario, calibration, fmu, out, "driven by PX4's HIL_SENSOR clock",
                            "simulator of PX4 SITL (simulator_mavlink)", sitl_outputs.CONTROLS_CHANNEL,
                            attachments=(AIRFRAME,), seed=seed)

@@ -27,9 +27,9 @@ from controller_runtime.errors import UserError
 from controller_runtime.log import mavlink_frames, sitl_plant
 from controller_runtime.log.writer import LogSpec, RunLog
 from controller_runtime.runtime import reference_path, run_metadata, stop_signals
+from controller_runtime.runtime.plants import plant_fmu_path
 from controller_runtime.runtime.realtime import control_cpu_split
 from controller_runtime.scenario import Scenario
-from fmu_plant.build import ensure_fmu
 from hil.bridge.bridge import BridgeConfig, BridgeResult, HilBridge
 from hil.bridge.preflight import Refused
 from hil.craft.calibration import ActuatorCalibration, calibration_of
@@ -165,7 +165,7 @@ def fly(autopilot: Autopilot, scenario: Scenario, config: BridgeConfig, out: Pat
         raise UserError(f"--emulate-link needs a MAVLink link over TCP, and {autopilot.label}'s is not")
     config.url = f"tcp:127.0.0.1:{EMULATED_PORT}" if emulate else autopilot.url
     bridge = HilBridge(scenario, config, out, say)
-    fmu = ensure_fmu(scenario.fmu.fmi)
+    fmu = plant_fmu_path(scenario)
     log = open_sitl_log(scenario, config, bridge, fmu, autopilot, emulate_link=emulate.text if emulate else "")
     ctx = mp.get_context("fork")
     flags = PhysicsFlags(SharedFlag(ctx), SharedFlag(ctx), SharedFlag(ctx), ctx.Value("i", 0, lock=False))

@@ -20,7 +20,8 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from controller_runtime.runtime import Executive, PlantFMU, Task, WallClock
+from controller_runtime.runtime import Executive, Task, WallClock
+from controller_runtime.runtime.plants import open_plant
 from controller_runtime.runtime.realtime import realtime_settings
 from controller_runtime.scenario import Scenario
 from hil.craft.calibration import ActuatorCalibration, calibration_of
@@ -72,7 +73,7 @@ class SimulatedVehicle:
         self.conn = connect(url, source_system=system_id, source_component=1)
         if signing_key is not None:  # then unsigned or wrongly signed frames are refused
             install_signing(self.conn, signing_key)
-        self.plant = PlantFMU(fmu_path, scenario.plant_parameters(), instance_name="vehicle")
+        self.plant = open_plant(scenario, fmu_path, instance_name="vehicle")
         self.counters = VehicleCounters()
         self.armed = False
         self.custom_mode = self.flavour.boot_mode()
