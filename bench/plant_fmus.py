@@ -8,16 +8,20 @@ measured side by side in one run, alternately over R rounds (medians):
   RK4 at 0.1 ms in Python), and its PythonFMU3 (FMI 3) twin.
 
 It also prints each plant's largest position difference from the first (the check that all five
-fly the same craft). usage: python bench/plant_fmus.py [--rounds R] [--seconds S]"""
+fly the same craft). With --effects it prints instead what a first-order thrust lag of 0.2 s and
+a rudder rate limit of 1 rad/s do, alone and together, to the paper scenario and to the vehicle
+scenario, the controller unchanged (the PythonFMU3 craft; RMS position error over the second half).
+
+usage: python bench/plant_fmus.py [--rounds R] [--seconds S] [--effects]"""
 
 from __future__ import annotations
 
 import argparse
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,8 +32,6 @@ sys.path.insert(0, str(ROOT / "tests"))
 from helpers.craft_fmus import VARIABLES, craft_fmu  # noqa: E402
 
 from controller_runtime.log.reader import read_run  # noqa: E402
-from controller_runtime.runtime import run_cosim  # noqa: E402
-from controller_runtime.scenario import load_scenario  # noqa: E402
 
 
 def _craft_scenario(folder: Path, fmi: int) -> Path:
@@ -41,38 +43,70 @@ def _craft_scenario(folder: Path, fmi: int) -> Path:
     return path
 
 
-def _run(kind: str, scenario, out: Path) -> tuple[float, np.ndarray]:
-    if kind == "built-in, Python loop":
-        os.environ["ACV_NATIVE"] = "0"
-    try:
-        t0 = time.perf_counter()
-        result = run_cosim(scenario, out)
-        wall = time.perf_counter() - t0
-    finally:
-        os.environ.pop("ACV_NATIVE", None)
-    assert result.status == "completed", result.message
-    ticks = read_run(out).ticks
-    return result.ticks / wall, np.column_stack([ticks["x"], ticks["y"]])
+def _run(kind: str, args: list[str], out: Path) -> tuple[float, np.ndarray]:
+    """One `acv sim` process (PythonFMU's and PythonFMU3's libraries cannot share one); its
+    ticks per second of the loop's own wall time, and its path."""
+    env = {**os.environ, **({"ACV_NATIVE": "0"} if kind == "built-in, Python loop" else {})}
+    run = subprocess.run([sys.executable, "-m", "controller_runtime.cli", "sim", *args, "--out", str(out)],
+                         capture_output=True, text=True, env=env, cwd=ROOT)
+    assert run.returncode == 0, run.stdout + run.stderr
+    record = read_run(out)
+    result = record.result()
+    return result["ticks"] / result["wall_s"], np.column_stack([record.ticks["x"], record.ticks["y"]])
+
+
+CASES = {"ideal": "", "thrust lag 0.2 s": "thrust_lag = 0.2", "rudder 1 rad/s": "rudder_rate = 1.0",
+         "both": "thrust_lag = 0.2\nrudder_rate = 1.0"}
+
+
+def effects(folder: Path) -> None:
+    fmu = craft_fmu(folder / "fmi3", 3)
+    variables = "\n".join(f'{k} = "{v}"' for k, v in VARIABLES.items() if k not in ("F_wu", "F_wv", "M_wr"))
+    starts = {"paper": "east0 = 0.5\nnorth0 = -0.5", "vehicle": "north0 = -3.3\nthrust_max = 2.0\nrudder_max = 0.5"}
+    print(f"{'scenario':<10}{'plant':<20}{'status':<22}{'RMS, 2nd half [m]':>18}")
+    for scenario, start in starts.items():
+        for case, extra in CASES.items():
+            path = folder / f"{scenario}-{case.split()[0]}.toml"
+            path.write_text(f'extends = "{scenario}"\n[fmu]\npath = "{fmu}"\n[fmu.variables]\n{variables}\n'
+                            f"[fmu.start]\n{start}\n{extra}\n")
+            out = folder / "effect.mcap"
+            run = subprocess.run([sys.executable, "-m", "controller_runtime.cli", "sim", "--config", str(path),
+                                  "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
+            record = read_run(out)
+            status = record.result()["status"]
+            ticks = record.ticks
+            late = ticks[ticks["t"] >= ticks["t"][-1] / 2]
+            rms = float(np.sqrt(np.mean(late["x_e"] ** 2 + late["y_e"] ** 2)))
+            when = f" at {ticks['t'][-1]:.2f} s" if status != "completed" else ""
+            shown = rms if status == "completed" else float("nan")
+            print(f"{scenario:<10}{case:<20}{status + when:<22}{shown:>10.2e}")
+            assert run.returncode in (0, 3), run.stderr
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds a run (default 10)")
+    parser.add_argument("--effects", action="store_true", help="what a thrust lag and a rudder rate limit do")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        over = {"duration": args.seconds}
-        kinds = {"built-in, C loop": load_scenario("paper", overrides=over),
-                 "built-in, Python loop": load_scenario("paper", overrides=over),
-                 "built-in, model exchange": load_scenario("paper", overrides={**over, "fmu.interface": "me"}),
-                 "PythonFMU (FMI 2)": load_scenario(config=_craft_scenario(folder, 2), overrides=over),
-                 "PythonFMU3 (FMI 3)": load_scenario(config=_craft_scenario(folder, 3), overrides=over)}
+        if args.effects:
+            effects(folder)
+            return
+        me = folder / "me.toml"
+        me.write_text('extends = "paper"\n[fmu]\ninterface = "me"\n')
+        duration = ["--duration", f"{args.seconds:g}"]
+        kinds = {"built-in, C loop": ["--scenario", "paper", *duration],
+                 "built-in, Python loop": ["--scenario", "paper", *duration],
+                 "built-in, model exchange": ["--config", str(me), *duration],
+                 "PythonFMU (FMI 2)": ["--config", str(_craft_scenario(folder, 2)), *duration],
+                 "PythonFMU3 (FMI 3)": ["--config", str(_craft_scenario(folder, 3)), *duration]}
         rates: dict[str, list[float]] = {k: [] for k in kinds}
         paths: dict[str, np.ndarray] = {}
         for _ in range(args.rounds):
-            for kind, scenario in kinds.items():
-                rate, path = _run(kind, scenario, folder / "run.mcap")
+            for kind, sim_args in kinds.items():
+                rate, path = _run(kind, sim_args, folder / "run.mcap")
                 rates[kind].append(rate)
                 paths[kind] = path
         first = next(iter(kinds))
