@@ -22,7 +22,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from controller_runtime.cli import commands_hil, commands_sim, commands_sitl, commands_sweep
+    from controller_runtime.cli import commands_hil, commands_identify, commands_sim, commands_sitl, commands_sweep
 
     parser = _Parser(prog="acv", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -30,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands_hil.add(sub)
     commands_sitl.add(sub)
     commands_sweep.add(sub)
+    commands_identify.add(sub)
     return parser
 
 

@@ -28,9 +28,10 @@ class VehicleModel(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     d_vs: NonNegative = 0.01
     d_rs: NonNegative = 0.0005
 
-    def scaled(self, mass: float = 1.0, friction: float = 1.0) -> VehicleModel:
-        """The same vehicle with mass/inertia and every friction coefficient scaled (mismatch studies)."""
-        return VehicleModel(m=self.m * mass, J=self.J * mass, a=self.a, b_f=self.b_f,
+    def scaled(self, mass: float = 1.0, friction: float = 1.0, lever: float = 1.0) -> VehicleModel:
+        """The same vehicle with mass/inertia, every friction coefficient and the rudder's lever
+        arm scaled (mismatch studies)."""
+        return VehicleModel(m=self.m * mass, J=self.J * mass, a=self.a * lever, b_f=self.b_f,
                             d_u=self.d_u * friction, d_v=self.d_v * friction, d_r=self.d_r * friction,
                             d_us=self.d_us * friction, d_vs=self.d_vs * friction, d_rs=self.d_rs * friction)
 

@@ -37,6 +37,28 @@ def check_command(k: int, t: float, thrust: float, delta: float, limits: Diverge
                                   f"{'is not finite' if not math.isfinite(value) else f'beyond {bound:g}'}")
 
 
+class Prbs:
+    """The scenario's [excitation]: +-amplitude on thrust and rudder, a seeded draw each `hold`
+    seconds (drawn once, for the whole run), the sums clipped to the actuator limits."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        import random
+
+        e = scenario.config.excitation
+        self.hold, self.thrust, self.rudder, self.limits = e.hold, e.thrust, e.rudder, scenario.limits
+        draw = random.Random(e.seed)
+        n = int(scenario.duration / e.hold) + 2
+        self.signs = [(draw.choice((-1.0, 1.0)), draw.choice((-1.0, 1.0))) for _ in range(n)]
+
+    def add(self, t: float, thrust: float, delta: float) -> tuple[float, float]:
+        st, sd = self.signs[min(int(t / self.hold), len(self.signs) - 1)]
+        thrust, delta = thrust + st * self.thrust, delta + sd * self.rudder
+        if self.limits.enabled:
+            thrust = min(max(thrust, 0.0), self.limits.T_max)
+            delta = min(max(delta, -self.limits.delta_max), self.limits.delta_max)
+        return thrust, delta
+
+
 class ClosedLoop:
     """The controller and reference of a scenario, with preallocated buffers. `bound` is the
     (T_max, delta_max) of a link that carries the commands (HIL), applied after the controller."""
@@ -46,6 +68,7 @@ class ClosedLoop:
         self.reference = scenario.build_reference()
         self.divergence = scenario.divergence
         self.bound = bound
+        self.excitation = Prbs(scenario) if scenario.config.excitation.active() else None
         self.ref = [0.0] * 6
         self.state = [0.0] * 6
 
@@ -62,6 +85,8 @@ class ClosedLoop:
         except ArithmeticError as exc:
             raise DivergenceError(f"tick {tick} (t = {t:.3f} s): controller arithmetic failed ({exc})") from None
         check_command(tick, t, thrust, delta, self.divergence)
+        if self.excitation is not None:
+            thrust, delta = self.excitation.add(t, thrust, delta)
         if self.bound is not None:
             thrust, delta = bound_command(thrust, delta, *self.bound)
         return thrust, delta, d

@@ -111,6 +111,8 @@ def unsupported(loop: ClosedLoop, tasks: list[Any], sink: Any) -> str:
         return f"reference {loop.reference.name} has no C version"
     if [t.name for t in tasks] != list(TASKS) or loop.bound is not None:
         return "a task table of its own"
+    if loop.excitation is not None:
+        return "an excitation added to the commands"
     if not hasattr(sink, "native_target"):
         return "a log without a C target"
     return ""

@@ -56,7 +56,7 @@ class Scenario:
     def plant(self) -> VehicleModel:
         """The simulated vehicle: `vehicle` scaled by [model_mismatch]."""
         mm = self.config.model_mismatch
-        return self.config.vehicle.scaled(mass=mm.mass, friction=mm.friction)
+        return self.config.vehicle.scaled(mass=mm.mass, friction=mm.friction, lever=mm.lever)
 
     @property
     def limits(self) -> ActuatorLimits:

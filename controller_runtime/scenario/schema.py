@@ -82,10 +82,26 @@ class Limits(_Table):
 
 
 class ModelMismatch(_Table):
-    """The plant's factors against the controller's nominal model."""
+    """The plant's factors against the controller's nominal model: mass (m and J), friction (every
+    drag and Coulomb term), lever (a, the rudder's arm)."""
 
     mass: Positive = 1.0
     friction: Positive = 1.0
+    lever: Positive = 1.0
+
+
+class Excitation(_Table):
+    """[excitation]: a pseudo-random binary sequence added to the commands, for identification
+    (acv identify): each `hold` seconds thrust and rudder each step by +-amplitude (a seeded
+    draw), and the sums are clipped to the actuator limits. Amplitudes 0: off."""
+
+    thrust: NonNegative = 0.0  # N
+    rudder: NonNegative = 0.0  # rad
+    hold: Annotated[float, Meta(ge=0.01, le=100.0)] = 0.5  # s
+    seed: Annotated[int, Meta(ge=0, le=2**31 - 1)] = 1
+
+    def active(self) -> bool:
+        return self.thrust > 0 or self.rudder > 0
 
 
 VariableName = Annotated[str, Meta(max_length=1000)]
@@ -185,6 +201,7 @@ class ScenarioConfig(_Table):
     reference: ReferenceParams = field(default_factory=PaperParams)
     disturbance: Disturbance = field(default_factory=Disturbance)
     model_mismatch: ModelMismatch = field(default_factory=ModelMismatch)
+    excitation: Excitation = field(default_factory=Excitation)
     fmu: FmuOptions = field(default_factory=FmuOptions)
     divergence: DivergenceLimits = field(default_factory=DivergenceLimits)
     calibration: Calibration = field(default_factory=Calibration)
