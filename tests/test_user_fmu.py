@@ -13,6 +13,7 @@ import shutil
 import struct
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -175,13 +176,18 @@ def test_a_failing_fmu_is_the_fmus_failure_said_so_with_the_log_finished(tmp_pat
 
 def test_a_crash_of_the_fmus_library_leaves_a_finished_log(tmp_path):
     fmu = failing_fmu(tmp_path / "fmus", "crash")
-    run = subprocess.run([sys.executable, "-m", "controller_runtime.cli", "sim", "--config",
-                          str(scenario_file(tmp_path / "s", fmu)), "--out", str(tmp_path / "crashed.mcap")],
-                         capture_output=True, text=True, timeout=120)
-    assert run.returncode < 0 or run.returncode > 128, run.stdout + run.stderr  # died of the signal
-    assert "Segmentation fault" in run.stderr  # faulthandler says where
+    proc = subprocess.Popen([sys.executable, "-m", "controller_runtime.cli", "sim", "--config",
+                             str(scenario_file(tmp_path / "s", fmu)), "--out", str(tmp_path / "crashed.mcap")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode < 0 or proc.returncode > 128, out + err  # died of the signal
+    assert "Segmentation fault" in err and "plant_fmu.py" in err  # faulthandler says where: in the FMU's call
+    deadline = time.monotonic() + 30  # the log's writer, orphaned, finishes the file and removes the ring
+    while time.monotonic() < deadline and list(Path("/dev/shm").glob(f"acv_ring_{proc.pid}_*")):
+        time.sleep(0.1)
+    assert not list(Path("/dev/shm").glob(f"acv_ring_{proc.pid}_*")), "the crashed run's ring was left in /dev/shm"
     record = read_run(tmp_path / "crashed.mcap")
-    assert record.ticks.size >= 40  # what was flown before the crash is on disk
+    assert record.complete and record.ticks.size >= 40  # what was flown before the crash is on disk
 
 
 @pytest.mark.parametrize("fmi", [2, 3])

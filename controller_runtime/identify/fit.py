@@ -70,7 +70,7 @@ def equation_error(flight: Flight, nominal: dict[str, float]) -> dict[str, float
         window = max(5, round(0.2 / dt) | 1)
         if seg.t.size <= window:
             continue
-        u, v, r = seg.state[:, 3], seg.state[:, 4], seg.state[:, 5]
+        u, v, r = (np.interp(seg.t + flight.ages[k], seg.t, seg.state[:, k]) for k in (3, 4, 5))  # ages undone
         du, dv, dr = (savgol_filter(z, window, 3, deriv=1, delta=dt) for z in (u, v, r))
         thrust, delta = _limits(flight, _delayed(seg, flight.command_delay)).T
         fx, fy = nominal["b_f"] * thrust * np.cos(delta), nominal["b_f"] * thrust * np.sin(delta)
@@ -126,12 +126,19 @@ def simulate(fmu_path, base: dict, values: dict[str, float], win: Segment, limit
     return out
 
 
-def _residuals(fmu_path, base, held, names, scales, wins, limits):
+def aged(t: np.ndarray, sim: np.ndarray, ages) -> np.ndarray:
+    """The simulated state as a link measures it: each part `ages` seconds old at each tick."""
+    if not any(ages):
+        return sim
+    return np.column_stack([np.interp(t - age, t, sim[:, i]) for i, age in enumerate(ages)])
+
+
+def _residuals(fmu_path, base, held, names, scales, wins, limits, ages=(0.0,) * 6):
     def f(p: np.ndarray) -> np.ndarray:
         values = {**held, **dict(zip(names, p, strict=True))}
         parts = []
         for win in wins:
-            sim = simulate(fmu_path, base, values, win, limits)
+            sim = aged(win.t, simulate(fmu_path, base, values, win, limits), ages)
             err = sim - win.state
             err[:, 2] = np.angle(np.exp(1j * err[:, 2]))  # heading error wrapped to (-pi, pi]
             parts.append((err[1:] / scales).ravel())
@@ -172,7 +179,7 @@ def fit(flight: Flight, names: list[str] | None, fmu_path, base: dict, nominal: 
     undetermined: list[str] = []
     while True:
         held = {k: v for k, v in start.items() if k not in names}
-        f = _residuals(fmu_path, base, held, names, scales, wins, flight.scenario.limits)
+        f = _residuals(fmu_path, base, held, names, scales, wins, flight.scenario.limits, flight.ages)
         x0 = np.array([start[n] for n in names])
         res = least_squares(f, x0, bounds=(np.full(len(names), 1e-9), np.full(len(names), np.inf)),
                             x_scale=np.abs(x0) + 1e-6, diff_step=1e-4, xtol=1e-10, ftol=1e-10, max_nfev=60)

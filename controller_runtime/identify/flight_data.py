@@ -45,6 +45,7 @@ class Flight:
     segments: list[Segment]
     command_delay: float  # s: the link's, from the run's scenario (0 in acv sim)
     rate: float
+    ages: tuple[float, ...] = (0.0,) * 6  # s: how old each measured state is (x, y, theta, u, v, r)
 
     @property
     def seconds(self) -> float:
@@ -60,7 +61,7 @@ def _segments(t: np.ndarray, state: np.ndarray, commands: np.ndarray, fresh: np.
 
 def read_flight(paths: list[Path], t_from: float | None = None, t_to: float | None = None) -> Flight:
     """The flights of `paths` (acv sim, hil or sitl logs), between t_from and t_to [s]."""
-    scenario, segments, delay, rate = None, [], 0.0, 0.0
+    scenario, segments, delay, rate, ages = None, [], 0.0, 0.0, (0.0,) * 6
     for path in paths:
         if not Path(path).is_file():
             raise UserError(f"{path}: no such file")
@@ -78,6 +79,9 @@ def read_flight(paths: list[Path], t_from: float | None = None, t_to: float | No
         scenario = scenario or run
         ctrl = run.config.controller
         delay, rate = float(getattr(ctrl, "command_delay", 0.0)), run.rate
+        age = getattr(ctrl, "state_age", None)
+        if age is not None:
+            ages = (age.position, age.position, age.heading, age.velocity, age.velocity, age.yaw_rate)
         t = ticks["t"].astype(float)
         state = np.column_stack([ticks[n] for n in STATE_NAMES]).astype(float)
         commands = np.column_stack([ticks["thrust"], ticks["delta"]]).astype(float)
@@ -91,7 +95,7 @@ def read_flight(paths: list[Path], t_from: float | None = None, t_to: float | No
         if t_to is not None:
             fresh &= t <= t_to
         segments += list(_segments(t, state, commands, fresh, Path(path).name))
-    flight = Flight(scenario, segments, delay, rate)
+    flight = Flight(scenario, segments, delay, rate, tuple(float(a) for a in ages))
     if flight.seconds < MIN_SECONDS:
         raise UserError(f"{flight.seconds:.1f} s of fresh ticks between --from and --to: a fit needs at least "
                         f"{MIN_SECONDS:g} s of flight")

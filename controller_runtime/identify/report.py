@@ -12,7 +12,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from controller_runtime.identify.fit import PARAMETERS, WINDOW_S, Fit, fit, simulate, windows
+from controller_runtime.identify.fit import PARAMETERS, WINDOW_S, Fit, aged, fit, simulate, windows
 from controller_runtime.identify.flight_data import Flight, Segment, read_flight
 from controller_runtime.scenario import Scenario, parse_scenario
 
@@ -35,8 +35,8 @@ def _split(flight: Flight) -> tuple[Flight, Flight]:
         fit_part.append(Segment(s.t[first], s.state[first], s.commands[first], s.source))
         if rest.sum() >= 10:
             held_out.append(Segment(s.t[rest], s.state[rest], s.commands[rest], s.source))
-    return (Flight(flight.scenario, fit_part, flight.command_delay, flight.rate),
-            Flight(flight.scenario, held_out, flight.command_delay, flight.rate))
+    return (Flight(flight.scenario, fit_part, flight.command_delay, flight.rate, flight.ages),
+            Flight(flight.scenario, held_out, flight.command_delay, flight.rate, flight.ages))
 
 
 def nominal_scenario(scenario: Scenario) -> Scenario:
@@ -49,7 +49,7 @@ def nominal_scenario(scenario: Scenario) -> Scenario:
 def validate(flight: Flight, values: dict[str, float], fmu_path, base: dict) -> Validation:
     v = Validation([], [], [], [])
     for win in windows(flight, WINDOW_S):
-        sim = simulate(fmu_path, base, values, win, flight.scenario.limits)
+        sim = aged(win.t, simulate(fmu_path, base, values, win, flight.scenario.limits), flight.ages)
         d = sim - win.state
         v.rms_position.append(float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))))
         v.rms_heading.append(float(np.sqrt(np.mean(np.angle(np.exp(1j * d[:, 2])) ** 2))))
@@ -74,8 +74,9 @@ def identify(paths: list[Path], names: list[str] | None, t_from=None, t_to=None)
 def report_lines(flight: Flight, result: Fit, validation: Validation) -> list[str]:
     nominal = msgspec.structs.asdict(flight.scenario.vehicle)
     lines = [f"fitted on {FIT_SHARE:.0%} of {flight.seconds:.1f} s of flight ({len(flight.segments)} segments), "
-             f"command delay {flight.command_delay * 1e3:.0f} ms; output error through the plant FMU in "
-             f"{WINDOW_S:g} s windows (normalized RMS residual {result.rms:.3g})",
+             f"command delay {flight.command_delay * 1e3:.0f} ms, state ages "
+             f"{', '.join(f'{a * 1e3:.0f}' for a in flight.ages)} ms (the run's scenario); output error through "
+             f"the plant FMU in {WINDOW_S:g} s windows (normalized RMS residual {result.rms:.3g})",
              f"{'parameter':<10}{'fitted':>12}{'95 % +-':>12}{'scenario':>12}"]
     for name in PARAMETERS:
         value = result.values[name]
