@@ -162,3 +162,22 @@ def test_a_damaged_log_is_exit_11(flown, tmp_path):
 def test_the_user_error_names_a_missing_file(tmp_path):
     with pytest.raises(UserError, match="no such file"):
         read_flight([tmp_path / "none.mcap"])
+
+
+def test_a_flight_of_a_scenario_file_gives_a_whole_scenario_file(flown, tmp_path):
+    """A run whose scenario is no built-in: the fitted file holds the run's whole scenario, as it
+    was resolved, with [vehicle] replaced; it loads and flies as that scenario does."""
+    from controller_runtime.identify.fit import Fit
+    from controller_runtime.identify.report import write_scenario
+    from controller_runtime.scenario import parse_scenario
+
+    flight = read_flight([flown])
+    flight.scenario = parse_scenario({**flight.scenario.table, "name": "my_craft"})
+    values = {**{k: getattr(flight.scenario.vehicle, k) for k in ("m", "J", "a", "b_f", "d_u", "d_v", "d_r", "d_us",
+                                                                  "d_vs", "d_rs")}, "m": 0.7}
+    write_scenario(tmp_path / "craft.toml", flight, Fit(values, ["m"], {"m": 0.01}, np.eye(1)), [flown])
+    again = load_scenario(config=tmp_path / "craft.toml")
+    assert again.name == "my_craft_identified" and again.vehicle.m == 0.7
+    assert again.config.model_mismatch.mass == 1.0
+    for table in ("controller", "reference", "limits", "excitation", "initial"):
+        assert again.table[table] == flight.scenario.table[table], table

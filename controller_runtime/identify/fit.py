@@ -8,7 +8,12 @@ What a flight can determine: eq. (3) holds m, d_u, d_us, d_v, d_vs only over b_f
 scale, the calibration's), and J, d_r, d_rs only over a * b_f. So b_f and one of J and a are held
 (by default a, a length one measures); a fit of both J and a is refused. A parameter whose 95 %
 interval is wider than IDENTIFIABLE of its value is not determined by these data: asked for by
-name it is refused, named; in the default set it is held at the scenario's value and said so."""
+name it is refused, named; in the default set it is held at the scenario's value and said so.
+
+The measured velocity's scale is fitted beside them, a nuisance (VELOCITY_SCALE): an autopilot's
+estimator need not keep its velocity and its positions consistent (ArduPilot's EKF3 in SITL reads
+the speed 9 % low, docs/vehicle_controller.md, the velocity trim); positions and heading then
+decide. From an acv sim log it comes out 1."""
 
 from __future__ import annotations
 
@@ -37,6 +42,7 @@ class Fit:
     held_undetermined: list[str] = field(default_factory=list)
     rms: float = 0.0  # of the normalized residuals
     equation_error: dict[str, float] = field(default_factory=dict)
+    velocity_scale: tuple[float, float] = (1.0, 0.0)  # fitted, its 95 % half-width
 
 
 def check_fit_names(names: list[str]) -> None:
@@ -135,10 +141,11 @@ def aged(t: np.ndarray, sim: np.ndarray, ages) -> np.ndarray:
 
 def _residuals(fmu_path, base, held, names, scales, wins, limits, ages=(0.0,) * 6):
     def f(p: np.ndarray) -> np.ndarray:
-        values = {**held, **dict(zip(names, p, strict=True))}
+        values, scale = {**held, **dict(zip(names, p[:-1], strict=True))}, p[-1]
         parts = []
         for win in wins:
             sim = aged(win.t, simulate(fmu_path, base, values, win, limits), ages)
+            sim[:, 3:5] *= scale  # the measured velocity's scale (VELOCITY_SCALE)
             err = sim - win.state
             err[:, 2] = np.angle(np.exp(1j * err[:, 2]))  # heading error wrapped to (-pi, pi]
             parts.append((err[1:] / scales).ravel())
@@ -180,13 +187,13 @@ def fit(flight: Flight, names: list[str] | None, fmu_path, base: dict, nominal: 
     while True:
         held = {k: v for k, v in start.items() if k not in names}
         f = _residuals(fmu_path, base, held, names, scales, wins, flight.scenario.limits, flight.ages)
-        x0 = np.array([start[n] for n in names])
-        res = least_squares(f, x0, bounds=(np.full(len(names), 1e-9), np.full(len(names), np.inf)),
+        x0 = np.array([*(start[n] for n in names), 1.0])
+        res = least_squares(f, x0, bounds=([*(1e-9 for _ in names), 0.5], [*(np.inf for _ in names), 1.5]),
                             x_scale=np.abs(x0) + 1e-6, diff_step=1e-4, xtol=1e-10, ftol=1e-10, max_nfev=60)
-        cov = _covariance(res.jac, res.fun, len(names))
+        cov = _covariance(res.jac, res.fun, len(names) + 1)
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))
         half = Z95 * sd
-        wide = [n for n, h, x in zip(names, half, res.x, strict=True) if not h <= IDENTIFIABLE * abs(x)]
+        wide = [n for n, h, x in zip(names, half[:-1], res.x[:-1], strict=True) if not h <= IDENTIFIABLE * abs(x)]
         if not wide:
             break
         if explicit:
@@ -199,8 +206,10 @@ def fit(flight: Flight, names: list[str] | None, fmu_path, base: dict, nominal: 
         start.update({n: nominal[n] for n in wide})
         if not names:
             raise UserError("these logs determine none of the parameters: fly the built-in scenario identify")
-    values = {**held, **dict(zip(names, (float(x) for x in res.x), strict=True))}
-    corr = cov / np.outer(sd + 1e-300, sd + 1e-300)
+    values = {**held, **dict(zip(names, (float(x) for x in res.x[:-1]), strict=True))}
+    n = len(names)
+    corr = cov[:n, :n] / np.outer(sd[:n] + 1e-300, sd[:n] + 1e-300)
     return Fit(values={k: values[k] for k in PARAMETERS}, fitted=names,
-               interval=dict(zip(names, (float(h) for h in half), strict=True)), correlation=corr,
-               held_undetermined=undetermined, rms=float(np.sqrt(np.mean(res.fun ** 2))), equation_error=eq)
+               interval=dict(zip(names, (float(h) for h in half[:n]), strict=True)), correlation=corr,
+               held_undetermined=undetermined, rms=float(np.sqrt(np.mean(res.fun ** 2))), equation_error=eq,
+               velocity_scale=(float(res.x[-1]), float(half[-1])))

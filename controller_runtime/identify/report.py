@@ -87,6 +87,8 @@ def report_lines(flight: Flight, result: Fit, validation: Validation) -> list[st
             lines.append(f"{name:<10}{value:>12.5g}{'':>12}{nominal[name]:>12.5g}   {why}")
     strong = [(result.fitted[i], result.fitted[j], result.correlation[i, j]) for i in range(len(result.fitted))
               for j in range(i + 1, len(result.fitted)) if abs(result.correlation[i, j]) > 0.8]
+    k, k_half = result.velocity_scale
+    lines.append(f"the measured velocity's scale (the estimator's): {k:.4f} +- {k_half:.2g}")
     lines.append("correlations beyond 0.8: " + (", ".join(f"{a}-{b} {c:+.2f}" for a, b, c in strong) or "none"))
     if validation.rms_position:
         lines.append(f"validation on the held-out {1 - FIT_SHARE:.0%}, open loop from the measured state in "
@@ -128,10 +130,10 @@ def _value(v) -> str:
 
 
 def _toml(table: dict, prefix: str = "") -> list[str]:
-    plain = [f"{k} = {_value(v)}" for k, v in table.items() if not isinstance(v, dict)]
+    plain = [f"{k} = {_value(v)}" for k, v in table.items() if not isinstance(v, dict) and v is not None]
     lines = ([f"[{prefix}]"] if prefix and plain else []) + plain
     for k, v in table.items():
-        if isinstance(v, dict):
+        if isinstance(v, dict) and v:
             lines += ["", *_toml(v, f"{prefix}.{k}" if prefix else k)]
     return lines
 
