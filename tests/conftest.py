@@ -166,8 +166,8 @@ def wait_for_ticks(path: Path, ticks: int = 200, timeout: float = 30.0) -> None:
 
 # Tests over 5 s in a fresh-clone run on 2 CPUs (their fixtures' setup counted), marked `slow` here in
 # one list (`make test-fast` leaves them out); whole modules where most of their tests are.
-SLOW_MODULES = {"test_nmpc.py", "test_optimal_bound.py", "test_replay.py", "test_stop_signals.py", "test_sweep.py",
-                "test_sweep_attacks.py", "test_vehicle_controller.py", "test_vehicle_sim.py"}
+SLOW_MODULES = {"test_identify.py", "test_nmpc.py", "test_optimal_bound.py", "test_replay.py", "test_stop_signals.py",
+                "test_sweep.py", "test_sweep_attacks.py", "test_vehicle_controller.py", "test_vehicle_sim.py"}
 SLOW_TESTS = {
     "test_bounded_memory.py::test_sim_and_replay_peak_memory_does_not_grow_with_the_run",
     "test_fmu.py::test_model_exchange_with_fmpy_cvode_matches_independent_solution",

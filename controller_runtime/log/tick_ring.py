@@ -83,13 +83,14 @@ class TickRing:
         """Rows written and not yet popped."""
         return int(self.header[0] - self.header[1])
 
-    def release(self) -> None:
+    def release(self, unlink: bool | None = None) -> None:
+        """Unmap the ring; remove its name where `unlink` (default: where this process made it)."""
         del self.header, self.rows, self._counts, self._flat
         with contextlib.suppress(BufferError):
             self._buf.release()
         with contextlib.suppress(BufferError):  # a view still held elsewhere: the mapping goes with it
             self._map.close()
-        if self.owner:
+        if self.owner if unlink is None else unlink:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(self.path)
 

@@ -294,8 +294,7 @@ def writer_main(spec, fd: int, ring_name: str, width: int, capacity: int, events
         _progress(w.ticks, spec.progress_total)
         sys.stderr.write("\n")
     del rows
-    ring.owner = ring.owner or orphaned  # its owner died (a crash, SIGKILL): nobody else removes it
-    ring.release()
+    ring.release(unlink=ring.owner or orphaned)  # its owner died (a crash, SIGKILL): nobody else would
     done.put(final)
 
 
