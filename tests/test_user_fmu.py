@@ -81,6 +81,8 @@ def test_an_exported_craft_flies_the_paper_scenario_as_the_builtin_plant(tmp_pat
     run = acv_run("sim", "--config", str(scenario_file(tmp_path, crafts[fmi])), "--duration", "3", "--out",
                   str(tmp_path / "craft.mcap"))
     assert run.returncode == 0, run.stdout + run.stderr
+    if fmi == 2:  # PythonFMU's model description leaves InitialUnknowns empty: said, not refused
+        assert "acv sim: warning: fmpy validate: ModelStructure/InitialUnknowns" in run.stderr, run.stderr
     flown = _states(tmp_path / "craft.mcap")
     assert flown.shape == builtin_paper.shape
     assert np.abs(flown[:, :2] - builtin_paper[:, :2]).max() < 1e-6

@@ -30,7 +30,7 @@ def _vehicle(args: argparse.Namespace) -> int:
     from hil.mavlink.signing import load_signing_key
     from hil.vehicle.sim import SimulatedVehicle, run_vehicle
 
-    scenario = load_scenario(args.scenario, args.config)
+    scenario = opt.checked_plant(load_scenario(args.scenario, args.config), "vehicle")
     try:
         vehicle = SimulatedVehicle(args.listen, scenario, plant_fmu_path(scenario), autopilot=args.autopilot,
                                    system_id=args.sysid, gcs_id=args.gcs_sysid,

@@ -55,7 +55,8 @@ def _sim(args: argparse.Namespace) -> int:
     from controller_runtime.runtime import run_cosim
     from controller_runtime.scenario import load_scenario, with_overrides
 
-    scenario = with_overrides(load_scenario(args.scenario, args.config), args.duration, args.rate)
+    scenario = opt.checked_plant(with_overrides(load_scenario(args.scenario, args.config), args.duration, args.rate),
+                                 "sim")
     if args.plot:  # before the run, not after it
         from controller_runtime.log.destinations import check_output_dir
 

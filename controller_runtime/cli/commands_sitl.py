@@ -19,7 +19,7 @@ def _physics_inputs(args: argparse.Namespace, default_port: int, kind: str):
     from controller_runtime.scenario import load_scenario
     from hil.craft.calibration import calibration_of
 
-    scenario = load_scenario(args.scenario, args.config)
+    scenario = opt.checked_plant(load_scenario(args.scenario, args.config), f"{kind}-physics")
     host, port = _host_port(args.listen, default_port)
     calibration = calibration_of(scenario, args.steering_channel, args.throttle_channel)
     return scenario, host, port, calibration, Path(args.out) if args.out else default_log_path(scenario.name, kind)

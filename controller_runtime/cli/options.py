@@ -101,3 +101,16 @@ def failsafe_choice(args) -> str:
 def live_view_line(port: int) -> str:
     """What a live run says at its start."""
     return f"foxglove: the run live on ws://{LIVE_HOST}:{port} (Foxglove: Open connection)"
+
+
+def checked_plant(scenario, command: str):
+    """The scenario's plant checked before anything runs (its binding: a UserError names what is
+    wrong), and what FMPy's validator says of a user's FMU printed as warnings; the scenario."""
+    import sys
+
+    from controller_runtime.runtime.plants import plant_binding, plant_warnings
+
+    plant_binding(scenario)
+    for warning in plant_warnings(scenario):
+        print(f"acv {command}: warning: {warning}", file=sys.stderr)
+    return scenario
