@@ -266,3 +266,18 @@ def test_the_loop_watchdog_names_the_call_a_stuck_loop_is_in_and_a_loop_that_com
                "faulthandler.cancel_dump_traceback_later()\ntime.sleep(1.0)\n")
     r = subprocess.run([sys.executable, "-c", rearmed], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0 and r.stderr == "", r.stderr
+
+
+def test_a_late_loop_that_drops_cycles_never_drops_the_heartbeat():
+    """Cycles a late loop drops (on_skip) are those a heartbeat was due on as often as any: our
+    HEARTBEAT is due from a cycle on, so one goes out within a second of cycles whatever is
+    dropped (a fixed `k % rate == 0` fell silent into the vehicle's failsafe on a loaded machine)."""
+    from types import SimpleNamespace
+
+    from hil.bridge.loop import BridgeLoop
+
+    loop = BridgeLoop(SimpleNamespace(cfg=SimpleNamespace(rate=1000.0, duration=10.0)), sender=None)
+    run = [k for k in range(10_000) if not 995 <= k % 1000 <= 1004 and k % 1000 >= 5]  # every 1000th dropped
+    beats = [k for k in run if loop.beat_due(k)]
+    assert beats[0] == 5 and len(beats) >= 9 and np.diff(beats).max() <= 1000 + 10, beats
+    assert not [k for k in run if k % 1000 == 0]  # the old rule would have sent none

@@ -42,6 +42,7 @@ class BridgeLoop:
         self.dt = 1.0 / cfg.rate
         self.cycles = round(cfg.duration * cfg.rate)
         self.beat_every = max(1, round(cfg.rate))
+        self.next_beat = 0  # the cycle from which the next HEARTBEAT is due
         self.stale_since: float | None = None
         self.task = Task("bridge", self.cycle, budget_us=self.dt * 1e6)
         self.executive = Executive(self.dt, [self.task], WallClock(), on_skip=self.on_skip)
@@ -69,11 +70,20 @@ class BridgeLoop:
                                                            f"period{'s' if missed > 1 else ''} dropped")
         self.skips_logged += 1
 
+    def beat_due(self, k: int) -> bool:
+        """Once a second of cycles: our HEARTBEAT, the watchdog re-armed, the log checked. Due from
+        a cycle on, not at one: a cycle dropped while the loop was late (on_skip) does not take the
+        heartbeat with it, so a loaded machine does not fall silent into the vehicle's failsafe."""
+        if k < self.next_beat:
+            return False
+        self.next_beat = k + self.beat_every
+        return True
+
     def cycle(self, k: int) -> None:
 
         b, sender, row = self.bridge, self.sender, self.bridge.log.row
         b.link.receive()
-        if k % self.beat_every == 0:
+        if self.beat_due(k):
             arm_watchdog()
             b.link.heartbeat()
             b.log.check()
