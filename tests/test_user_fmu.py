@@ -270,8 +270,10 @@ def test_a_sweep_varies_the_users_fmus_parameters_by_name(tmp_path, crafts):
 
 
 def test_an_fmu_slower_than_the_period_is_reported_as_overruns(tmp_path, crafts):
-    slow = _vehicle_craft(tmp_path, crafts[3], {"substep": 2e-6})  # RK4 at 2 us: ~10 ms a 1 ms tick
-    result = run_cosim(load_scenario(config=slow, overrides={"duration": 0.3}), tmp_path / "slow.mcap",
+    """20 ticks only: the run is SCHED_FIFO on the control CPU and, late on every tick, never
+    sleeps; a long one would starve another test's real-time loop on that CPU."""
+    slow = _vehicle_craft(tmp_path, crafts[3], {"substep": 1e-5})  # RK4 at 10 us: ~2.5 ms a 1 ms tick
+    result = run_cosim(load_scenario(config=slow, overrides={"duration": 0.02}), tmp_path / "slow.mcap",
                        realtime=True)
     assert result.status == "completed", result.message
     assert result.result["overruns"]["plant"] > 0 and result.result["missed_cycles"] > 0, result.result
