@@ -11,6 +11,7 @@ import socket
 import struct
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -62,6 +63,18 @@ def wait_until_armed(proc: subprocess.Popen) -> None:
     for line in proc.stdout:
         if line.strip() == "armed":
             return
+
+
+def follow_until_armed(proc: subprocess.Popen, timeout: float = 150.0) -> tuple[list[str], threading.Thread]:
+    """Read a command's stdout in a thread until it says armed (`timeout` s at most, or until it
+    exits); (its lines so far, growing, and the reader, to join once the process has ended)."""
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and "armed\n" not in lines and proc.poll() is None:
+        time.sleep(0.2)
+    return lines, reader
 
 
 def acv_run(*args: str, timeout: float = 120, **kwargs) -> subprocess.CompletedProcess:

@@ -12,13 +12,12 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import acv, acv_run, log_messages, mavlink_frames
+from conftest import acv, acv_run, follow_until_armed, log_messages, mavlink_frames
 from helpers.sitl_harness import HELPERS, ROOT, Netns, ardupilot_binary, netns_problem
 
 from controller_runtime.log import sitl_plant
@@ -267,12 +266,7 @@ def test_a_lost_physics_ends_the_ardupilot_run_and_stops_sitl(tmp_path):
     SITL is killed at once, the run ends on lost telemetry, neutral, its log complete."""
     log = tmp_path / "lost.mcap"
     proc = acv("sitl", "--ardupilot", str(ARDUPILOT), "--duration", "60", "--out", str(log))
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
-    reader.start()
-    deadline = time.monotonic() + 150
-    while time.monotonic() < deadline and "armed\n" not in lines and proc.poll() is None:
-        time.sleep(0.5)
+    lines, reader = follow_until_armed(proc)
     time.sleep(3)  # flying
     physics = _descendant(proc.pid, "acv-ap-physics")
     assert physics is not None, "".join(lines)

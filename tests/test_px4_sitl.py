@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import acv, acv_run, foxglove_ticks, free_port, mavlink_frames
+from conftest import acv, acv_run, follow_until_armed, foxglove_ticks, free_port, mavlink_frames
 from helpers.sitl_harness import HELPERS, Netns, netns_problem, px4_dir, px4_rootfs
 
 from controller_runtime.log import sitl_plant
@@ -63,12 +63,7 @@ def _console(work) -> str:
 
 def _until_armed(hil, work) -> tuple[list[str], threading.Thread]:
     """Read acv hil's stdout in a thread until it says armed (150 s at most); (its lines, the reader)."""
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(hil.stdout.readline, "")), daemon=True)
-    reader.start()
-    deadline = time.monotonic() + 150
-    while time.monotonic() < deadline and "armed\n" not in lines and hil.poll() is None:
-        time.sleep(0.2)
+    lines, reader = follow_until_armed(hil)
     assert "armed\n" in lines, "".join(lines) + _console(work)
     return lines, reader
 
