@@ -181,3 +181,26 @@ def test_a_flight_of_a_scenario_file_gives_a_whole_scenario_file(flown, tmp_path
     assert again.config.model_mismatch.mass == 1.0
     for table in ("controller", "reference", "limits", "excitation", "initial"):
         assert again.table[table] == flight.scenario.table[table], table
+
+
+def test_coast_downs_cut_the_thrust_in_the_last_seconds_of_each_period(tmp_path):
+    """[excitation] coast: the thrust is 0 in the last `coast` seconds of every `coast_every`, where
+    the same flight without coasts thrusts; before the first coast both fly the same commands."""
+    from controller_runtime.log.reader import read_run
+
+    flights = {}
+    for name, extra in (("coast", "coast = 1.5\ncoast_every = 6.0\n"), ("plain", "")):
+        (tmp_path / f"{name}.toml").write_text(f'extends = "identify"\nduration = 14.0\n[excitation]\n{extra}')
+        run = acv_run("sim", "--config", str(tmp_path / f"{name}.toml"), "--out", str(tmp_path / f"{name}.mcap"))
+        assert run.returncode == 0, run.stderr
+        flights[name] = read_run(tmp_path / f"{name}.mcap").ticks
+    t = flights["coast"]["t"]
+    in_coast = t % 6.0 >= 4.5 + 1e-9
+    assert np.all(flights["coast"]["thrust"][in_coast] == 0.0)
+    assert np.mean(flights["plain"]["thrust"][in_coast] > 0.0) > 0.3
+    before = t < 4.5
+    assert np.array_equal(flights["coast"]["thrust"][before], flights["plain"]["thrust"][before])
+    bad = tmp_path / "bad.toml"
+    bad.write_text('extends = "identify"\n[excitation]\ncoast = 6.0\ncoast_every = 6.0\n')
+    run = acv_run("sim", "--config", str(bad), "--out", str(tmp_path / "b.mcap"))
+    assert run.returncode == 2 and "must be shorter than coast_every" in run.stderr and "Traceback" not in run.stderr

@@ -81,7 +81,8 @@ def test_a_digit_changed_in_the_run_metadata_is_damage(log, tmp_path, capsys):
     """The finding: 20 of 20 single-digit changes in acv.run replayed as complete (no CRC covered it)."""
     _, data = log
     (start, end), bad = next((s, e) for k, s, e in records(data) if k == "Metadata"), tmp_path / "meta.mcap"
-    digits = [i for i in range(start, end) if chr(data[i]).isdigit()]
+    printable = [32 <= b < 127 for b in data[start - 4:end + 4]]  # the record's text, not its binary lengths
+    digits = [i for i in range(start, end) if chr(data[i]).isdigit() and all(printable[i - start:i - start + 9])]
     for at in random.Random(9).sample(digits, 20):
         changed = bytearray(data)
         changed[at] = ord("0") + (data[at] - ord("0") + 1) % 10

@@ -1,8 +1,13 @@
 """The parameters of eq. (3) from a flight: equation error first (eq. (3)'s body-frame rows are
 linear in the parameters, the accelerations from Savitzky-Golay derivatives of the measured
 velocities), then output error through the plant FMU itself (scipy.optimize.least_squares on the
-simulated state against the measured one, in WINDOW_S windows each started from the measured
-state: multiple shooting, so an error early in a window does not run away over the flight).
+simulated state against the measured one, in WINDOW_S windows: multiple shooting, each window's
+initial state estimated beside the parameters, so an error early in a window does not run away
+over the flight and a measured velocity's error does not become the window's initial state).
+
+The commands reach the plant the link's command delay after they were sent, between ticks where the
+delay puts them; the measured state is each part's state-age old. Each state's residual is weighted
+by its noise level, estimated from a first fit weighted by the states' spread.
 
 What a flight can determine: eq. (3) holds m, d_u, d_us, d_v, d_vs only over b_f (the thrust's
 scale, the calibration's), and J, d_r, d_rs only over a * b_f. So b_f and one of J and a are held
@@ -10,10 +15,12 @@ scale, the calibration's), and J, d_r, d_rs only over a * b_f. So b_f and one of
 interval is wider than IDENTIFIABLE of its value is not determined by these data: asked for by
 name it is refused, named; in the default set it is held at the scenario's value and said so.
 
-The measured velocity's scale is fitted beside them, a nuisance (VELOCITY_SCALE): an autopilot's
-estimator need not keep its velocity and its positions consistent (ArduPilot's EKF3 in SITL reads
-the speed 9 % low, docs/vehicle_controller.md, the velocity trim); positions and heading then
-decide. From an acv sim log it comes out 1."""
+The measurement's own errors are fitted beside them, nuisances (MEASUREMENT): an autopilot's
+estimator need not keep its velocity consistent with its positions (ArduPilot's EKF3 in SITL reads
+the body velocity about 3 % low and 2 deg rotated, with a heading offset of about 2 deg), so the
+measured body velocity is taken as an affine map of the true one and the heading as offset; the
+positions, which the estimator keeps to its position source, decide. From an acv sim log the map
+comes out the identity."""
 
 from __future__ import annotations
 
@@ -29,8 +36,10 @@ PARAMETERS = ("m", "J", "a", "b_f", "d_u", "d_v", "d_r", "d_us", "d_vs", "d_rs")
 DEFAULT_FIT = ("m", "J", "d_u", "d_v", "d_r", "d_us", "d_vs", "d_rs")
 WINDOW_S = 5.0
 IDENTIFIABLE = 0.2  # a 95 % half-width beyond 20 % of the value: not determined
-NOISE_FLOOR = 1e-3  # of each state's spread: the least residual the intervals assume
+NOISE_FLOOR = 1e-3  # of each state's spread: the least noise level the weights and the intervals assume
+NOISE_FLOOR_SI = 1e-4  # m, rad, m/s, rad/s: and at least this (a state that never moves has no spread)
 Z95 = 1.959964
+FIT_STEP = 1e-3  # s: the largest RK4 step the plant FMU takes inside the fit's simulations
 
 
 @dataclass
@@ -42,7 +51,7 @@ class Fit:
     held_undetermined: list[str] = field(default_factory=list)
     rms: float = 0.0  # of the normalized residuals
     equation_error: dict[str, float] = field(default_factory=dict)
-    velocity_scale: tuple[float, float] = (1.0, 0.0)  # fitted, its 95 % half-width
+    measurement: dict[str, tuple[float, float]] = field(default_factory=dict)  # MEASUREMENT: fitted, 95 % +-
 
 
 def check_fit_names(names: list[str]) -> None:
@@ -102,31 +111,90 @@ def _delayed(seg: Segment, delay: float) -> np.ndarray:
     return out
 
 
-def windows(flight: Flight, window_s: float = WINDOW_S) -> list[Segment]:
+@dataclass
+class Window:
+    """WINDOW_S seconds of one segment: the ticks' times and measured states, and the commands as the
+    plant got them: change_cmd[i] from change_t[i] on (each tick's command `delay` after it was sent;
+    change_t[0] <= t[0], the one in effect when the window opens)."""
+
+    t: np.ndarray
+    state: np.ndarray
+    change_t: np.ndarray
+    change_cmd: np.ndarray
+
+
+def windows(flight: Flight, window_s: float = WINDOW_S) -> list[Window]:
     """The flight cut into windows of window_s seconds (the last of a segment may be shorter)."""
-    out = []
+    out, delay = [], max(0.0, flight.command_delay)
     for seg in flight.segments:
+        applied = seg.t + delay
         n = max(1, math.ceil(seg.seconds / window_s))
         for k in range(n):
-            keep = (seg.t >= seg.t[0] + k * window_s) & (seg.t <= seg.t[0] + (k + 1) * window_s)
-            if keep.sum() >= 10:
-                out.append(Segment(seg.t[keep], seg.state[keep], _delayed(seg, flight.command_delay)[keep],
-                                   seg.source))
+            t0, t1 = seg.t[0] + k * window_s, seg.t[0] + (k + 1) * window_s
+            keep = (seg.t >= t0) & (seg.t <= t1)
+            if keep.sum() < 10:
+                continue
+            t = seg.t[keep]
+            first = max(0, int(np.searchsorted(applied, t[0], side="right")) - 1)
+            last = int(np.searchsorted(applied, t[-1], side="left"))
+            change_t = applied[first:last].copy()
+            change_t[0] = min(change_t[0], t[0])
+            out.append(Window(t, seg.state[keep], change_t, seg.commands[first:last]))
     return out
 
 
-def simulate(fmu_path, base: dict, values: dict[str, float], win: Segment, limits) -> np.ndarray:
-    """The plant FMU with `values` from the window's first measured state, the window's commands
-    held over each tick: the state at every tick (n x 6)."""
+# The measurement's own errors, fitted beside the plant (module docstring): the estimator's body
+# velocities as an affine map of the true ones, (u_m, v_m) = G (u, v) + (u_bias, v_bias), and an
+# offset of its heading.
+MEASUREMENT = ("u_gain", "u_from_v", "u_bias", "v_from_u", "v_gain", "v_bias", "heading_offset")
+MEASUREMENT_START = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+MEASUREMENT_BOUNDS = ((0.5, 1.5), (-0.3, 0.3), (-0.2, 0.2), (-0.3, 0.3), (0.5, 1.5), (-0.2, 0.2), (-0.3, 0.3))
+MEASUREMENT_SCALE = (1.0, 0.1, 0.01, 0.1, 1.0, 0.01, 0.01)
+
+
+def initial_state(win: Window, ages, measurement=MEASUREMENT_START) -> np.ndarray:
+    """The plant's state when the window opens, from the measurements: each part as measured `age`
+    later (it was that old when it arrived), the measurement's errors taken out (`measured`'s inverse)."""
+    x0 = np.array([np.interp(win.t[0] + age, win.t, win.state[:, i]) for i, age in enumerate(ages)])
+    gu, uv, bu, vu, gv, bv, offset = measurement
+    x0[3:5] = np.linalg.solve([[gu, uv], [vu, gv]], [x0[3] - bu, x0[4] - bv])
+    x0[2] -= offset
+    return x0
+
+
+def measured(t: np.ndarray, sim: np.ndarray, ages, measurement=MEASUREMENT_START) -> np.ndarray:
+    """The simulated state as the link measures it: each part `ages` seconds old at each tick, the
+    body velocities through the measurement's affine map, the heading offset."""
+    out = aged(t, sim, ages).copy()
+    gu, uv, bu, vu, gv, bv, offset = measurement
+    u, v = out[:, 3].copy(), out[:, 4].copy()
+    out[:, 3] = gu * u + uv * v + bu
+    out[:, 4] = vu * u + gv * v + bv
+    out[:, 2] += offset
+    return out
+
+
+def simulate(fmu_path, base: dict, values: dict[str, float], win: Window, x0: np.ndarray) -> np.ndarray:
+    """The plant FMU with `values` from the state x0 at the window's first tick, each command applied
+    from its own time (between ticks where the link's delay puts it): the state at every tick (n x 6)."""
     from controller_runtime.control.vehicle_model import STATE_NAMES
     from controller_runtime.runtime.plant_fmu import PlantFMU
 
-    params = {**base, **values, **{f"{n}0": float(x) for n, x in zip(STATE_NAMES, win.state[0], strict=True)}}
+    params = {**base, **values, **{f"{n}0": float(x) for n, x in zip(STATE_NAMES, x0, strict=True)}}
+    if "h_internal" in params:  # the plant FMU's own RK4 step: 1 ms agrees with 0.1 ms to 1e-13 here, 13 x faster
+        params["h_internal"] = max(params["h_internal"], FIT_STEP)
     out = np.empty_like(win.state)
+    change_t, cmd = win.change_t, win.change_cmd
     with PlantFMU(fmu_path, params, start_time=float(win.t[0]), instance_name="identify") as plant:
         out[0] = list(plant.read_outputs())[:6]
+        plant.set_inputs(float(cmd[0, 0]), float(cmd[0, 1]))
+        i = 1
         for k in range(1, win.t.size):
-            plant.set_inputs(float(win.commands[k - 1, 0]), float(win.commands[k - 1, 1]))
+            while i < change_t.size and change_t[i] < win.t[k]:
+                if change_t[i] > plant.time:
+                    plant.advance_to(float(change_t[i]))
+                plant.set_inputs(float(cmd[i, 0]), float(cmd[i, 1]))
+                i += 1
             plant.advance_to(float(win.t[k]))
             out[k] = list(plant.read_outputs())[:6]
     return out
@@ -139,27 +207,72 @@ def aged(t: np.ndarray, sim: np.ndarray, ages) -> np.ndarray:
     return np.column_stack([np.interp(t - age, t, sim[:, i]) for i, age in enumerate(ages)])
 
 
-def _residuals(fmu_path, base, held, names, scales, wins, limits, ages=(0.0,) * 6):
+def _residuals(fmu_path, base, held, names, weights, wins, ages=(0.0,) * 6):
+    """p = (the fitted parameters, MEASUREMENT, each window's initial state): every window's
+    measured-minus-simulated states over `weights` (each state's noise level)."""
+    n, m = len(names), len(MEASUREMENT)
+
     def f(p: np.ndarray) -> np.ndarray:
-        values, scale = {**held, **dict(zip(names, p[:-1], strict=True))}, p[-1]
+        values, meas = {**held, **dict(zip(names, p[:n], strict=True))}, p[n:n + m]
         parts = []
-        for win in wins:
-            sim = aged(win.t, simulate(fmu_path, base, values, win, limits), ages)
-            sim[:, 3:5] *= scale  # the measured velocity's scale (VELOCITY_SCALE)
-            err = sim - win.state
+        for w, win in enumerate(wins):
+            sim = simulate(fmu_path, base, values, win, p[n + m + 6 * w:n + m + 6 * w + 6])
+            err = measured(win.t, sim, ages, meas) - win.state
             err[:, 2] = np.angle(np.exp(1j * err[:, 2]))  # heading error wrapped to (-pi, pi]
-            parts.append((err[1:] / scales).ravel())
+            parts.append((err / weights).ravel())
         return np.concatenate(parts)
     return f
 
 
-def _covariance(jac: np.ndarray, residual: np.ndarray, n: int) -> np.ndarray:
+def _sparsity(n_shared: int, wins: list[Window]):
+    """Which residuals each unknown moves: the shared ones all, a window's initial state its own."""
+    from scipy.sparse import lil_matrix
+
+    rows = sum(6 * w.t.size for w in wins)
+    out = lil_matrix((rows, n_shared + 6 * len(wins)), dtype=int)
+    out[:, :n_shared] = 1
+    r = 0
+    for w, win in enumerate(wins):
+        out[r:r + 6 * win.t.size, n_shared + 6 * w:n_shared + 6 * w + 6] = 1
+        r += 6 * win.t.size
+    return out
+
+
+def _solve(fmu_path, base, start, names, weights, wins, ages, x0_wins, max_nfev):
+    from scipy.optimize import least_squares
+
+    held = {k: v for k, v in start.items() if k not in names}
+    f = _residuals(fmu_path, base, held, names, weights, wins, ages)
+    fitted = np.array([start[n] for n in names])
+    p0 = np.concatenate([fitted, MEASUREMENT_START, *x0_wins])
+    big = np.full(6 * len(wins), np.inf)
+    lower = np.concatenate([np.full(len(names), 1e-9), [lo for lo, _ in MEASUREMENT_BOUNDS], -big])
+    upper = np.concatenate([np.full(len(names), np.inf), [hi for _, hi in MEASUREMENT_BOUNDS], big])
+    scale = np.concatenate([np.abs(fitted) + 1e-6, MEASUREMENT_SCALE, np.tile(weights, len(wins))])
+    return held, least_squares(f, p0, bounds=(lower, upper), x_scale=scale, diff_step=1e-4, xtol=1e-10,
+                               ftol=1e-10, max_nfev=max_nfev,
+                               jac_sparsity=_sparsity(len(names) + len(MEASUREMENT), wins))
+
+
+def _noise(fmu_path, base, values, meas, wins, ages, x0_wins) -> np.ndarray:
+    """Each state's RMS residual [its unit] with these values: the noise level the weights take."""
+    rows = []
+    for win, x0 in zip(wins, x0_wins, strict=True):
+        err = measured(win.t, simulate(fmu_path, base, values, win, x0), ages, meas) - win.state
+        err[:, 2] = np.angle(np.exp(1j * err[:, 2]))
+        rows.append(err)
+    return np.sqrt(np.mean(np.vstack(rows) ** 2, axis=0))
+
+
+def _covariance(jac, residual: np.ndarray) -> np.ndarray:
     """s^2 (J^T J)^-1 through the SVD: a direction the data do not see (a singular value below
     1e-9 of the largest) has an infinite variance, never the zero a pseudo-inverse gives it. The
-    residual's variance is taken at least NOISE_FLOOR^2 (the residuals are normalized by each
-    state's spread): a noiseless fit does not make every parameter look determined."""
-    dof = max(1, residual.size - n)
-    s2 = max(float(residual @ residual) / dof, NOISE_FLOOR ** 2)
+    residuals are over each state's noise level, itself at least NOISE_FLOOR of the state's spread,
+    so their variance is taken at least 1: a noiseless fit does not make every parameter look
+    determined."""
+    jac = jac.toarray() if hasattr(jac, "toarray") else np.asarray(jac)
+    dof = max(1, residual.size - jac.shape[1])
+    s2 = max(float(residual @ residual) / dof, 1.0)
     _, sv, vt = np.linalg.svd(jac, full_matrices=False)
     seen = sv > 1e-9 * sv.max() if sv.size and sv.max() > 0 else np.zeros(sv.size, bool)
     cov = (vt[seen].T / sv[seen] ** 2) @ vt[seen]
@@ -170,8 +283,6 @@ def _covariance(jac: np.ndarray, residual: np.ndarray, n: int) -> np.ndarray:
 
 def fit(flight: Flight, names: list[str] | None, fmu_path, base: dict, nominal: dict[str, float]) -> Fit:
     """Output error from the equation-error start (module docstring)."""
-    from scipy.optimize import least_squares
-
     explicit = names is not None
     names = list(DEFAULT_FIT if names is None else names)
     check_fit_names(names)
@@ -181,19 +292,27 @@ def fit(flight: Flight, names: list[str] | None, fmu_path, base: dict, nominal: 
         if k in names and v > 0:
             start[k] = v
     wins = windows(flight)
-    scales = np.std(np.vstack([w.state for w in wins]), axis=0) + 1e-9
-    scales[2] = max(scales[2], 0.05)
+    spread = np.maximum(np.std(np.vstack([w.state for w in wins]), axis=0), NOISE_FLOOR_SI / NOISE_FLOOR)
+    spread[2] = max(spread[2], 0.05)
+    x0_wins = [initial_state(win, flight.ages) for win in wins]
+    # first weighted by each state's spread; then by each state's noise level as that fit leaves it
+    # (a diagonal noise covariance, estimated), never below NOISE_FLOOR of the spread
+    held, res = _solve(fmu_path, base, start, names, spread, wins, flight.ages, x0_wins, max_nfev=30)
+    n_shared = len(names) + len(MEASUREMENT)
+    first = {**held, **dict(zip(names, res.x[:len(names)], strict=True))}
+    x0_wins = list(res.x[n_shared:].reshape(-1, 6))
+    weights = np.maximum(_noise(fmu_path, base, first, res.x[len(names):n_shared], wins, flight.ages, x0_wins),
+                         NOISE_FLOOR * spread)
+    start.update({k: v for k, v in first.items() if k in names})
     undetermined: list[str] = []
     while True:
-        held = {k: v for k, v in start.items() if k not in names}
-        f = _residuals(fmu_path, base, held, names, scales, wins, flight.scenario.limits, flight.ages)
-        x0 = np.array([*(start[n] for n in names), 1.0])
-        res = least_squares(f, x0, bounds=([*(1e-9 for _ in names), 0.5], [*(np.inf for _ in names), 1.5]),
-                            x_scale=np.abs(x0) + 1e-6, diff_step=1e-4, xtol=1e-10, ftol=1e-10, max_nfev=60)
-        cov = _covariance(res.jac, res.fun, len(names) + 1)
+        held, res = _solve(fmu_path, base, start, names, weights, wins, flight.ages, x0_wins, max_nfev=60)
+        cov = _covariance(res.jac, res.fun)
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))
         half = Z95 * sd
-        wide = [n for n, h, x in zip(names, half[:-1], res.x[:-1], strict=True) if not h <= IDENTIFIABLE * abs(x)]
+        n_fit = len(names)
+        wide = [n for n, h, x in zip(names, half[:n_fit], res.x[:n_fit], strict=True)
+                if not h <= IDENTIFIABLE * abs(x)]
         if not wide:
             break
         if explicit:
@@ -206,10 +325,12 @@ def fit(flight: Flight, names: list[str] | None, fmu_path, base: dict, nominal: 
         start.update({n: nominal[n] for n in wide})
         if not names:
             raise UserError("these logs determine none of the parameters: fly the built-in scenario identify")
-    values = {**held, **dict(zip(names, (float(x) for x in res.x[:-1]), strict=True))}
+    values = {**held, **dict(zip(names, (float(x) for x in res.x[:len(names)]), strict=True))}
     n = len(names)
     corr = cov[:n, :n] / np.outer(sd[:n] + 1e-300, sd[:n] + 1e-300)
     return Fit(values={k: values[k] for k in PARAMETERS}, fitted=names,
                interval=dict(zip(names, (float(h) for h in half[:n]), strict=True)), correlation=corr,
                held_undetermined=undetermined, rms=float(np.sqrt(np.mean(res.fun ** 2))), equation_error=eq,
-               velocity_scale=(float(res.x[-1]), float(half[-1])))
+               measurement={m: (float(x), float(h)) for m, x, h in zip(MEASUREMENT, res.x[n:n + len(MEASUREMENT)],
+                                                                        half[n:n + len(MEASUREMENT)],
+                                                                        strict=True)})

@@ -12,7 +12,19 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from controller_runtime.identify.fit import PARAMETERS, WINDOW_S, Fit, aged, fit, simulate, windows
+from controller_runtime.identify.fit import (
+    MEASUREMENT,
+    MEASUREMENT_START,
+    PARAMETERS,
+    WINDOW_S,
+    Fit,
+    Window,
+    fit,
+    initial_state,
+    measured,
+    simulate,
+    windows,
+)
 from controller_runtime.identify.flight_data import Flight, Segment, read_flight
 from controller_runtime.scenario import Scenario, parse_scenario
 
@@ -24,7 +36,7 @@ class Validation:
     rms_position: list[float]  # m, a held-out window each
     rms_heading: list[float]  # rad
     predicted: list[np.ndarray]
-    measured: list[Segment]
+    measured: list[Window]
 
 
 def _split(flight: Flight) -> tuple[Flight, Flight]:
@@ -46,10 +58,14 @@ def nominal_scenario(scenario: Scenario) -> Scenario:
     return parse_scenario(table)
 
 
-def validate(flight: Flight, values: dict[str, float], fmu_path, base: dict) -> Validation:
+def validate(flight: Flight, values: dict[str, float], fmu_path, base: dict,
+             measurement=MEASUREMENT_START) -> Validation:
+    """The fitted plant open loop over each held-out window, from the state measured when it opens,
+    seen through the fitted measurement (its scales and heading offset)."""
     v = Validation([], [], [], [])
     for win in windows(flight, WINDOW_S):
-        sim = aged(win.t, simulate(fmu_path, base, values, win, flight.scenario.limits), flight.ages)
+        sim = simulate(fmu_path, base, values, win, initial_state(win, flight.ages, measurement))
+        sim = measured(win.t, sim, flight.ages, measurement)
         d = sim - win.state
         v.rms_position.append(float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))))
         v.rms_heading.append(float(np.sqrt(np.mean(np.angle(np.exp(1j * d[:, 2])) ** 2))))
@@ -68,7 +84,8 @@ def identify(paths: list[Path], names: list[str] | None, t_from=None, t_to=None)
     fmu = plant_fmu_path(nominal_sc)
     fit_part, held_out = _split(flight)
     result = fit(fit_part, names, fmu, base, nominal)
-    return flight, result, validate(held_out, result.values, fmu, base)
+    meas = tuple(result.measurement[m][0] for m in MEASUREMENT)
+    return flight, result, validate(held_out, result.values, fmu, base, meas)
 
 
 def report_lines(flight: Flight, result: Fit, validation: Validation) -> list[str]:
@@ -87,8 +104,11 @@ def report_lines(flight: Flight, result: Fit, validation: Validation) -> list[st
             lines.append(f"{name:<10}{value:>12.5g}{'':>12}{nominal[name]:>12.5g}   {why}")
     strong = [(result.fitted[i], result.fitted[j], result.correlation[i, j]) for i in range(len(result.fitted))
               for j in range(i + 1, len(result.fitted)) if abs(result.correlation[i, j]) > 0.8]
-    k, k_half = result.velocity_scale
-    lines.append(f"the measured velocity's scale (the estimator's): {k:.4f} +- {k_half:.2g}")
+    m = {k: v for k, (v, _) in result.measurement.items()}
+    off, off_half = result.measurement["heading_offset"]
+    lines.append(f"the measurement's own errors (the estimator's): u_m = {m['u_gain']:.4f} u {m['u_from_v']:+.4f} v "
+                 f"{m['u_bias']:+.4f} m/s, v_m = {m['v_from_u']:.4f} u {m['v_gain']:+.4f} v {m['v_bias']:+.4f} m/s, "
+                 f"heading offset {math.degrees(off):+.2f} +- {math.degrees(off_half):.2g} deg")
     lines.append("correlations beyond 0.8: " + (", ".join(f"{a}-{b} {c:+.2f}" for a, b, c in strong) or "none"))
     if validation.rms_position:
         lines.append(f"validation on the held-out {1 - FIT_SHARE:.0%}, open loop from the measured state in "

@@ -39,13 +39,15 @@ def check_command(k: int, t: float, thrust: float, delta: float, limits: Diverge
 
 class Prbs:
     """The scenario's [excitation]: +-amplitude on thrust and rudder, a seeded draw each `hold`
-    seconds (drawn once, for the whole run), the sums clipped to the actuator limits."""
+    seconds (drawn once, for the whole run), the sums clipped to the actuator limits; the thrust
+    cut to 0 in the last `coast` seconds of every `coast_every` (a coast-down)."""
 
     def __init__(self, scenario: Scenario) -> None:
         import random
 
         e = scenario.config.excitation
         self.hold, self.thrust, self.rudder, self.limits = e.hold, e.thrust, e.rudder, scenario.limits
+        self.coast, self.coast_every = e.coast, e.coast_every
         draw = random.Random(e.seed)
         n = int(scenario.duration / e.hold) + 2
         self.signs = [(draw.choice((-1.0, 1.0)), draw.choice((-1.0, 1.0))) for _ in range(n)]
@@ -53,6 +55,8 @@ class Prbs:
     def add(self, t: float, thrust: float, delta: float) -> tuple[float, float]:
         st, sd = self.signs[min(int(t / self.hold), len(self.signs) - 1)]
         thrust, delta = thrust + st * self.thrust, delta + sd * self.rudder
+        if self.coast > 0 and t % self.coast_every >= self.coast_every - self.coast:
+            thrust = 0.0
         if self.limits.enabled:
             thrust = min(max(thrust, 0.0), self.limits.T_max)
             delta = min(max(delta, -self.limits.delta_max), self.limits.delta_max)

@@ -93,15 +93,25 @@ class ModelMismatch(_Table):
 class Excitation(_Table):
     """[excitation]: a pseudo-random binary sequence added to the commands, for identification
     (acv identify): each `hold` seconds thrust and rudder each step by +-amplitude (a seeded
-    draw), and the sums are clipped to the actuator limits. Amplitudes 0: off."""
+    draw), and the sums are clipped to the actuator limits. With `coast` > 0, the thrust is cut to
+    0 for the last `coast` seconds of every `coast_every`: a coast-down, in which the craft slows
+    under its friction alone (the shape of that deceleration separates the viscous terms d_u,
+    d_r from the Coulomb terms d_us, d_rs, which a craft at one cruising speed cannot). All 0: off."""
 
     thrust: NonNegative = 0.0  # N
     rudder: NonNegative = 0.0  # rad
     hold: Annotated[float, Meta(ge=0.01, le=100.0)] = 0.5  # s
     seed: Annotated[int, Meta(ge=0, le=2**31 - 1)] = 1
+    coast: Annotated[float, Meta(ge=0.0, le=100.0)] = 0.0  # s
+    coast_every: Annotated[float, Meta(ge=0.1, le=1000.0)] = 10.0  # s
+
+    def __post_init__(self) -> None:
+        if self.coast >= self.coast_every:
+            raise ValueError(f"coast ({self.coast:g} s) must be shorter than coast_every ({self.coast_every:g} s): the "
+                             "thrust would never come back")
 
     def active(self) -> bool:
-        return self.thrust > 0 or self.rudder > 0
+        return self.thrust > 0 or self.rudder > 0 or self.coast > 0
 
 
 VariableName = Annotated[str, Meta(max_length=1000)]
