@@ -14,6 +14,29 @@ import sys
 from controller_runtime.errors import UserError
 from controller_runtime.exit_status import ExitStatus
 
+DESCRIPTION = """\
+Trajectory tracking for air-cushion vehicles: the fixed-time terminal sliding mode controller
+of Karami & Ghasemi (2020), co-simulated with a plant FMU, flown through ArduPilot or PX4 (SITL
+or a real craft), every run logged to MCAP for Foxglove."""
+EPILOG = """\
+start with:
+  acv sim --scenario paper --plot logs/paper   the paper's scenario, its figures and its log
+  acv replay logs/RUN.mcap --foxglove          the log in Foxglove
+  acv sitl --duration 60 --foxglove            the craft flown through ArduPilot SITL, live
+
+acv COMMAND --help says what each command does and shows how to run it."""
+
+
+def version() -> str:
+    """The installed acv-cosim's version (pyproject.toml's)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("acv-cosim")
+    except PackageNotFoundError:  # run from a checkout that is not installed
+        return "unknown (not installed)"
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # argparse's own exit status 2, with the usage first
@@ -24,8 +47,10 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     from controller_runtime.cli import commands_hil, commands_identify, commands_sim, commands_sitl, commands_sweep
 
-    parser = _Parser(prog="acv", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = _Parser(prog="acv", description=DESCRIPTION, epilog=EPILOG,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"acv {version()}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     commands_sim.add(sub)
     commands_hil.add(sub)
     commands_sitl.add(sub)

@@ -124,7 +124,10 @@ def report_bridge(result) -> int:
 
 
 def add(sub) -> None:
-    veh = sub.add_parser("vehicle", help="a MAVLink vehicle backed by the plant FMU (ArduPilot or PX4 flavour)")
+    veh = opt.command(sub, "vehicle", "a simulated MAVLink vehicle, ArduPilot or PX4 flavour, for acv hil to fly",
+                      "The plant FMU behind the messages, modes, arming and RC overrides of that autopilot: a link "
+                      "to try acv hil on without an autopilot.",
+                      "acv vehicle --listen udpin:127.0.0.1:14550 --autopilot ardupilot")
     veh.add_argument("--listen", type=opt.mavlink_url, default="udpin:127.0.0.1:14550",
                      help="pymavlink URL (default udpin:127.0.0.1:14550)")
     veh.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
@@ -146,7 +149,13 @@ def add(sub) -> None:
 
 
 def _add_hil(sub, opt) -> None:
-    hil = sub.add_parser("hil", help="fly the controller on a vehicle or SITL over MAVLink")
+    hil = opt.command(sub, "hil", "fly the controller on a real craft or a SITL over MAVLink",
+                      "Checks the vehicle before it arms (EKF, mode, failsafe, link budget), streams thrust and "
+                      "rudder at the control rate, and on any ending (the duration, Ctrl-C, lost telemetry, a "
+                      "fault) sends neutral until the vehicle shows it, then disarms; the vehicle's own failsafe "
+                      "stops it if this process dies.",
+                      "acv hil --connect /dev/ttyUSB0,57600 --autopilot ardupilot --scenario vehicle",
+                      "acv hil --connect udpin:0.0.0.0:14550 --autopilot px4 --duration 60")
     hil.add_argument("--connect", type=opt.mavlink_url, required=True,
                      help="pymavlink URL: udpout:HOST:PORT, udpin:..., tcp:HOST:PORT")
     hil.add_argument("--autopilot", choices=("ardupilot", "px4"), required=True)

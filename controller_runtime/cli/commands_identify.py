@@ -33,7 +33,13 @@ def _identify(args: argparse.Namespace) -> int:
 
 
 def add(sub) -> None:
-    p = sub.add_parser("identify", help="the plant's parameters of eq. (3) from flight logs, as a scenario file")
+    from controller_runtime.cli import options as opt
+
+    p = opt.command(sub, "identify", "fit the plant's parameters of eq. (3) to flight logs, as a scenario file",
+                    "Reads the commands sent and the state measured of acv sim, hil or sitl logs (fly the built-in "
+                    "scenario identify), prints each parameter with its 95 % interval and a held-out validation, "
+                    "and writes a scenario every command takes.",
+                    "acv identify logs/identify.mcap --out craft.toml --plot logs/identify")
     p.add_argument("logs", nargs="+", help="MCAP logs of acv sim, acv hil or acv sitl (the commands and the state)")
     p.add_argument("--fit", help="parameters to fit, comma-separated (default m,J,d_u,d_v,d_r,d_us,d_vs,d_rs; "
                                  "b_f and a held: eq. (3) holds the rest only over them)")

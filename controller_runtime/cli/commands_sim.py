@@ -202,19 +202,30 @@ def _check_destinations(args: argparse.Namespace) -> None:
 
 
 def add(sub) -> None:
-
-    fmu = sub.add_parser("fmu", help="the built-in plant FMU, and inspecting any FMU")
+    fmu = opt.command(sub, "fmu", "build the hovercraft plant FMU, or inspect any FMU",
+                      "The plant of eq. (3) as a native FMU (FMI 2 and 3, co-simulation and model exchange), "
+                      "and what a plant FMU of your own offers to a scenario's [fmu] table.",
+                      "acv fmu build --out build/fmu", "acv fmu inspect MyCraft.fmu")
     fmu_sub = fmu.add_subparsers(dest="fmu_command", required=True)
-    build = fmu_sub.add_parser("build", help="compile and pack the FMU from its C sources")
+    build = opt.command(fmu_sub, "build", "compile and pack the hovercraft plant FMU from its C sources",
+                        "Writes HovercraftPlant-fmi3.fmu and HovercraftPlant-fmi2.fmu (this platform's binary, the "
+                        "sources inside); unchanged sources are not rebuilt.", "acv fmu build --fmi 3 --out build/fmu")
     build.add_argument("--fmi", type=int, choices=(2, 3), help="FMI version (default: both)")
     build.add_argument("--out", help="output directory (default: build/fmu of the checkout)")
     build.add_argument("--force", action="store_true", help="rebuild even when the sources have not changed")
     build.set_defaults(func=_fmu_build)
-    inspect = fmu_sub.add_parser("inspect", help="what an FMU offers, for the scenario's [fmu] table")
+    inspect = opt.command(fmu_sub, "inspect", "what an FMU offers, for a scenario's [fmu] table",
+                          "Lists its FMI version, interfaces, inputs, outputs and parameters, and which of them "
+                          "the runtime would drive as the plant's state, commands and disturbances.",
+                          "acv fmu inspect MyCraft.fmu")
     inspect.add_argument("file", help="an FMU (.fmu)")
     inspect.set_defaults(func=_fmu_inspect)
 
-    sim = sub.add_parser("sim", help="co-simulate the controller with the plant FMU and log the run to MCAP")
+    sim = opt.command(sub, "sim", "simulate the controller against the plant FMU and log the run",
+                      "Runs a scenario (built-in, or a TOML file) on the simulated clock, or paced by the wall clock "
+                      "with --realtime; prints the tracking metrics and writes an MCAP log that Foxglove opens.",
+                      "acv sim --scenario paper --plot logs/paper", "acv sim --config my_craft.toml --realtime "
+                      "--foxglove")
     sim.add_argument("--scenario", default="paper", help="built-in scenario (paper, vehicle, ...)")
     sim.add_argument("--config", help="scenario TOML file (instead of --scenario)")
     sim.add_argument("--duration", type=float, help="override the scenario's duration [s]")
@@ -225,7 +236,11 @@ def add(sub) -> None:
     opt.add_live_view(sim)
     sim.set_defaults(func=_sim)
 
-    rep = sub.add_parser("replay", help="summarize, verify, plot, export or re-stream an MCAP log")
+    rep = opt.command(sub, "replay", "summarize, check, plot, export or re-stream a run's log",
+                      "Reads any acv log (a killed run's too): its scenario, metrics and channels; --verify "
+                      "recomputes every command, --resimulate reruns the closed loop, --foxglove serves it to "
+                      "Foxglove, --mavlink sends a HIL run's frames again.",
+                      "acv replay logs/run.mcap --verify", "acv replay logs/run.mcap --foxglove")
     rep.add_argument("log", help="an MCAP log of acv sim, acv hil or acv sitl-physics")
     rep.add_argument("--verify", action="store_true", help="recompute every command from the logged states")
     rep.add_argument("--resimulate", action="store_true", help="rerun the closed loop with the FMU and compare")

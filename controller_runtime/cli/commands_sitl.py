@@ -155,8 +155,11 @@ def _sitl(args: argparse.Namespace) -> int:
 
 
 def add(sub) -> None:
-    sitl_cmd = sub.add_parser("sitl", help="ArduPilot or PX4 SITL flying the plant FMU under the controller, in one "
-                                           "command")
+    sitl_cmd = opt.command(sub, "sitl", "fly the controller through ArduPilot or PX4 SITL, in one command",
+                           "Starts the autopilot's SITL with the plant FMU as its physics, waits until it is ready, "
+                           "flies the scenario through acv hil's bridge and stops everything it started; the log "
+                           "holds the plant's true state beside what the autopilot reported.",
+                           "acv sitl --duration 60 --foxglove", "acv sitl --autopilot px4 --scenario vehicle_px4")
     sitl_cmd.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
                           help="ardupilot (default): Rover SITL on the JSON backend; px4: PX4 SITL on "
                                "simulator_mavlink")
@@ -186,7 +189,10 @@ def add(sub) -> None:
     sitl_cmd.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-hil.mcap)")
     sitl_cmd.set_defaults(func=_sitl, argv=None)
 
-    sitl = sub.add_parser("sitl-physics", help="answer ArduPilot SITL's JSON physics backend with the plant FMU")
+    sitl = opt.command(sub, "sitl-physics", "serve the plant FMU to ArduPilot SITL's JSON physics backend",
+                       "Answers each servo frame of ardurover --model JSON with the plant's state, IMU and "
+                       "position; for running SITL and acv hil yourself.",
+                       "acv sitl-physics --listen 127.0.0.1:9002 --scenario vehicle")
     sitl.add_argument("--listen", default="127.0.0.1:9002", help="UDP HOST:PORT (default 127.0.0.1:9002)")
     sitl.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")
     sitl.add_argument("--config", help="scenario TOML file (instead of --scenario)")
@@ -198,7 +204,10 @@ def add(sub) -> None:
     sitl.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-sitl.mcap)")
     sitl.set_defaults(func=_sitl_physics)
 
-    px4 = sub.add_parser("px4-physics", help="the plant FMU as PX4 SITL's simulator (simulator_mavlink, TCP 4560)")
+    px4 = opt.command(sub, "px4-physics", "serve the plant FMU to PX4 SITL as its simulator",
+                      "PX4's simulator_mavlink connects over TCP: its actuator controls drive the plant, which "
+                      "answers with HIL sensors and GPS; for running PX4 SITL and acv hil yourself.",
+                      "acv px4-physics --listen 127.0.0.1:4560 --scenario vehicle")
     px4.add_argument("--listen", default="127.0.0.1:4560", help="TCP HOST:PORT PX4 connects to (default "
                                                                 "127.0.0.1:4560)")
     px4.add_argument("--scenario", default="vehicle", help="scenario giving the plant, its start and T_max")

@@ -87,7 +87,10 @@ def _sensitivity(spec, rows: dict, out: Path) -> None:
 def add(sub) -> None:
     from controller_runtime.cli import options as opt
 
-    sweep = sub.add_parser("sweep", help="Monte Carlo and parameter sweeps of the closed loop on Dask")
+    sweep = opt.command(sub, "sweep", "run many closed-loop simulations on Dask: Monte Carlo or a grid",
+                        "A sweep file names the scenario and what varies; each run's metrics go to a table in the "
+                        "results folder, and rerunning into it finishes a sweep that was stopped.",
+                        "acv sweep my_sweep.toml --out logs/sweep --workers 4")
     sweep.add_argument("sweep", help="sweep file (TOML): scenario, [overrides], [sweep] mode, runs, seed, vary")
     sweep.add_argument("--out", required=True, help="results folder (rerun into it to finish a sweep)")
     sweep.add_argument("--workers", type=opt.integer(1, 4096),

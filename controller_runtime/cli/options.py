@@ -114,3 +114,15 @@ def checked_plant(scenario, command: str):
     for warning in plant_warnings(scenario):
         print(f"acv {command}: warning: {warning}", file=sys.stderr)
     return scenario
+
+
+def command(sub, name: str, summary: str, details: str, *examples: str) -> argparse.ArgumentParser:
+    """A command whose help says what it does (`summary` in the command list; `details` after it on
+    its own page) and how to run it (`examples`)."""
+    import textwrap
+
+    text = textwrap.fill(f"{summary[0].upper()}{summary[1:]}. {details}".strip(), 88)
+    return sub.add_parser(name, help=summary, description=text,
+                          epilog="example" + ("s" if len(examples) > 1 else "") + ":\n"
+                          + "\n".join(f"  {e}" for e in examples),
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
