@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import re
 import socket
 import struct
@@ -23,6 +24,9 @@ from fmu_plant.build import ensure_fmu
 
 ROOT = Path(__file__).resolve().parent.parent
 COUNTER = re.compile(r"([a-z ]+?) (\d+)")
+# The virtual craft's disk cache (control.virtual_craft) in the checkout's build/, not the user's
+# home: shared by the suite's workers and the acv processes its tests start.
+os.environ.setdefault("ACV_CACHE_DIR", str(ROOT / "build" / "cache"))
 
 
 @pytest.fixture(scope="session")

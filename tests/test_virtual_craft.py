@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import msgspec
 import numpy as np
 
 from controller_runtime.control import virtual_craft as vc
@@ -43,3 +44,53 @@ def test_a_different_reference_is_flown_anew():
     one = vc.virtual_craft(a.build_reference(), a.vehicle, a.limits, 1e-3, 3.0)
     other = vc.virtual_craft(b.build_reference(), b.vehicle, b.limits, 1e-3, 3.0)
     assert one is not other and not np.allclose(one.states[-1, :2], other.states[-1, :2])
+
+
+def _short():
+    a = load_scenario("vehicle_figure_eight")
+    return a.build_reference(), a.vehicle, a.limits
+
+
+def test_the_virtual_craft_is_kept_on_disk_and_read_back_whole(tmp_path, monkeypatch):
+    """A second process (here: the process's own copy forgotten) reads it from the cache folder
+    instead of flying it again, equal to the last bit; a changed input flies anew."""
+    monkeypatch.setenv(vc.CACHE_ENV, str(tmp_path))
+    monkeypatch.setattr(vc, "_KEPT", {})
+    ref, model, limits = _short()
+    first = vc.virtual_craft(ref, model, limits, 1e-2, 2.0)
+    files = list((tmp_path / "virtual_craft").glob("*.npz"))
+    assert len(files) == 1
+    vc._KEPT.clear()
+    monkeypatch.setattr(vc, "_fly", lambda *a: (_ for _ in ()).throw(AssertionError("flown again")))
+    again = vc.virtual_craft(*_short(), 1e-2, 2.0)
+    assert again is not first and np.array_equal(again.states, first.states)
+    assert np.array_equal(again.derivatives, first.derivatives) and again.period == first.period
+    monkeypatch.undo()
+    monkeypatch.setenv(vc.CACHE_ENV, str(tmp_path))
+    monkeypatch.setattr(vc, "_KEPT", {})
+    heavier = vc.virtual_craft(ref, msgspec.structs.replace(model, m=model.m * 1.1), limits, 1e-2, 2.0)
+    assert not np.array_equal(heavier.states, first.states)
+    assert len(list((tmp_path / "virtual_craft").glob("*.npz"))) == 2
+
+
+def test_a_damaged_cache_file_is_flown_again_and_written_over(tmp_path, monkeypatch):
+    monkeypatch.setenv(vc.CACHE_ENV, str(tmp_path))
+    monkeypatch.setattr(vc, "_KEPT", {})
+    first = vc.virtual_craft(*_short(), 1e-2, 2.0)
+    (path,) = (tmp_path / "virtual_craft").glob("*.npz")
+    path.write_bytes(path.read_bytes()[:200])  # a writer killed half-way, or a full disk
+    vc._KEPT.clear()
+    again = vc.virtual_craft(*_short(), 1e-2, 2.0)
+    assert np.array_equal(again.states, first.states)
+    with np.load(path) as data:
+        assert np.array_equal(data["states"], first.states)  # whole again
+    assert not list((tmp_path / "virtual_craft").glob(".*"))  # no temporary file left
+
+
+def test_an_empty_cache_setting_keeps_it_in_the_process_only(tmp_path, monkeypatch):
+    monkeypatch.setenv(vc.CACHE_ENV, "")
+    monkeypatch.setattr(vc, "_KEPT", {})
+    monkeypatch.chdir(tmp_path)
+    assert vc.cache_dir() is None
+    vc.virtual_craft(*_short(), 1e-2, 2.0)
+    assert not list(tmp_path.rglob("*.npz"))

@@ -10,15 +10,22 @@ Why a planner: with the centre of mass as the output, eq. (3)'s sway-yaw dynamic
 1.1 s at 0.3 m/s), so the heading a path needs cannot be integrated forward from the path; it has
 to be solved with preview, which is what the NMPC's 8 s horizon does.
 
-Computed once per process for each (reference, model, limits, period, duration) and kept, so a
-sweep's runs of one scenario pay for it once.
+Computed once for each (reference, model, limits, period, duration) and this code: kept in the
+process and on disk (cache_dir(), an .npz file named by the digest of all of them, the sources of
+the planner and CasADi's version included), so a sweep's runs, a second flight and a second
+process of one scenario pay for it once, and a changed input or a changed planner computes it anew.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
+import os
+import tempfile
+import zipfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +38,9 @@ SIGN_SMOOTHING = 0.002  # the virtual craft's Coulomb friction: close to the pla
 MARGIN_S = 1.0  # flown past the run's end, so its last tick has a sample
 _KEPT: dict[str, VirtualCraft] = {}
 MAX_KEPT = 16
+CACHE_ENV = "ACV_CACHE_DIR"  # where the virtual craft is kept on disk; "" keeps it in the process only
+_SOURCES = ("virtual_craft.py", "nmpc.py", "eq3_casadi.py", "vehicle_model.py", "references.py")
+_fingerprint: list[str] = []  # the sources do not change under a running process
 
 
 @dataclass(frozen=True)
@@ -55,9 +65,31 @@ class VirtualCraft:
         return float(th), float(r), float(dr)
 
 
+def cache_dir() -> Path | None:
+    """$ACV_CACHE_DIR, else $XDG_CACHE_HOME/acv-cosim, else ~/.cache/acv-cosim; None where it is ""."""
+    where = os.environ.get(CACHE_ENV)
+    if where is not None:
+        return Path(where) / "virtual_craft" if where else None
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "acv-cosim" / "virtual_craft"
+
+
+def _code() -> str:
+    """What computes it: the planner's sources and CasADi's version."""
+    if not _fingerprint:
+        from importlib.metadata import version
+
+        h = hashlib.sha256(version("casadi").encode())
+        here = Path(__file__).resolve().parent
+        for name in _SOURCES:
+            h.update(name.encode() + b"\0" + (here / name).read_bytes())
+        _fingerprint.append(h.hexdigest())
+    return _fingerprint[0]
+
+
 def _key(reference: Reference, model: VehicleModel, limits: ActuatorLimits, period: float, duration: float) -> str:
-    """The reference by its values (sampled every 0.1 s), not by its object."""
-    h, out = hashlib.sha256(), [0.0] * REF_SIZE
+    """The reference by its values (sampled every 0.1 s), not by its object; the code that flies it."""
+    h, out = hashlib.sha256(_code().encode()), [0.0] * REF_SIZE
     for k in range(round(duration * 10) + 1):
         reference.sample(k * 0.1, out)
         h.update(np.array(out).tobytes())
@@ -72,8 +104,48 @@ def virtual_craft(reference: Reference, model: VehicleModel, limits: ActuatorLim
     if key not in _KEPT:
         if len(_KEPT) >= MAX_KEPT:
             _KEPT.pop(next(iter(_KEPT)))
-        _KEPT[key] = _fly(reference, model, limits, period, duration + MARGIN_S)
+        craft = _load(key, period)
+        if craft is None:
+            craft = _fly(reference, model, limits, period, duration + MARGIN_S)
+            _store(key, craft)
+        _KEPT[key] = craft
     return _KEPT[key]
+
+
+def _load(key: str, period: float) -> VirtualCraft | None:
+    """The craft kept on disk under `key`; None where there is none or it is not whole."""
+    folder = cache_dir()
+    path = folder / f"{key}.npz" if folder is not None else None
+    if path is None or not path.is_file():
+        return None
+    try:
+        with np.load(path) as data:
+            states, derivatives, kept_period = data["states"], data["derivatives"], float(data["period"])
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None  # damaged (a full disk, a killed writer): computed again and written over
+    whole = (states.ndim == 2 and states.shape[1] == 6 and states.shape == derivatives.shape and len(states) > 0
+             and kept_period == period and np.isfinite(states).all() and np.isfinite(derivatives).all())
+    return VirtualCraft(period, states, derivatives) if whole else None
+
+
+def _store(key: str, craft: VirtualCraft) -> None:
+    """Written whole or not at all (a temporary file renamed into place); a folder that cannot be
+    written keeps it in the process only."""
+    folder = cache_dir()
+    if folder is None:
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{key}.", suffix=".npz")
+    except OSError:
+        return
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, states=craft.states, derivatives=craft.derivatives, period=craft.period)
+        os.replace(tmp, folder / f"{key}.npz")
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
 
 
 def _fly(reference: Reference, model: VehicleModel, limits: ActuatorLimits, period: float,
