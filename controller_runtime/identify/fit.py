@@ -207,6 +207,16 @@ def aged(t: np.ndarray, sim: np.ndarray, ages) -> np.ndarray:
     return np.column_stack([np.interp(t - age, t, sim[:, i]) for i, age in enumerate(ages)])
 
 
+def window_error(fmu_path, base: dict, values: dict[str, float], win: Window, x0, ages,
+                 measurement=MEASUREMENT_START) -> tuple[np.ndarray, np.ndarray]:
+    """(the plant simulated from x0 as the link measures it, that minus the window's measured
+    state with the heading error wrapped to (-pi, pi])."""
+    pred = measured(win.t, simulate(fmu_path, base, values, win, x0), ages, measurement)
+    err = pred - win.state
+    err[:, 2] = np.angle(np.exp(1j * err[:, 2]))
+    return pred, err
+
+
 def _residuals(fmu_path, base, held, names, weights, wins, ages=(0.0,) * 6):
     """p = (the fitted parameters, MEASUREMENT, each window's initial state): every window's
     measured-minus-simulated states over `weights` (each state's noise level)."""
@@ -216,9 +226,7 @@ def _residuals(fmu_path, base, held, names, weights, wins, ages=(0.0,) * 6):
         values, meas = {**held, **dict(zip(names, p[:n], strict=True))}, p[n:n + m]
         parts = []
         for w, win in enumerate(wins):
-            sim = simulate(fmu_path, base, values, win, p[n + m + 6 * w:n + m + 6 * w + 6])
-            err = measured(win.t, sim, ages, meas) - win.state
-            err[:, 2] = np.angle(np.exp(1j * err[:, 2]))  # heading error wrapped to (-pi, pi]
+            _, err = window_error(fmu_path, base, values, win, p[n + m + 6 * w:n + m + 6 * w + 6], ages, meas)
             parts.append((err / weights).ravel())
         return np.concatenate(parts)
     return f
@@ -256,11 +264,8 @@ def _solve(fmu_path, base, start, names, weights, wins, ages, x0_wins, max_nfev)
 
 def _noise(fmu_path, base, values, meas, wins, ages, x0_wins) -> np.ndarray:
     """Each state's RMS residual [its unit] with these values: the noise level the weights take."""
-    rows = []
-    for win, x0 in zip(wins, x0_wins, strict=True):
-        err = measured(win.t, simulate(fmu_path, base, values, win, x0), ages, meas) - win.state
-        err[:, 2] = np.angle(np.exp(1j * err[:, 2]))
-        rows.append(err)
+    rows = [window_error(fmu_path, base, values, win, x0, ages, meas)[1]
+            for win, x0 in zip(wins, x0_wins, strict=True)]
     return np.sqrt(np.mean(np.vstack(rows) ** 2, axis=0))
 
 

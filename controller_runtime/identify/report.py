@@ -21,8 +21,7 @@ from controller_runtime.identify.fit import (
     Window,
     fit,
     initial_state,
-    measured,
-    simulate,
+    window_error,
     windows,
 )
 from controller_runtime.identify.flight_data import Flight, Segment, read_flight
@@ -61,14 +60,13 @@ def nominal_scenario(scenario: Scenario) -> Scenario:
 def validate(flight: Flight, values: dict[str, float], fmu_path, base: dict,
              measurement=MEASUREMENT_START) -> Validation:
     """The fitted plant open loop over each held-out window, from the state measured when it opens,
-    seen through the fitted measurement (its scales and heading offset)."""
+    seen through the fitted measurement (its velocity map and heading offset)."""
     v = Validation([], [], [], [])
     for win in windows(flight, WINDOW_S):
-        sim = simulate(fmu_path, base, values, win, initial_state(win, flight.ages, measurement))
-        sim = measured(win.t, sim, flight.ages, measurement)
-        d = sim - win.state
+        x0 = initial_state(win, flight.ages, measurement)
+        sim, d = window_error(fmu_path, base, values, win, x0, flight.ages, measurement)
         v.rms_position.append(float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))))
-        v.rms_heading.append(float(np.sqrt(np.mean(np.angle(np.exp(1j * d[:, 2])) ** 2))))
+        v.rms_heading.append(float(np.sqrt(np.mean(d[:, 2] ** 2))))
         v.predicted.append(sim)
         v.measured.append(win)
     return v
