@@ -204,3 +204,15 @@ def test_coast_downs_cut_the_thrust_in_the_last_seconds_of_each_period(tmp_path)
     bad.write_text('extends = "identify"\n[excitation]\ncoast = 6.0\ncoast_every = 6.0\n')
     run = acv_run("sim", "--config", str(bad), "--out", str(tmp_path / "b.mcap"))
     assert run.returncode == 2 and "must be shorter than coast_every" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_a_window_that_closes_before_its_first_command_arrives_flies_on_that_command():
+    """A segment shorter than the link's command delay: no command of its own reaches the plant in
+    it, so the window holds the first one from its start (as the delayed commands always did)."""
+    from controller_runtime.identify.fit import windows
+    from controller_runtime.identify.flight_data import Flight
+
+    t = np.arange(20) * 0.02
+    seg = Segment(t, np.zeros((20, 6)), np.column_stack([np.linspace(0.1, 0.3, 20), np.zeros(20)]), "short")
+    (win,) = windows(Flight(load_scenario("identify"), [seg], 0.5, 50.0))
+    assert win.change_t.tolist() == [0.0] and win.change_cmd.tolist() == [[0.1, 0.0]]

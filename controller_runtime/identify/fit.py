@@ -136,7 +136,7 @@ def windows(flight: Flight, window_s: float = WINDOW_S) -> list[Window]:
                 continue
             t = seg.t[keep]
             first = max(0, int(np.searchsorted(applied, t[0], side="right")) - 1)
-            last = int(np.searchsorted(applied, t[-1], side="left"))
+            last = max(first + 1, int(np.searchsorted(applied, t[-1], side="left")))
             change_t = applied[first:last].copy()
             change_t[0] = min(change_t[0], t[0])
             out.append(Window(t, seg.state[keep], change_t, seg.commands[first:last]))
