@@ -19,6 +19,7 @@ process of one scenario pay for it once, and a changed input or a changed planne
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import math
 import os
@@ -40,7 +41,6 @@ _KEPT: dict[str, VirtualCraft] = {}
 MAX_KEPT = 16
 CACHE_ENV = "ACV_CACHE_DIR"  # where the virtual craft is kept on disk; "" keeps it in the process only
 _SOURCES = ("virtual_craft.py", "nmpc.py", "eq3_casadi.py", "vehicle_model.py", "references.py")
-_fingerprint: list[str] = []  # the sources do not change under a running process
 
 
 @dataclass(frozen=True)
@@ -74,17 +74,16 @@ def cache_dir() -> Path | None:
     return Path(base) / "acv-cosim" / "virtual_craft"
 
 
+@functools.cache  # the sources do not change under a running process
 def _code() -> str:
     """What computes it: the planner's sources and CasADi's version."""
-    if not _fingerprint:
-        from importlib.metadata import version
+    from importlib.metadata import version
 
-        h = hashlib.sha256(version("casadi").encode())
-        here = Path(__file__).resolve().parent
-        for name in _SOURCES:
-            h.update(name.encode() + b"\0" + (here / name).read_bytes())
-        _fingerprint.append(h.hexdigest())
-    return _fingerprint[0]
+    h = hashlib.sha256(version("casadi").encode())
+    here = Path(__file__).resolve().parent
+    for name in _SOURCES:
+        h.update(name.encode() + b"\0" + (here / name).read_bytes())
+    return h.hexdigest()
 
 
 def _key(reference: Reference, model: VehicleModel, limits: ActuatorLimits, period: float, duration: float) -> str:
