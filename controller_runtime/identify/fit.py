@@ -17,7 +17,7 @@ name it is refused, named; in the default set it is held at the scenario's value
 
 The measurement's own errors are fitted beside them, nuisances (MEASUREMENT): an autopilot's
 estimator need not keep its velocity consistent with its positions (ArduPilot's EKF3 in SITL reads
-the body velocity about 3 % low and 2 deg rotated, with a heading offset of about 2 deg), so the
+the body velocity a few per cent low with cross terms, and its heading offset by about 2 deg), so the
 measured body velocity is taken as an affine map of the true one and the heading as offset; the
 positions, which the estimator keeps to its position source, decide. From an acv sim log the map
 comes out the identity."""
