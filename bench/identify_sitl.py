@@ -4,7 +4,7 @@ know (mass x1.3, friction x0.7), then `acv identify` fits its log, ArduPilot's E
 measurement. Prints each parameter against the plant's, and the validation. Needs ArduPilot SITL
 (ACV_ARDUPILOT or ../shared/ardupilot-sitl) and a network namespace (root).
 
-usage: python bench/identify_sitl.py [--duration S] [--keep DIR]"""
+usage: python bench/identify_sitl.py [--duration S] [--coast S --coast-every S] [--keep DIR]"""
 
 from __future__ import annotations
 
@@ -35,12 +35,15 @@ TRUTH = {"m": 0.585 * 1.3, "J": 0.01 * 1.3, "d_u": 0.07, "d_v": 0.14, "d_r": 0.0
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--coast", type=float, default=0.0, help="[excitation] coast: coast-downs of S seconds")
+    parser.add_argument("--coast-every", type=float, default=12.0, help="[excitation] coast_every [s] (default 12)")
     parser.add_argument("--keep", type=Path, help="a folder to keep the flight's log and the fitted scenario in")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
-        (folder / "identify_sitl.toml").write_text(SCENARIO)
+        coast = f"[excitation]\ncoast = {args.coast!r}\ncoast_every = {args.coast_every!r}\n" if args.coast else ""
+        (folder / "identify_sitl.toml").write_text(SCENARIO + coast)
         acv = [sys.executable, "-m", "controller_runtime.cli"]
         fly = subprocess.run([*acv, "sitl", "--config", str(folder / "identify_sitl.toml"), "--duration",
                               f"{args.duration:g}", "--out", str(folder / "flight.mcap")], capture_output=True,
