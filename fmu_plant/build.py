@@ -22,7 +22,7 @@ from fmu_plant.variables import HEADERS, SOURCE_DIR, SOURCES, read_config
 PACKAGE_DIR = Path(__file__).resolve().parent
 FMI_VERSIONS = (2, 3)
 # Everything a binary depends on: a change to any of these triggers a rebuild.
-_FINGERPRINT_FILES = [*HEADERS, "model.c", "plant_math.c", "fmi2_functions.c", "fmi3_functions.c"]
+_FINGERPRINT_FILES = [*HEADERS, "model.c", "model_common.c", "plant_math.c", "fmi2_functions.c", "fmi3_functions.c"]
 _CMAKE_OPTIONS = {
     "CMAKE_C_STANDARD:STRING": "99",
     "CMAKE_C_FLAGS:STRING": "-Wall -Wextra -Werror",

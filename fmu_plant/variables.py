@@ -11,8 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 SOURCE_DIR = Path(__file__).resolve().parent / "src"
-SOURCES = {2: ["model.c", "plant_math.c", "fmi2_functions.c"], 3: ["model.c", "plant_math.c", "fmi3_functions.c"]}
-HEADERS = ["model.h", "plant_math.h", "variables.h", "config.h"]
+SOURCES = {2: ["model.c", "model_common.c", "plant_math.c", "fmi2_functions.c"],
+           3: ["model.c", "model_common.c", "plant_math.c", "fmi3_functions.c"]}
+HEADERS = ["model.h", "model_data.h", "plant_math.h", "variables.h", "config.h"]
 
 _ROW = re.compile(
     r"X\(\s*(?P<enum>\w+)\s*,\s*(?P<vr>\d+)\s*,\s*\"(?P<name>[^\"]*)\"\s*,\s*(?P<type>\w+)\s*,"

@@ -1,5 +1,6 @@
-/* FMI 2.0 interface of the HovercraftPlant FMU: a thin translation onto model.c.
- * Model exchange and co-simulation; memory comes from the importer's allocateMemory. */
+/* FMI 2.0 interface onto model.h: a thin translation that knows no model (the HovercraftPlant
+ * and the controller FMU are both built from it). Model exchange and co-simulation; memory comes
+ * from the importer's allocateMemory. */
 #include <string.h>
 
 #include "fmi2Functions.h"
@@ -336,7 +337,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     BEGIN(fmi2GetRealStatus, STATE_INSPECTABLE)
     if (s != fmi2LastSuccessfulTime) return unsupported(c, "fmi2GetRealStatus for this status kind");
-    *value = M->d.v[VR_time];
+    *value = model_time(M);
     return fmi2OK;
 }
 

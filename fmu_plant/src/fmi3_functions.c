@@ -1,5 +1,6 @@
-/* FMI 3.0 interface of the HovercraftPlant FMU: a thin translation onto model.c.
- * Model exchange and co-simulation; no scheduled execution, clocks or configuration mode. */
+/* FMI 3.0 interface onto model.h: a thin translation that knows no model (the HovercraftPlant
+ * and the controller FMU are both built from it). Model exchange and co-simulation; no scheduled
+ * execution, clocks or configuration mode. */
 #include <stdlib.h>
 #include <string.h>
 
@@ -544,7 +545,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    *lastSuccessfulTime = M->d.v[VR_time];
+    *lastSuccessfulTime = model_time(M);
     return (fmi3Status)status;
 }
 

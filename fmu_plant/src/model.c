@@ -1,7 +1,6 @@
 /* Pure model logic of the HovercraftPlant FMU; see model.h. */
 #include "model.h"
 
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -38,42 +37,6 @@ static const VarInfo VARS[VR_COUNT] = {
 static const unsigned int STATE_VR[NUM_STATES] = {VR_x, VR_y, VR_theta, VR_u, VR_v, VR_r};
 static const unsigned int START_VR[NUM_STATES] = {VR_x0, VR_y0, VR_theta0, VR_u0, VR_v0, VR_r0};
 static const unsigned int DERIVATIVE_VR[NUM_STATES] = {VR_x_dot, VR_y_dot, VR_r, VR_u_dot, VR_v_dot, VR_r_dot};
-
-static const char *state_name(int state) {
-    switch (state) {
-        case STATE_INSTANTIATED: return "Instantiated";
-        case STATE_INITIALIZATION: return "InitializationMode";
-        case STATE_EVENT: return "EventMode";
-        case STATE_CONTINUOUS_TIME: return "ContinuousTimeMode";
-        case STATE_STEP: return "StepMode";
-        case STATE_TERMINATED: return "Terminated";
-        case STATE_ERROR: return "Error";
-        default: return "unknown";
-    }
-}
-
-void model_log(ModelInstance *M, ModelStatus status, const char *fmt, ...) {
-    const char *category;
-    va_list args;
-    if (!M->logger) return;
-    if (status < MODEL_WARNING && !M->logging_on) return;
-    category = status >= MODEL_ERROR ? "logStatusError" : status == MODEL_WARNING ? "logStatusWarning" : "logEvents";
-    va_start(args, fmt);
-    vsnprintf(M->message, sizeof(M->message), fmt, args);
-    va_end(args);
-    M->logger(M, status, category, M->message);
-}
-
-ModelStatus model_fail(ModelInstance *M) {
-    M->d.state = STATE_ERROR;
-    return MODEL_ERROR;
-}
-
-ModelStatus model_check_state(ModelInstance *M, int mask, const char *function) {
-    if (M->d.state & mask) return MODEL_OK;
-    model_log(M, MODEL_ERROR, "%s must not be called in state %s", function, state_name(M->d.state));
-    return model_fail(M);
-}
 
 void model_reset(ModelInstance *M) {
     unsigned int i;
@@ -247,12 +210,12 @@ static ModelStatus check_settable(ModelInstance *M, unsigned int vr) {
     if (info->causality == CAUS_PARAMETER) {
         if (M->d.state & (STATE_INSTANTIATED | STATE_INITIALIZATION)) return MODEL_OK;
         model_log(M, MODEL_ERROR, "parameter %s is fixed and cannot be set in state %s", info->name,
-                  state_name(M->d.state));
+                  model_state_name(M->d.state));
         return model_fail(M);
     }
     if (info->causality == CAUS_INPUT) {
         if (M->d.state & (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_RUNNING)) return MODEL_OK;
-        model_log(M, MODEL_ERROR, "input %s cannot be set in state %s", info->name, state_name(M->d.state));
+        model_log(M, MODEL_ERROR, "input %s cannot be set in state %s", info->name, model_state_name(M->d.state));
         return model_fail(M);
     }
     model_log(M, MODEL_ERROR, "variable %s is an %s and cannot be set", info->name,
@@ -483,7 +446,7 @@ ModelStatus model_get_nominals(ModelInstance *M, double *nominals, size_t n) {
 /* A state read from outside (deserialization) holds only values this model can be in: every
  * variable finite, each parameter in its range, Booleans 0 or 1, friction modes -1, 0 or 1, a
  * known instance state. Anything else is refused, naming the value, before it can be set. */
-static ModelStatus validate_data(ModelInstance *M, const ModelData *d) {
+ModelStatus model_validate_data(ModelInstance *M, const ModelData *d) {
     unsigned int vr;
     int i;
     const char *rule;
@@ -516,35 +479,4 @@ static ModelStatus validate_data(ModelInstance *M, const ModelData *d) {
     return MODEL_OK;
 }
 
-/* Serialized FMU state: magic, format version, payload size, then the ModelData bytes. */
-#define STATE_MAGIC "ACVPLNT"
-#define STATE_FORMAT 1u
-#define HEADER_SIZE 16u
-
-size_t model_serialized_size(void) { return HEADER_SIZE + sizeof(ModelData); }
-
-void model_serialize(const ModelData *d, unsigned char *buffer) {
-    const unsigned int format = STATE_FORMAT, payload = (unsigned int)sizeof(ModelData);
-    memset(buffer, 0, HEADER_SIZE);
-    memcpy(buffer, STATE_MAGIC, 8);
-    memcpy(buffer + 8, &format, 4);
-    memcpy(buffer + 12, &payload, 4);
-    memcpy(buffer + HEADER_SIZE, d, sizeof(ModelData));
-}
-
-ModelStatus model_deserialize(ModelInstance *M, const unsigned char *buffer, size_t size, ModelData *d) {
-    unsigned int format, payload;
-    if (size != model_serialized_size() || memcmp(buffer, STATE_MAGIC, 8) != 0) {
-        model_log(M, MODEL_ERROR, "serialized FMU state of %u bytes is not a HovercraftPlant state", (unsigned)size);
-        return model_fail(M);
-    }
-    memcpy(&format, buffer + 8, 4);
-    memcpy(&payload, buffer + 12, 4);
-    if (format != STATE_FORMAT || payload != sizeof(ModelData)) {
-        model_log(M, MODEL_ERROR, "serialized FMU state has format %u and %u bytes, expected format %u and %u bytes",
-                  format, payload, STATE_FORMAT, (unsigned)sizeof(ModelData));
-        return model_fail(M);
-    }
-    memcpy(d, buffer + HEADER_SIZE, sizeof(ModelData));
-    return validate_data(M, d);
-}
+double model_time(const ModelInstance *M) { return M->d.v[VR_time]; }

@@ -1,13 +1,15 @@
-/* Pure model logic of the HovercraftPlant FMU: the plant of Karami & Ghasemi (2020), eq. (3),
- * its integration, its checks and its state machine. Knows nothing of FMI 2 or FMI 3: the thin
- * wrappers fmi2_functions.c and fmi3_functions.c translate their calls into these. */
+/* The model interface behind the FMI wrappers fmi2_functions.c and fmi3_functions.c: status
+ * codes, instance states, the instance and the model functions they call. Each FMU built from
+ * these wrappers brings its own config.h (identity), model_data.h (its ModelData: plain numbers
+ * with an instance state, NUM_STATES, NUM_EVENT_INDICATORS) and a model.c implementing the
+ * functions below; the HovercraftPlant's are in this folder (eq. (3)), the controller FMU's in
+ * controller_runtime/native/fmu/. The wrappers know nothing of either model. */
 #ifndef ACV_MODEL_H
 #define ACV_MODEL_H
 
 #include <stddef.h>
 
 #include "config.h"
-#include "variables.h"
 
 /* Same numbers as fmi2Status and fmi3Status. */
 typedef enum { MODEL_OK = 0, MODEL_WARNING = 1, MODEL_DISCARD = 2, MODEL_ERROR = 3, MODEL_FATAL = 4 } ModelStatus;
@@ -25,18 +27,11 @@ typedef enum {
     STATE_ERROR = 1 << 6
 } ModelState;
 
+#include "model_data.h" /* after ModelState: a model's ModelData holds one */
+
 #define STATE_ANY 0x7F
 #define STATE_RUNNING (STATE_EVENT | STATE_CONTINUOUS_TIME | STATE_STEP)
 #define STATE_INSPECTABLE (STATE_INITIALIZATION | STATE_RUNNING | STATE_TERMINATED | STATE_ERROR)
-
-/* Everything that makes up the instance's state, as plain numbers: copied by get/set FMU state
- * and written byte for byte by serialization (no pointers, so a restored copy is always valid). */
-typedef struct {
-    double v[VR_COUNT];   /* every variable by value reference; Booleans as 0.0 / 1.0 */
-    int mode[3];          /* friction modes of u, v, r: sign of the motion, 0 = at rest */
-    int outputs_valid;    /* derived outputs (x_dot ... r_dot, z_*) match states and inputs */
-    int state;            /* a ModelState */
-} ModelData;
 
 struct ModelInstance;
 typedef void (*ModelLogger)(struct ModelInstance *instance, ModelStatus status, const char *category,
@@ -55,6 +50,9 @@ typedef struct ModelInstance {
 
 /* Set every variable to its start value and the instance to STATE_INSTANTIATED. */
 void model_reset(ModelInstance *M);
+
+/* The name of a ModelState, for messages. */
+const char *model_state_name(int state);
 
 /* Logs through the wrapper's logger; errors and warnings always, the rest when logging is on. */
 void model_log(ModelInstance *M, ModelStatus status, const char *fmt, ...)
@@ -82,6 +80,8 @@ ModelStatus model_do_step(ModelInstance *M, double t, double dt);
 
 /* Model exchange. */
 ModelStatus model_set_time(ModelInstance *M, double t);
+/* The instance's time: the end of the last step, or the start time. */
+double model_time(const ModelInstance *M);
 ModelStatus model_set_states(ModelInstance *M, const double *x, size_t n);
 ModelStatus model_get_states(ModelInstance *M, double *x, size_t n);
 ModelStatus model_get_derivatives(ModelInstance *M, double *dx, size_t n);
@@ -92,11 +92,11 @@ ModelStatus model_get_nominals(ModelInstance *M, double *nominals, size_t n);
  * u, v or r that reached 0 is set to exactly 0). Returns whether a state value was changed. */
 int model_event_update(ModelInstance *M);
 
-/* Eq. (3): state derivative for the states s = (x, y, theta, u, v, r) with the friction modes
- * held, parameters and inputs taken from v (indexed by value reference). */
-void model_derivatives(const double *v, const int mode[3], const double s[NUM_STATES], double ds[NUM_STATES]);
+/* A ModelData read from outside (deserialization) checked before it is set: MODEL_OK, or logged. */
+ModelStatus model_validate_data(ModelInstance *M, const ModelData *d);
 
-/* FMU state serialization: a fixed header followed by the ModelData bytes. */
+/* FMU state serialization (model_common.c): a fixed header (MODEL_STATE_MAGIC of model_data.h)
+ * followed by the ModelData bytes. */
 size_t model_serialized_size(void);
 void model_serialize(const ModelData *d, unsigned char *buffer);
 ModelStatus model_deserialize(ModelInstance *M, const unsigned char *buffer, size_t size, ModelData *d);
