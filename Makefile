@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test test-fast fmu lint jsdeps chromium bench clean
+.PHONY: run test test-fast fmu lint jsdeps chromium fmitools bench clean
 
 # pip's own chatter goes to a file, shown only if the install fails
 $(STAMP): pyproject.toml
@@ -40,14 +40,25 @@ chromium:
 		    DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >> $(VENV)/apt-chromium.log 2>&1) \
 		|| echo "chromium could not be installed: tests/test_foxglove_studio.py will skip"; } || true
 
+# The libraries ../shared/fmi-tools/bin/fmusim needs (its README), installed where missing and
+# apt-get may be used (root); else the tests that run it skip, naming why
+FMUSIM_LIBS := libxml2 libminizip1 libsundials-cvode6 zlib1g
+fmitools:
+	@dpkg -s $(FMUSIM_LIBS) > /dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get > /dev/null && \
+		echo "installing fmusim's libraries (log: $(VENV)/apt-fmitools.log)" && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -q $(FMUSIM_LIBS) > $(VENV)/apt-fmitools.log 2>&1 \
+		|| (apt-get update -q >> $(VENV)/apt-fmitools.log 2>&1 && \
+		    DEBIAN_FRONTEND=noninteractive apt-get install -y -q $(FMUSIM_LIBS) >> $(VENV)/apt-fmitools.log 2>&1) \
+		|| echo "fmusim's libraries could not be installed: the tests that run fmusim will skip"; } || true
+
 # Two pytest workers, each module on one (a module's autopilot boots once): most of the suite
 # waits on wall-clock flights, so two halve its time even on two CPUs. The 20 slowest tests are listed.
 TEST_WORKERS ?= 2
-test: fmu lint jsdeps
+test: fmu lint jsdeps fmitools
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope --durations=20
 
 # Everything but the tests marked sitl (a real autopilot boots) or slow (over 5 s): a developer's quick check
-test-fast: fmu lint
+test-fast: fmu lint fmitools
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope -m "not sitl and not slow" --durations=10
 
 bench: fmu

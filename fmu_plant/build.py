@@ -14,7 +14,7 @@ import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from fmu_plant.variables import HEADERS, SOURCE_DIR, SOURCES, read_config
@@ -95,7 +95,7 @@ def _output_to(log_path: Path) -> Iterator[None]:
                 os.close(fd)
 
 
-def _compile(root: Path, work: Path) -> None:
+def _compile(root: Path, work: Path, cmake_options: dict[str, str]) -> None:
     from fmpy.build import build_platform_binary
 
     build_dir = work / "cmake"
@@ -103,7 +103,7 @@ def _compile(root: Path, work: Path) -> None:
     log_path = work / "build.log"
     try:
         with _output_to(log_path):
-            build_platform_binary(root, build_dir, all_warnings=True, cmake_options=dict(_CMAKE_OPTIONS))
+            build_platform_binary(root, build_dir, all_warnings=True, cmake_options=dict(cmake_options))
     except Exception as exc:  # cmake or the compiler failed: show its last lines
         tail = "\n".join(log_path.read_text(errors="replace").splitlines()[-30:])
         raise FmuBuildError(f"compiling the FMU failed ({exc}):\n{tail}") from exc
@@ -137,27 +137,53 @@ def _build_lock(fmu_path: Path) -> Iterator[None]:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def build_fmu(fmi_version: int = 3, out_dir: Path | None = None, force: bool = False) -> tuple[Path, bool]:
-    """Build the FMU for one FMI version; returns (path, whether it was rebuilt)."""
-    _check_version(fmi_version)
-    out_dir = Path(out_dir or default_fmu_dir()).resolve()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fmu_path = out_dir / fmu_filename(fmi_version)
+SANITIZERS = "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
+
+
+def cmake_options(sanitize: bool = False, libraries: str = "") -> dict[str, str]:
+    """The compiler's options: C99, every warning an error, only the FMI functions exported;
+    `sanitize` adds ASan and UBSan (a run then needs libasan preloaded), `libraries` link flags."""
+    options = dict(_CMAKE_OPTIONS)
+    if sanitize:
+        options["CMAKE_C_FLAGS:STRING"] += " " + SANITIZERS
+        options["CMAKE_SHARED_LINKER_FLAGS:STRING"] = SANITIZERS
+    if libraries:
+        options["CMAKE_C_STANDARD_LIBRARIES:STRING"] = libraries  # after the objects: --as-needed keeps them
+    return options
+
+
+def build_staged(fmu_path: Path, wanted: str, stage: Callable[[Path], None], options: dict[str, str],
+                 force: bool = False) -> bool:
+    """Stage an FMU's unzipped tree with `stage`, compile it with fmpy's builder and pack it to
+    fmu_path, unless an FMU built from the same `wanted` fingerprint is there; whether it built."""
+    fmu_path.parent.mkdir(parents=True, exist_ok=True)
     stamp = fmu_path.with_name(fmu_path.name + ".fingerprint")
-    wanted = fingerprint(fmi_version)
     with _build_lock(fmu_path):  # checked under the lock: a build we waited for may have made it
         if not force and fmu_path.is_file() and stamp.is_file() and stamp.read_text().strip() == wanted:
-            return fmu_path, False
+            return False
         with tempfile.TemporaryDirectory(prefix="acv-fmu-") as tmp:
             work = Path(tmp)
             root = work / "fmu"
             root.mkdir()
-            _stage(fmi_version, root)
-            _compile(root, work)
+            stage(root)
+            _compile(root, work, options)
             stamp.unlink(missing_ok=True)
             _pack(root, fmu_path)
         stamp.write_text(wanted + "\n")
-    return fmu_path, True
+    return True
+
+
+def build_fmu(fmi_version: int = 3, out_dir: Path | None = None, force: bool = False,
+              sanitize: bool = False) -> tuple[Path, bool]:
+    """Build the FMU for one FMI version; returns (path, whether it was rebuilt). `sanitize`
+    builds it with ASan and UBSan, under a name of its own."""
+    _check_version(fmi_version)
+    out_dir = Path(out_dir or default_fmu_dir()).resolve()
+    name = fmu_filename(fmi_version)
+    fmu_path = out_dir / (name.replace(".fmu", "-sanitized.fmu") if sanitize else name)
+    wanted = fingerprint(fmi_version) + ("-sanitized" if sanitize else "")
+    built = build_staged(fmu_path, wanted, lambda root: _stage(fmi_version, root), cmake_options(sanitize), force)
+    return fmu_path, built
 
 
 def ensure_fmu(fmi_version: int = 3, out_dir: Path | None = None) -> Path:

@@ -41,6 +41,7 @@ BASE_UNITS: dict[str, dict[str, int]] = {
     "kg.m2": {"kg": 1, "m": 2},
     "N.s/m": {"kg": 1, "s": -1},
     "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    "1/s": {"s": -1},
 }
 
 
@@ -48,17 +49,18 @@ def _fmt(value: float) -> str:
     return repr(float(value))
 
 
-def _units(variables: list[Variable]) -> ET.Element:
+def units_element(units: set[str]) -> ET.Element:
+    """UnitDefinitions of these units (every one in BASE_UNITS)."""
     defs = ET.Element("UnitDefinitions")
-    for name in sorted({v.unit for v in variables if v.unit}):
+    for name in sorted(units):
         if name not in BASE_UNITS:
-            raise ValueError(f"unit {name!r} of variables.h has no BASE_UNITS entry")
+            raise ValueError(f"unit {name!r} has no BASE_UNITS entry")
         unit = ET.SubElement(defs, "Unit", name=name)
         ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in BASE_UNITS[name].items()})
     return defs
 
 
-def _log_categories() -> ET.Element:
+def log_categories_element() -> ET.Element:
     cats = ET.Element("LogCategories")
     for name, text in LOG_CATEGORIES.items():
         ET.SubElement(cats, "Category", name=name, description=text)
@@ -122,8 +124,8 @@ def fmi3_model_description() -> str:
         providesIntermediateUpdate="false",
         **caps,
     )
-    root.append(_units(variables))
-    root.append(_log_categories())
+    root.append(units_element({v.unit for v in variables if v.unit}))
+    root.append(log_categories_element())
     ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
     mv = ET.SubElement(root, "ModelVariables")
     for v in variables:
@@ -153,7 +155,7 @@ def fmi3_model_description() -> str:
         ET.SubElement(ms, "InitialUnknown", valueReference=str(v.vr))
     for v in event_indicators(variables):
         ET.SubElement(ms, "EventIndicator", valueReference=str(v.vr))
-    return _serialize(root)
+    return serialize(root)
 
 
 def _dependencies(v: Variable, number: dict[str, int]) -> dict[str, str]:
@@ -180,8 +182,8 @@ def fmi2_model_description() -> str:
         files = ET.SubElement(interface, "SourceFiles")
         for name in SOURCES[2]:
             ET.SubElement(files, "File", name=name)
-    root.append(_units(variables))
-    root.append(_log_categories())
+    root.append(units_element({v.unit for v in variables if v.unit}))
+    root.append(log_categories_element())
     ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
     mv = ET.SubElement(root, "ModelVariables")
     index = {v.vr: i + 1 for i, v in enumerate(variables)}  # FMI 2 refers to variables by 1-based index
@@ -211,7 +213,7 @@ def fmi2_model_description() -> str:
         for v in group:
             deps = _dependencies(v, by_name) if tag != "InitialUnknowns" else {}
             ET.SubElement(el, "Unknown", index=str(index[v.vr]), **deps)
-    return _serialize(root)
+    return serialize(root)
 
 
 def fmi3_build_description() -> str:
@@ -222,9 +224,9 @@ def fmi3_build_description() -> str:
     files = ET.SubElement(bc, "SourceFileSet", language="C99")
     for name in SOURCES[3]:
         ET.SubElement(files, "SourceFile", name=name)
-    return _serialize(root)
+    return serialize(root)
 
 
-def _serialize(root: ET.Element) -> str:
+def serialize(root: ET.Element) -> str:
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"

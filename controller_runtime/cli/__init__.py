@@ -45,7 +45,14 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from controller_runtime.cli import commands_hil, commands_identify, commands_sim, commands_sitl, commands_sweep
+    from controller_runtime.cli import (
+        commands_export,
+        commands_hil,
+        commands_identify,
+        commands_sim,
+        commands_sitl,
+        commands_sweep,
+    )
 
     parser = _Parser(prog="acv", description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -56,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands_sitl.add(sub)
     commands_sweep.add(sub)
     commands_identify.add(sub)
+    commands_export.add(sub)
     return parser
 
 

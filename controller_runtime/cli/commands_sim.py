@@ -15,9 +15,19 @@ from controller_runtime.exit_status import ExitStatus
 def _fmu_build(args: argparse.Namespace) -> int:
     from fmu_plant.build import FmuBuildError, build_fmu
 
+    if not args.controller and (args.config or args.scenario):
+        raise UserError("fmu build: --scenario and --config choose the controller of --controller; the plant FMU "
+                        "takes its parameters from each scenario when it runs")
+    if args.controller:
+        from controller_runtime.export.controller_fmu import build_controller_fmu
+        from controller_runtime.scenario import load_scenario
+
+        scenario = load_scenario(args.scenario or "paper", args.config)
     for version in [args.fmi] if args.fmi else [3, 2]:
         try:
-            path, rebuilt = build_fmu(version, Path(args.out) if args.out else None, force=args.force)
+            out = Path(args.out) if args.out else None
+            path, rebuilt = (build_controller_fmu(scenario, version, out, force=args.force) if args.controller
+                             else build_fmu(version, out, force=args.force))
         except FmuBuildError as exc:
             print(f"acv fmu build: {exc}", file=sys.stderr)
             return ExitStatus.FAILED
@@ -207,9 +217,16 @@ def add(sub) -> None:
                       "and what a plant FMU of your own offers to a scenario's [fmu] table.",
                       "acv fmu build --out build/fmu", "acv fmu inspect MyCraft.fmu")
     fmu_sub = fmu.add_subparsers(dest="fmu_command", required=True)
-    build = opt.command(fmu_sub, "build", "compile and pack the hovercraft plant FMU from its C sources",
+    build = opt.command(fmu_sub, "build", "compile and pack the plant FMU, or a scenario's controller as an FMU",
                         "Writes HovercraftPlant-fmi3.fmu and HovercraftPlant-fmi2.fmu (this platform's binary, the "
-                        "sources inside); unchanged sources are not rebuilt.", "acv fmu build --fmi 3 --out build/fmu")
+                        "sources inside); unchanged sources are not rebuilt. With --controller, the scenario's "
+                        "sliding-mode controller as a co-simulation FMU for other FMI tools: the plant's state in, "
+                        "thrust and rudder out, every gain a parameter.", "acv fmu build --fmi 3 --out build/fmu",
+                        "acv fmu build --controller --scenario paper --fmi 2")
+    build.add_argument("--controller", action="store_true",
+                       help="build the scenario's controller (AcvController-SCENARIO-fmiN.fmu) instead of the plant")
+    build.add_argument("--scenario", help="built-in scenario whose controller --controller builds (default paper)")
+    build.add_argument("--config", help="scenario TOML file whose controller --controller builds")
     build.add_argument("--fmi", type=int, choices=(2, 3), help="FMI version (default: both)")
     build.add_argument("--out", help="output directory (default: build/fmu of the checkout)")
     build.add_argument("--force", action="store_true", help="rebuild even when the sources have not changed")

@@ -118,28 +118,46 @@ def unsupported(loop: ClosedLoop, tasks: list[Any], sink: Any) -> str:
     return ""
 
 
-def _smc(ctrl: Any, codes: dict[str, int]) -> Smc:
+def smc_values(ctrl: Any) -> dict[str, float]:
+    """The acv_smc doubles a controller of the sliding-mode family sets, by field (the integrals
+    and the fields its law, allocation and reaching mode never read left out)."""
     p, md, g, lim, law = ctrl.params, ctrl.model, ctrl.guidance.gains, ctrl.limits, ctrl.law
-    s = Smc(m=md.m, b_f=md.b_f, d_u=md.d_u, d_v=md.d_v, d_us=md.d_us, d_vs=md.d_vs, k_x=g.k_x, l_x=g.l_x, k_y=g.k_y,
-            l_y=g.l_y, T_max=lim.T_max, delta_max=lim.delta_max, dt=ctrl.dt, law=codes[LAWS[type(ctrl)]],
-            allocation=codes[ALLOCATIONS[p.allocation]], force_reaching=int(ctrl.force_reaching),
-            limits_enabled=int(lim.enabled), sigmoid_switching=int(type(ctrl) is not BoundaryLayerSMC))
-    s.law_a, s.law_b, s.law_g1, s.law_g2 = law.native_terms()  # each law names its own: none defaulted
+    out = {"m": md.m, "b_f": md.b_f, "d_u": md.d_u, "d_v": md.d_v, "d_us": md.d_us, "d_vs": md.d_vs, "k_x": g.k_x,
+           "l_x": g.l_x, "k_y": g.k_y, "l_y": g.l_y, "dt": ctrl.dt}
+    out |= dict(zip(("law_a", "law_b", "law_g1", "law_g2"), law.native_terms(), strict=True))  # each law names its own
     if type(ctrl) is not BoundaryLayerSMC:  # the boundary layer has no sigmoid switching terms
-        s.k_T, s.k_delta, s.gamma, s.sigma = p.k_T, p.k_delta, p.gamma, p.sigma
-    for name in ("heading_gain", "yaw_damping", "turn_thrust"):  # every variant has them: none defaulted
-        setattr(s, name, getattr(p, name))
-    return s
+        out |= {"k_T": p.k_T, "k_delta": p.k_delta, "gamma": p.gamma, "sigma": p.sigma}
+    if p.allocation == "heading":  # the heading allocation alone reads these three
+        out |= {name: getattr(p, name) for name in ("heading_gain", "yaw_damping", "turn_thrust")}
+    if lim.enabled:
+        out |= {"T_max": lim.T_max, "delta_max": lim.delta_max}
+    return out
+
+
+def smc_modes(ctrl: Any) -> dict[str, str | int]:
+    """The acv_smc integer fields: the C enums' names for law and allocation, flags as 0 / 1."""
+    return {"law": LAWS[type(ctrl)], "allocation": ALLOCATIONS[ctrl.params.allocation],
+            "force_reaching": int(ctrl.force_reaching), "limits_enabled": int(ctrl.limits.enabled),
+            "sigmoid_switching": int(type(ctrl) is not BoundaryLayerSMC)}
+
+
+def reference_values(reference: Any) -> tuple[str, tuple[float, ...]]:
+    """The C enum's name of a reference and its acv_ref.p values."""
+    if isinstance(reference, PaperReference):
+        return REFERENCES[PaperReference], (reference.amplitude, reference.omega)
+    if isinstance(reference, CircleReference):
+        return REFERENCES[CircleReference], (reference.radius, reference.omega, reference.phase, *reference.center)
+    return REFERENCES[FigureEightReference], (reference.width, reference.height, reference.omega, *reference.center)
+
+
+def _smc(ctrl: Any, codes: dict[str, int]) -> Smc:
+    modes = smc_modes(ctrl)
+    return Smc(**smc_values(ctrl), **{k: codes[v] if isinstance(v, str) else v for k, v in modes.items()})
 
 
 def _ref(reference: Any, signals: Any, has_dist: bool, codes: dict[str, int]) -> Ref:
-    r = Ref(has_dist=int(has_dist), type=codes[REFERENCES[type(reference)]])
-    if isinstance(reference, PaperReference):
-        values = (reference.amplitude, reference.omega)
-    elif isinstance(reference, CircleReference):
-        values = (reference.radius, reference.omega, reference.phase, *reference.center)
-    else:
-        values = (reference.width, reference.height, reference.omega, *reference.center)
+    kind, values = reference_values(reference)
+    r = Ref(has_dist=int(has_dist), type=codes[kind])
     r.p[:len(values)] = values
     for i, s in enumerate(signals):
         r.dist[i][:] = (s.constant, s.amplitude, s.omega, s.phase)
