@@ -26,6 +26,7 @@ ALLOWED = {
                                  "controller_runtime.scenario", "controller_runtime.runtime", "fmu_plant"},
     "controller_runtime.identify": {*BASE, "controller_runtime.control", "controller_runtime.log",
                                     "controller_runtime.scenario", "controller_runtime.runtime", "fmu_plant"},
+    "controller_runtime.export": {*BASE, "controller_runtime.runtime", "fmu_plant"},
     "controller_runtime.cli": {"controller_runtime", "hil", "fmu_plant"},
     "fmu_plant": set(),
 }

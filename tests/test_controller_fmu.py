@@ -296,7 +296,8 @@ def test_controllers_without_a_c_version_are_refused_by_name(tmp_path, args, wor
 
 
 @pytest.mark.parametrize(("table", "words"), [
-    ('actuator_mode = "vehicle"\n[controller]\ntype = "nmpc"\n', "controller 'nmpc' exists only in Python: it solves a nonlinear program"),
+    ('actuator_mode = "vehicle"\n[controller]\ntype = "nmpc"\n',
+     "controller 'nmpc' exists only in Python: it solves a nonlinear program"),
     ('[controller]\ntype = "pid"\n', "controller 'pid' exists only in Python"),
     ('[reference]\ntype = "line"\n', "reference 'line' has no C version"),
     ("[excitation]\nthrust = 0.1\n", "[excitation] adds to the commands outside the controller"),

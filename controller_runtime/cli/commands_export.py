@@ -35,7 +35,7 @@ def _ssp(args: argparse.Namespace) -> int:
 def _container(args: argparse.Namespace) -> int:
     from controller_runtime.export.container import write_container
 
-    print(write_container(_scenario(args), _target(args.out, ".fmu"), args.fmi))
+    print(write_container(_scenario(args), _target(args.out, ".fmu")))
     return ExitStatus.OK
 
 
@@ -49,11 +49,11 @@ def add(sub) -> None:
                       "Writes SystemStructure.ssd, the plant and controller FMUs and the scenario's plant parameters "
                       "(an SSV) into one .ssp, the control period as the step; FMPy's SSP master runs it.",
                       "acv export ssp --scenario paper_circle --out loop.ssp")
-    container = opt.command(export_sub, "container", "the closed loop as one co-simulation FMU (FMPy's container)",
-                            "Packs the plant FMU and the controller FMU into one FMU that steps them in the runtime's "
-                            "order, the control period as its step; any FMI importer runs it.",
+    container = opt.command(export_sub, "container", "the closed loop as one FMI 3 co-simulation FMU",
+                            "Packs the plant FMU and the controller FMU with FMPy's container into one FMU that "
+                            "steps them in the runtime's order, the control period as its step; any FMI importer "
+                            "runs it.",
                             "acv export container --scenario paper --out loop.fmu")
-    container.add_argument("--fmi", type=int, choices=(2, 3), default=3, help="FMI version (default 3)")
     for parser, func in ((ssp, _ssp), (container, _container)):
         parser.add_argument("--scenario", default="paper", help="built-in scenario (paper, paper_circle, ...)")
         parser.add_argument("--config", help="scenario TOML file (instead of --scenario)")

@@ -30,18 +30,18 @@ def _literal(value: float | bool) -> str:
     return ("true" if value else "false") if isinstance(value, bool) else repr(float(value))
 
 
-def write_container(scenario: Any, out: Path, fmi_version: int = 3) -> Path:
-    """The container FMU of the scenario's loop at `out`; UserError when its controller has no
-    C version."""
+def write_container(scenario: Any, out: Path) -> Path:
+    """The container FMU (FMI 3, both components FMI 3) of the scenario's loop at `out`;
+    UserError when its controller has no C version."""
     if scenario.fmu.path:
         raise UserError("the scenario's plant is a user FMU ([fmu] path); the container holds the "
                         "built-in plant")
     with tempfile.TemporaryDirectory(prefix="acv-container-") as tmp:
-        files = {"plant": ensure_fmu(fmi_version), "controller": build_controller_fmu(scenario, fmi_version, tmp)[0]}
-        return _pack(scenario, files, Path(out), fmi_version, Path(tmp) / "unzipped")
+        files = {"plant": ensure_fmu(3), "controller": build_controller_fmu(scenario, 3, tmp)[0]}
+        return _pack(scenario, files, Path(out), Path(tmp) / "unzipped")
 
 
-def _pack(scenario: Any, files: dict[str, Path], out: Path, fmi_version: int, unzipdir: Path) -> Path:
+def _pack(scenario: Any, files: dict[str, Path], out: Path, unzipdir: Path) -> Path:
     from fmpy import read_model_description
     from fmpy.container_fmu import Configuration
     from fmpy.container_fmu.cli import create_container_fmu
@@ -52,7 +52,7 @@ def _pack(scenario: Any, files: dict[str, Path], out: Path, fmi_version: int, un
     components = {n: Component(name=n, filename=Path(f), modelDescription=read_model_description(str(f)))
                   for n, f in files.items()}
     by_name = {n: {v.name: v for v in c.modelDescription.modelVariables} for n, c in components.items()}
-    md = ModelDescription(fmiVersion=f"{fmi_version}.0", modelName=f"{scenario.name}_loop",
+    md = ModelDescription(fmiVersion="3.0", modelName=f"{scenario.name}_loop",
                           instantiationToken="{" + str(uuid.uuid4()) + "}",
                           description=f"The closed loop of scenario {scenario.name}: plant and controller",
                           generationTool="acv-cosim with fmpy.container_fmu",

@@ -40,8 +40,8 @@ def sanitizer_env() -> dict[str, str]:
 
 def fmusim(fmu: Path, out_csv: Path, stop: float, interval: float, inputs: Path | None = None,
            env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    args = [str(FMUSIM), "--interface-type", "cs", "--stop-time", repr(float(stop)), "--output-interval", repr(float(interval)),
-            "--output-file", str(out_csv)]
+    args = [str(FMUSIM), "--interface-type", "cs", "--stop-time", repr(float(stop)),
+            "--output-interval", repr(float(interval)), "--output-file", str(out_csv)]
     args += ["--input-file", str(inputs)] if inputs else []
     return subprocess.run([*args, str(fmu)], capture_output=True, text=True, env=env, timeout=120)
 
