@@ -307,3 +307,14 @@ def test_scenarios_the_fmu_cannot_hold_are_refused_naming_why(tmp_path, table, w
     config.write_text('extends = "paper"\n' + table)
     run = acv_run("fmu", "build", "--controller", "--config", str(config), "--out", str(tmp_path))
     assert run.returncode == 2 and words in run.stderr and "Traceback" not in run.stderr, run.stderr
+
+
+def test_calls_out_of_the_standards_state_machine_are_refused_naming_the_state(built):
+    c = Instance(built("paper", 3))
+    with pytest.raises(FMICallException):
+        c.step(0.0, 1e-3)  # still in Initialization Mode
+    assert any("fmi3DoStep must not be called in state InitializationMode" in m for m in c.messages), c.messages
+    c = Instance(built("paper", 3))
+    with pytest.raises(FMICallException):
+        c.set(T=1.0)
+    assert any("variable T is an output and cannot be set" in m for m in c.messages), c.messages

@@ -265,3 +265,34 @@ def test_the_plant_math_matches_the_c_library_to_a_few_ulps(tmp_path):
         worst = max(abs(fn(x) - reference(x)) / math.ulp(reference(x)) if reference(x) else abs(fn(x)) for x in xs)
         assert worst <= bound, f"{name}: {worst} ulps"
     assert lib.pm_sin(0.0) == 0.0 and math.isnan(lib.pm_sin(math.inf))
+
+
+@pytest.mark.parametrize(("fmi", "interface"), [(3, "cs"), (3, "me"), (2, "cs"), (2, "me")])
+def test_the_plant_under_asan_and_ubsan_in_importers_we_did_not_write(tmp_path, fmi, interface):
+    """fmusim (FMI 3, co-simulation and model exchange with CVODE) and FMUComplianceChecker (FMI 2)
+    run the plant built with ASan and UBSan on thrust and rudder steps, with nothing reported."""
+    from fmu_plant.build import build_fmu
+    from helpers import fmi_tools
+
+    tool = fmi_tools.FMUSIM if fmi == 3 else fmi_tools.FMUCHECK
+    if why := fmi_tools.missing(tool):
+        pytest.skip(why)
+    fmu = build_fmu(fmi, tmp_path / "fmu", sanitize=True)[0]
+    inputs = tmp_path / "in.csv"
+    inputs.write_text("time,T,delta\n0.0,0.4,0.0\n1.0,0.4,0.3\n2.0,0.0,-0.3\n3.0,0.0,0.0\n")
+    env, out = fmi_tools.sanitizer_env(), tmp_path / "out.csv"
+    if fmi == 3:
+        args = [str(tool), "--interface-type", interface, "--stop-time", "3", "--output-interval", "0.01",
+                "--input-file", str(inputs), "--output-file", str(out)] + (["--solver", "cvode"] if interface == "me"
+                                                                           else [])
+    else:
+        args = [str(tool), "-k", interface, "-h", "0.001", "-s", "3", "-i", str(inputs), "-o", str(out)]
+    run = subprocess.run([*args, str(fmu)], capture_output=True, text=True, env=env, timeout=120)
+    text = run.stdout + run.stderr
+    assert "AddressSanitizer" not in text and "runtime error" not in text, text[-3000:]
+    if fmi == 3:
+        assert run.returncode == 0, text[-3000:]
+    else:
+        assert fmi_tools.fmucheck_summary(text) == {"fmu": 0, "warnings": 0, "errors": 0}, text[-3000:]
+    x = np.genfromtxt(out, delimiter=",", names=True)["x"]
+    assert x[-1] > 0.1  # the craft moved under the thrust it was given
