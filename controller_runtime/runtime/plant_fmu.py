@@ -38,10 +38,13 @@ class FmuError(RuntimeError):
 
 
 # fmpy's FMI 2 logger proxy (a C library that formats the FMU's printf-style messages) keeps one
-# logger for the whole process: the latest instance's. Every FMI 2 instance therefore gets a
-# unique name, and one logger hands each message to the instance it names.
+# logger for the whole process: the latest registered, which every FMI 2 FMU of the process then
+# calls, fmpy's own instances too. So there is one logger, alive as long as the process: each
+# instance gets a unique name, and the logger hands each message to the instance it names (a
+# logger freed with its instance made the next FMU that logged crash the process).
 _FMI2_INSTANCES: weakref.WeakValueDictionary[str, PlantFMU] = weakref.WeakValueDictionary()
 _names = itertools.count()
+_FMI2_LOGGER: Any = None  # the ctypes thunk of _fmi2_log, never freed (fmi2_callbacks)
 
 
 def _fmi2_log(env, instance_name, status, category, message) -> None:
@@ -61,9 +64,12 @@ def fmi2_callbacks(owner: Any, instance_name: str) -> Any:
     )
     from fmpy.logging import addLoggerProxy
 
+    global _FMI2_LOGGER
+    if _FMI2_LOGGER is None:  # one for the process: the proxy calls the last one registered, long after its owner
+        _FMI2_LOGGER = fmi2CallbackLoggerTYPE(_fmi2_log)
     cb = fmi2CallbackFunctions()
     _FMI2_INSTANCES[instance_name] = owner
-    cb.logger = fmi2CallbackLoggerTYPE(_fmi2_log)
+    cb.logger = _FMI2_LOGGER
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(ctypes.byref(cb))
