@@ -23,10 +23,12 @@ from fmpy.validation import validate_fmu
 from helpers import fmi_tools
 
 from controller_runtime.export.controller_fmu import build_controller_fmu
+from controller_runtime.export.parameters import PYTHON_ONLY, refusal
 from controller_runtime.log.reader import read_run
 from controller_runtime.runtime import run_cosim
 from controller_runtime.runtime.plant_fmu import fmi2_callbacks, unique_name
 from controller_runtime.scenario import load_scenario
+from controller_runtime.scenario.loader import builtin_scenarios
 
 # every law, allocation, reaching mode and reference the C controller has (tests/test_native_loop.py's)
 CASES = {
@@ -318,3 +320,26 @@ def test_calls_out_of_the_standards_state_machine_are_refused_naming_the_state(b
     with pytest.raises(FMICallException):
         c.set(T=1.0)
     assert any("variable T is an output and cannot be set" in m for m in c.messages), c.messages
+
+
+@pytest.mark.parametrize("name", builtin_scenarios())
+def test_every_built_in_scenario_with_a_c_controller_builds_and_passes_both_checkers(tmp_path, name):
+    """Each built-in scenario either has a controller that exists only in Python, refused by
+    name, or gives both FMUs, which fmpy's validator, fmusim and FMUComplianceChecker pass."""
+    scenario = load_scenario(name)
+    if why := refusal(scenario):
+        assert scenario.controller_type in PYTHON_ONLY and scenario.controller_type in why
+        return
+    for fmi in (2, 3):
+        fmu = build_controller_fmu(scenario, fmi, tmp_path)[0]
+        assert validate_fmu(str(fmu)) == []
+        tool = fmi_tools.FMUSIM if fmi == 3 else fmi_tools.FMUCHECK
+        if fmi_tools.missing(tool):
+            continue
+        period = 1.0 / scenario.rate
+        run = (fmi_tools.fmusim(fmu, tmp_path / "o.csv", 0.5, period) if fmi == 3 else
+               fmi_tools.fmucheck(fmu, tmp_path / "o.csv", 0.5, period))
+        if fmi == 3:
+            assert run.returncode == 0, run.stderr
+        else:
+            assert fmi_tools.fmucheck_summary(run.stdout + run.stderr) == {"fmu": 0, "warnings": 0, "errors": 0}

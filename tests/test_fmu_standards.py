@@ -21,9 +21,10 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Model
 from fmpy.fmi3 import FMU3Model
+from helpers import fmi_tools
 
 from controller_runtime.runtime.plant_fmu import FmuError, PlantFMU
-from fmu_plant.build import ensure_fmu
+from fmu_plant.build import build_fmu, ensure_fmu
 from fmu_plant.variables import SOURCE_DIR
 
 # friction strong enough that the craft stops within a second of the thrust going off
@@ -271,9 +272,6 @@ def test_the_plant_math_matches_the_c_library_to_a_few_ulps(tmp_path):
 def test_the_plant_under_asan_and_ubsan_in_importers_we_did_not_write(tmp_path, fmi, interface):
     """fmusim (FMI 3, co-simulation and model exchange with CVODE) and FMUComplianceChecker (FMI 2)
     run the plant built with ASan and UBSan on thrust and rudder steps, with nothing reported."""
-    from fmu_plant.build import build_fmu
-    from helpers import fmi_tools
-
     tool = fmi_tools.FMUSIM if fmi == 3 else fmi_tools.FMUCHECK
     if why := fmi_tools.missing(tool):
         pytest.skip(why)
