@@ -48,7 +48,11 @@ class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_fi
     the reference is solved again from the reference itself (a cold start), and the cheaper of
     the two kept, since a warm start can sit in a local optimum (at rest facing away from the
     path, thrust's first effect is only a push the wrong way); max_iter of IPOPT a warm-started
-    solve, cold_max_iter one from the reference (the first, and those solved again)."""
+    solve, cold_max_iter one from the reference (the first, and those solved again);
+    plan_budget [s]: the planner's time for a solve, at most one interval: a plan solved from the
+    state at t is flown from t + plan_budget (the simulated clock models the solve as taking
+    exactly that; on the wall clock a plan not ready by then is late, counted, and flown when it
+    arrives), its controls taken at the time they were planned for (the plan shifted)."""
 
     horizon: Positive = 8.0
     interval: Positive = 0.2
@@ -62,12 +66,16 @@ class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_fi
     rescue_distance: Positive = 0.1
     max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 100
     cold_max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 1000
+    plan_budget: NonNegative = 0.0
 
     def __post_init__(self) -> None:
         n = self.horizon / self.interval
         if abs(n - round(n)) > 1e-9 or not 2 <= round(n) <= MAX_INTERVALS:
             raise ValueError(f"horizon ({self.horizon:g} s) must be a whole number of intervals "
                              f"({self.interval:g} s), 2 to {MAX_INTERVALS} of them")
+        if self.plan_budget > self.interval:
+            raise ValueError(f"plan_budget ({self.plan_budget:g} s) must be at most one interval "
+                             f"({self.interval:g} s): the planner solves once an interval")
         if round(n) * self.substeps > MAX_RK4_STEPS:  # the solver's graph: CasADi builds it before the first tick
             raise ValueError(f"horizon / interval x substeps ({round(n)} x {self.substeps}) must be at most "
                              f"{MAX_RK4_STEPS}: a plan of more integration steps takes minutes to build")
@@ -86,9 +94,22 @@ def import_casadi():
     return casadi
 
 
+class Plan:
+    """A solved plan: from the state at `t`, flown from `ready`; X the states at the interval
+    boundaries, U the controls of the intervals."""
+
+    __slots__ = ("U", "X", "ready", "t")
+
+    def __init__(self, t: float, ready: float, X: np.ndarray, U: np.ndarray) -> None:
+        self.t, self.ready, self.X, self.U = t, ready, X, U
+
+
 class NMPC:
     """The NMPC (module docstring) behind the Controller interface. `plan(t, state)` solves;
-    `step` holds the plan's first control and solves first when a plan is due."""
+    `step` flies the newest plan that is ready, at the interval its time falls in, and solves
+    first when a plan is due and no planner of its own runs (`planner`: where plans come from
+    instead, runtime.planner's process on the wall clock). A plan older than the horizon, or
+    none yet, gives the safe law: no thrust, rudder centred (the craft coasts to rest)."""
 
     name = "nmpc"
 
@@ -105,9 +126,12 @@ class NMPC:
         self.plan_period = p.interval
         self._ca = import_casadi()
         (self._warm, self._cold), self._one = self._build()
+        self._lead = (rk4_interval(self._ca, self.model, p.plan_budget, p.substeps, p.sign_smoothing)
+                      if p.plan_budget > 0 else None)  # the state at the end of the solve's budget
         self._sample = [0.0] * REF_SIZE
         self._preview = np.zeros((4, self.n + 1))
         self.diag = Diagnostics()
+        self.planner = None  # runtime.planner.PlannerProcess, or None: plans solved here
         self.reset()
 
     def _build(self):
@@ -147,6 +171,11 @@ class NMPC:
         self._start: np.ndarray | None = None  # the state the plan started from
         self.solves = self.failures = self.iterations_max = self.rescues = 0
         self.solve_ns_total = self.solve_ns_max = 0
+        self.pending: Plan | None = None  # the newest solved plan
+        self.flown: Plan | None = None  # the plan the commands come from
+        self.plans_flown = self.late_plans = self.fallback_ticks = 0
+        self.age_max = self.age_total = 0.0
+        self.age_ticks = 0
 
     def _fill_preview(self, t: float) -> None:
         out, h = self._sample, self.params.interval
@@ -191,10 +220,14 @@ class NMPC:
         return np.array(X), np.array(U), float(cost)
 
     def plan(self, t: float, state) -> None:
-        """Solve the plan from the state at t; its first control is held until t + interval."""
-        x0 = np.array(state[:6], dtype=float)
-        self._observe(x0)
-        self._fill_preview(t)
+        """Solve the plan from the state at t; with a plan_budget, from the state eq. (3) predicts
+        at t + plan_budget under the command flown now, the plan starting there (the solve's time
+        is not lost from its first interval)."""
+        measured = np.array(state[:6], dtype=float)
+        self._observe(measured)
+        budget = self.params.plan_budget
+        x0 = np.asarray(self._lead(measured, self.command, self.disturbance)).ravel() if budget > 0 else measured
+        self._fill_preview(t + budget)
         if self.X is None:
             xs, us = self._cold_guess(x0)
             X, U, cost = self._solve(self._cold, x0, xs, us)
@@ -217,12 +250,32 @@ class NMPC:
             self.X, self.U = xs, np.zeros_like(us)
         thrust, delta, _, _ = self.limits.apply(float(self.U[0, 0]), float(self.U[1, 0]))
         self.command = (thrust, delta)
-        self._start = x0
+        self._start = measured
         self.t_plan, self.t_next = t, t + self.params.interval
+        self.pending = Plan(t + budget, t + budget, self.X.copy(), self.U.copy())
 
     def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
-        if t >= self.t_next - 1e-9 * max(1.0, abs(t)):
+        eps = 1e-9 * max(1.0, abs(t))
+        if self.planner is None and t >= self.t_next - eps:
             self.plan(t, state)
+        newest = self.pending if self.planner is None else self.planner.latest()
+        if (newest is not None and newest is not self.flown and t >= newest.ready - eps
+                and (self.flown is None or newest.t > self.flown.t)):
+            self.flown = newest
+            self.plans_flown += 1
+            self.late_plans += self.planner is not None and self.planner.was_late(newest)
+        f, h = self.flown, self.params.interval
+        if f is None or t - f.t >= self.params.horizon - eps:  # nothing to fly: the safe law
+            self.fallback_ticks += 1
+            self.command = (0.0, 0.0)
+        else:
+            age = t - f.t
+            self.age_total += age
+            self.age_ticks += 1
+            self.age_max = max(self.age_max, age)
+            j = min(int(age / h + 1e-9), self.n - 1)
+            thrust, delta, _, _ = self.limits.apply(float(f.U[0, j]), float(f.U[1, j]))
+            self.command = (thrust, delta)
         thrust, delta = self.command
         return thrust, delta, self._record(t, state, ref)
 
@@ -230,16 +283,22 @@ class NMPC:
         """The plan's state now (interpolated between its first two nodes) as the desired one:
         u_d, v_d, heading_d; e_u, e_v, e_heading the errors to it, s1 the position's distance
         from it and s2 the yaw rate's error to it (what the plan expected against what came)."""
-        d, X, lim = self.diag, self.X, self.limits
-        a = min(max((t - self.t_plan) / self.params.interval, 0.0), 1.0)
-        want = (1.0 - a) * X[:, 0] + a * X[:, 1]
+        d, lim, f = self.diag, self.limits, self.flown
         x, y, theta, u, v, r = state[:6]
         d.x_d, d.y_d, d.x_e, d.y_e = ref[0], ref[1], x - ref[0], y - ref[1]
+        if f is None:  # the safe law: nothing planned to compare with
+            d.u_d = d.v_d = d.heading_d = d.e_u = d.e_v = d.s1 = d.s2 = d.e_heading = d.T_raw = d.delta_raw = 0.0
+            d.thrust_clipped = d.delta_clipped = False
+            return d
+        age = (t - f.t) / self.params.interval
+        j = min(int(age + 1e-9), self.n - 1)
+        a = min(max(age - j, 0.0), 1.0)
+        want = (1.0 - a) * f.X[:, j] + a * f.X[:, j + 1]
         d.u_d, d.v_d, d.heading_d = float(want[3]), float(want[4]), float(want[2])
         d.e_u, d.e_v = u - d.u_d, v - d.v_d
         d.s1, d.s2 = math.hypot(x - want[0], y - want[1]), r - float(want[5])
         d.e_heading = math.remainder(theta - d.heading_d, 2 * math.pi)
-        d.T_raw, d.delta_raw = float(self.U[0, 0]), float(self.U[1, 0])
+        d.T_raw, d.delta_raw = float(f.U[0, j]), float(f.U[1, j])
         thrust, delta = self.command
         d.thrust_clipped = thrust <= 0.0 or thrust >= lim.T_max
         d.delta_clipped = abs(delta) >= lim.delta_max
@@ -247,7 +306,15 @@ class NMPC:
 
     def report(self) -> dict[str, float]:
         """The solver's counters, for the run's result."""
-        mean = self.solve_ns_total / self.solves / 1e3 if self.solves else 0.0
-        return {"nmpc_solves": self.solves, "nmpc_failed_solves": self.failures,
-                "nmpc_iterations_max": self.iterations_max, "nmpc_rescues": self.rescues, "nmpc_solve_mean_us": mean,
-                "nmpc_solve_max_us": self.solve_ns_max / 1e3}
+        counts = self.planner.counts() if self.planner is not None else {
+            "solves": self.solves, "failures": self.failures, "iterations_max": self.iterations_max,
+            "rescues": self.rescues, "solve_ns_total": self.solve_ns_total, "solve_ns_max": self.solve_ns_max,
+            "overruns": 0}
+        mean = counts["solve_ns_total"] / counts["solves"] / 1e3 if counts["solves"] else 0.0
+        return {"nmpc_solves": counts["solves"], "nmpc_failed_solves": counts["failures"],
+                "nmpc_iterations_max": counts["iterations_max"], "nmpc_rescues": counts["rescues"],
+                "nmpc_solve_mean_us": mean, "nmpc_solve_max_us": counts["solve_ns_max"] / 1e3,
+                "nmpc_plan_budget_s": self.params.plan_budget, "nmpc_plans_flown": self.plans_flown,
+                "nmpc_late_plans": self.late_plans, "nmpc_planner_overruns": counts["overruns"],
+                "nmpc_fallback_ticks": self.fallback_ticks, "nmpc_plan_age_max_s": self.age_max,
+                "nmpc_plan_age_mean_s": self.age_total / self.age_ticks if self.age_ticks else 0.0}
