@@ -98,10 +98,10 @@ class Plan:
     """A solved plan: from the state at `t`, flown from `ready`; X the states at the interval
     boundaries, U the controls of the intervals."""
 
-    __slots__ = ("U", "X", "ready", "t")
+    __slots__ = ("U", "X", "arrived", "ready", "t")
 
     def __init__(self, t: float, ready: float, X: np.ndarray, U: np.ndarray) -> None:
-        self.t, self.ready, self.X, self.U = t, ready, X, U
+        self.t, self.ready, self.X, self.U, self.arrived = t, ready, X, U, ready
 
 
 class NMPC:
@@ -258,7 +258,7 @@ class NMPC:
         eps = 1e-9 * max(1.0, abs(t))
         if self.planner is None and t >= self.t_next - eps:
             self.plan(t, state)
-        newest = self.pending if self.planner is None else self.planner.latest()
+        newest = self.pending if self.planner is None else self.planner.latest(t)
         if (newest is not None and newest is not self.flown and t >= newest.ready - eps
                 and (self.flown is None or newest.t > self.flown.t)):
             self.flown = newest

@@ -41,6 +41,14 @@ def _timing_rows(result: dict[str, Any]) -> list[tuple[str, str, str]]:
                      f"{_fmt(result.get('nmpc_rescues', 0))} solved again from the reference"))
         rows.append(("NMPC solve mean / max", f"{result.get('nmpc_solve_mean_us', 0) / 1e3:.4g} / "
                      f"{result.get('nmpc_solve_max_us', 0) / 1e3:.4g} ms", ""))
+        if "nmpc_plans_flown" in result:  # the plans as the control task flew them (control.nmpc, runtime.planner)
+            rows.append(("NMPC plans flown", _fmt(result["nmpc_plans_flown"]),
+                         f"{_fmt(result.get('nmpc_late_plans', 0))} late, budget "
+                         f"{result.get('nmpc_plan_budget_s', 0):g} s ({_fmt(result.get('nmpc_planner_overruns', 0))} "
+                         "solves over it)"))
+            rows.append(("NMPC plan age mean / max", f"{result.get('nmpc_plan_age_mean_s', 0) * 1e3:.4g} / "
+                         f"{result.get('nmpc_plan_age_max_s', 0) * 1e3:.4g} ms",
+                         f"{_fmt(result.get('nmpc_fallback_ticks', 0))} ticks on the safe law (no plan to fly)"))
     wall, duration = result.get("wall_s"), result.get("duration_s")
     if wall and duration:
         rows.append(("real-time factor", _fmt(duration / wall, "x"), ""))

@@ -21,6 +21,7 @@ from controller_runtime.runtime.closed_loop import ClosedLoop, check_state
 from controller_runtime.runtime.executive import Executive, SimulatedClock, Task, WallClock
 from controller_runtime.runtime.metadata import default_log_path, reference_path, run_metadata
 from controller_runtime.runtime.native_loop import native_cycles
+from controller_runtime.runtime.planner import PlannerProcess
 from controller_runtime.runtime.plant_fmu import FmuError, PlantFMU
 from controller_runtime.runtime.plants import open_plant, plant_fmu_path
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
@@ -72,13 +73,15 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
     except BaseException:
         plant.close()
         raise
-    status, message, executive, loop, wall, rt_note = "completed", "", None, None, 0.0, ""
+    status, message, executive, loop, wall, rt_note, planner = "completed", "", None, None, 0.0, "", None
     try:
+        if realtime and scenario.controller_type == "nmpc":  # its solves beside the loop, started before it
+            planner = PlannerProcess(scenario, list(plant.read_outputs()[0:6]))
         with realtime_settings(realtime) as rt:
             rt_note = rt.description
             if realtime and not rt.fifo:
                 sink.event(0.0, "warning", rt.description)
-            executive, loop = _executive(scenario, plant, sink, realtime)
+            executive, loop = _executive(scenario, plant, sink, realtime, planner)
             t0 = time.perf_counter()
             try:
                 check_state(0, 0.0, plant.read_outputs(), scenario.divergence)
@@ -101,6 +104,8 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
                                      "the log is finished")
     finally:
         plant.close()
+        if planner is not None:
+            planner.close()
     base_dt = 1.0 / scenario.plant_rate
     ticks = next(t.runs for t in executive.tasks if t.name == "controller") if executive else 0
     if status != "completed" and status != "log_failed":
@@ -132,8 +137,11 @@ def _after_skips(executive: Executive | None) -> str:
             "not keep the loop's deadlines")
 
 
-def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> tuple[Executive, ClosedLoop]:
+def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool,
+               planner: PlannerProcess | None = None) -> tuple[Executive, ClosedLoop]:
     loop = ClosedLoop(scenario)
+    if planner is not None:
+        loop.controller.planner = planner
     signals = scenario.disturbance.signals()
     has_dist = scenario.disturbance.active()
     divider = scenario.divider
@@ -145,6 +153,8 @@ def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> tup
 
     def control(k: int) -> None:  # read -> update -> write
         t = k * base_dt
+        if planner is not None:  # the state and the command flown, for the planner's next solve
+            planner.publish_state(t, outputs[0:6], loop.controller.command)
         thrust, delta, d = loop.command(k // divider, t, outputs[0:6])
         if has_dist:
             plant.set_inputs(thrust, delta, f_wu.at(t), f_wv.at(t), m_wr.at(t))
@@ -177,12 +187,12 @@ def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool) -> tup
     tasks = [control_task, Task("logger", logger, divider=divider, budget_us=50.0),
              Task("plant", plant_step, divider=1, budget_us=1e6 * base_dt)]
     plan_period = getattr(loop.controller, "plan_period", None)
-    if plan_period:  # a planning controller (the NMPC): its solve is a task of its own, before the control tick
+    if plan_period and planner is None:  # the NMPC on the simulated clock: its solve a task before the control tick
 
-        def planner(k: int) -> None:
+        def plan(k: int) -> None:
             loop.plan(k // divider, k * base_dt, outputs[0:6])
 
-        tasks.insert(0, Task(loop.controller.name, planner, divider=round(plan_period * scenario.plant_rate),
+        tasks.insert(0, Task(loop.controller.name, plan, divider=round(plan_period * scenario.plant_rate),
                              budget_us=1e6 * plan_period))
     executive = Executive(base_dt, tasks, WallClock() if realtime else SimulatedClock(), on_skip=on_skip)
     executive.tick_loop = "Python: the wall clock"
