@@ -77,6 +77,7 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
     try:
         if realtime and scenario.controller_type == "nmpc":  # its solves beside the loop, started before it
             planner = PlannerProcess(scenario, list(plant.read_outputs()[0:6]))
+            planner.wait_ready()
         with realtime_settings(realtime) as rt:
             rt_note = rt.description
             if realtime and not rt.fifo:

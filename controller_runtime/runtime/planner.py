@@ -144,8 +144,9 @@ def _serve(scenario: Any, name: str, helper_cpus: set[int]) -> None:
 
 
 class PlannerProcess:
-    """The planner of one wall-clock run: started (its first plan solved) before the loop, closed
-    after it. `latest(t)`, `was_late(plan)` and `publish_state` are the control task's calls."""
+    """The planner of one wall-clock run: started as early as the run knows its scenario (its
+    solver is built meanwhile), waited for (`wait_ready`: its first plan solved) before the loop,
+    closed after it. `latest(t)`, `was_late(plan)` and `publish_state` are the control task's."""
 
     def __init__(self, scenario: Any, initial_state, command=(0.0, 0.0)) -> None:
         probe = scenario.config.controller
@@ -160,10 +161,14 @@ class PlannerProcess:
         self.process = ctx.Process(target=_serve, args=(scenario, self.shm.name, control_cpu_split()[1]),
                                    name="acv-planner", daemon=True)
         self.process.start()
-        deadline = time.monotonic() + START_TIMEOUT_S
+        self.started = time.monotonic()
+
+    def wait_ready(self) -> None:
+        """Until the first plan, from the initial state, is out (the solver built meanwhile)."""
         c = self.slot.counters
         while c[COUNTERS.index("ready")] != 1.0:
-            if c[COUNTERS.index("failed")] or not self.process.is_alive() or time.monotonic() > deadline:
+            if (c[COUNTERS.index("failed")] or not self.process.is_alive()
+                    or time.monotonic() > self.started + START_TIMEOUT_S):
                 self.close()
                 raise RuntimeError("the NMPC's planner process did not start (its error is printed above)")
             time.sleep(0.01)

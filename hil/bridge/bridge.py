@@ -25,6 +25,7 @@ from controller_runtime.log import mavlink_frames
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
 from controller_runtime.runtime import ClosedLoop, Executive, default_log_path, reference_path, run_metadata
+from controller_runtime.runtime.planner import PlannerProcess
 from controller_runtime.runtime.plants import plant_fmu_path
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.runtime.stop_signals import stop_of
@@ -111,7 +112,16 @@ class HilBridge:
         self.out = Path(out) if out else default_log_path(scenario.name, "hil")
         if work := scenario.startup_work():
             say(f"controller: {work} ...")
-        self.loop = ClosedLoop(scenario, bound=(self.cal.T_max, self.cal.delta_max))  # the link's range
+        # the NMPC's solves in a process of their own (runtime.planner), its solver built beside the checks
+        self.planner = PlannerProcess(scenario, scenario.initial) if scenario.controller_type == "nmpc" else None
+        try:
+            self.loop = ClosedLoop(scenario, bound=(self.cal.T_max, self.cal.delta_max))  # the link's range
+        except BaseException:
+            if self.planner is not None:
+                self.planner.close()
+            raise
+        if self.planner is not None:
+            self.loop.controller.planner = self.planner
         # An autopilot's EKF puts its local origin where the craft was when it first had a position:
         # the craft starts at the scenario's initial (x, y), so that is where LOCAL_POSITION_NED's origin lies.
         self.origin = scenario.initial[:2] if config.origin == "initial" else (0.0, 0.0)
@@ -192,6 +202,8 @@ class HilBridge:
                 self._prepare(sender)
             self.log.event(None, "info", f"connected to system {self.link.target_system}; {cfg.method} at "
                                         f"{cfg.rate:g} Hz")
+            if self.planner is not None:
+                self.planner.wait_ready()  # its first plan, from the scenario's initial state
             with realtime_settings(True):
                 ticks = self._loop(sender)
         except RunEnded as exc:
@@ -210,6 +222,8 @@ class HilBridge:
         finally:
             ticks = self.executive.stats.cycles if self.executive is not None else ticks
             self._shut_down(sender)
+            if self.planner is not None:
+                self.planner.close()
             if self.stop_report is not None and self.stop_report.unsafe:  # outranks whatever ended the run
                 status, message = "unsafe", f"{self.stop_report.describe()}; the run ended: {message or status}"
             result = self._finish(status, message, ticks)
@@ -309,6 +323,10 @@ class HilBridge:
                                "stop": stop,
                                "warnings": self.warnings, **timing,
                                "counts": dict(self.link.tel.counts) if self.link is not None else {}}
+        if self.executive is not None:
+            self.control_result["overruns"] = {t.name: t.overruns for t in self.executive.tasks}
+        if hasattr(self.loop.controller, "report"):  # the NMPC's solves and plans
+            self.control_result.update(self.loop.controller.report())
         result = self.control_result
         if self.log is not None:
             self.log.event(self._t(), "warning" if status != "completed" else "info", message or "done")
