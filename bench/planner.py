@@ -3,7 +3,7 @@ side in one run: acv sim --realtime of the vehicle scenario with its own control
 and with the NMPC (its solves in runtime.planner's process), and the NMPC on the simulated clock
 with the same plan_budget, whose RMS the wall clock's is compared with.
 
-usage: python bench/planner.py [--duration S] [--budget S] [--scenario vehicle]
+usage: python bench/planner.py [--duration S] [--budget S] [--rate HZ] [--scenario NAME ...] [--no-baseline]
 """
 
 from __future__ import annotations
@@ -37,24 +37,29 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--budget", type=float, default=0.15, help="the NMPC's plan_budget [s]")
-    ap.add_argument("--scenario", default="vehicle")
+    ap.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    ap.add_argument("--scenario", action="append", help="built-in scenario (default: vehicle)")
+    ap.add_argument("--no-baseline", action="store_true", help="leave out the run with the scenario's own controller")
     args = ap.parse_args()
     settle = args.duration / 2
-    base = {"duration": args.duration}
+    base = {"duration": args.duration, "rate": args.rate}
     nmpc = {**base, "controller.type": "nmpc", "controller.plan_budget": args.budget}
-    print(f"scenario {args.scenario}, {args.duration:g} s at 1 kHz; RMS position error over the second half")
-    print("| run | status | control tick mean / max | lateness p99 / max | missed | cycle overruns | RMS | plans |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"{args.duration:g} s at {args.rate:g} Hz, plan_budget {args.budget:g} s; RMS position error over the "
+          "second half")
+    print("| scenario | run | status | control tick mean / max | lateness p99 / max | missed | cycle overruns | RMS "
+          "| plans |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    runs = [("wall clock, its own controller", base, True)] * (not args.no_baseline) + [
+        ("wall clock, NMPC with the planner process", nmpc, True), ("simulated clock, NMPC, same budget", nmpc, False)]
     with tempfile.TemporaryDirectory() as tmp:
-        for label, over, realtime in (("wall clock, its own controller", base, True),
-                                      ("wall clock, NMPC with the planner process", nmpc, True),
-                                      ("simulated clock, NMPC, same budget", nmpc, False)):
-            run = run_cosim(load_scenario(args.scenario, overrides=over), Path(tmp) / "run.mcap", realtime=realtime)
-            line, rms = _row(label, run, settle)
-            print(line)
-            if realtime and over is nmpc:
-                wall_rms = rms
-        print(f"NMPC RMS, wall clock over simulated clock: {wall_rms / rms:.2f}")
+        for name in args.scenario or ["vehicle"]:
+            rms = {}
+            for label, over, realtime in runs:
+                run = run_cosim(load_scenario(name, overrides=over), Path(tmp) / "run.mcap", realtime=realtime)
+                line, rms[label] = _row(label, run, settle)
+                print(f"| {name} {line}")
+            wall, sim = rms[runs[-2][0]], rms[runs[-1][0]]
+            print(f"| {name} | NMPC RMS, wall clock over simulated clock: {wall / sim:.2f} | | | | | | | |")
 
 
 if __name__ == "__main__":
