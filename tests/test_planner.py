@@ -66,7 +66,10 @@ class _LatePlanner:
     """A planner whose one plan arrives after it was due."""
 
     def __init__(self, plan: Plan, arrives: float) -> None:
-        self.plan, self.arrives = plan, arrives
+        self.plan, self.arrives, self.states = plan, arrives, []
+
+    def publish_state(self, t: float, state, command) -> None:
+        self.states.append((t, list(state), command))
 
     def latest(self, now: float) -> Plan | None:
         if now < self.arrives:
@@ -95,6 +98,7 @@ def test_a_plan_is_flown_at_its_time_late_when_it_comes_late_and_the_safe_law_wi
         expected = ctrl.limits.apply(float(plan.U[0, j]), float(plan.U[1, j]))[:2]
         assert fresh.step(t, state, ref)[:2] == expected
     assert fresh.late_plans == 1 and fresh.plans_flown == 1
+    assert [s[0] for s in fresh.planner.states] == [0.0, 0.2, 0.349, 0.35, 0.45, 0.7]  # each tick's, for the planner
     assert fresh.age_max == pytest.approx(0.6)
     assert fresh.step(plan.t + ctrl.params.horizon, state, ref)[:2] == (0.0, 0.0)  # older than the horizon
     assert fresh.fallback_ticks == 4

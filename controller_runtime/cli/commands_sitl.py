@@ -80,7 +80,7 @@ def _px4_physics(args: argparse.Namespace) -> int:
 def _with_link_delay(args: argparse.Namespace, emulate) -> dict:
     """An emulated link's delay added to what the vehicle controller predicts over (the delay predictor): the
     telemetry is that much older, each command that much later, as a user measures on a link."""
-    from controller_runtime.control.underactuated import MAX_DELAY_S
+    from controller_runtime.control.delay_compensation import MAX_DELAY_S
     from controller_runtime.scenario import load_scenario
 
     if emulate is None or not emulate.delay_s:

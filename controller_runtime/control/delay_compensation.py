@@ -18,9 +18,31 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Annotated
+
+import msgspec
 
 from controller_runtime.control.notation import sign
 from controller_runtime.control.vehicle_model import VehicleModel
+
+MAX_DELAY_S = 1.0  # the longest age or command delay the state predictor takes
+Delay = Annotated[float, msgspec.Meta(ge=0.0, le=MAX_DELAY_S)]
+
+
+class StateAge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """How old each part of the state is when it reaches the controller [s] (position x, y;
+    heading theta; velocity u, v; yaw rate r)."""
+
+    position: Delay = 0.0
+    heading: Delay = 0.0
+    velocity: Delay = 0.0
+    yaw_rate: Delay = 0.0
+
+    def horizons(self, command_delay: float) -> tuple[float, ...]:
+        """The prediction horizon of each of (x, y, theta, u, v, r)."""
+        p, h, v, r = self.position, self.heading, self.velocity, self.yaw_rate
+        return tuple(age + command_delay for age in (p, p, h, v, v, r))
+
 
 SUBSTEP_S = 0.005  # RK2 steps of the prediction: the craft's fastest mode (J / d_r) is 2 s
 

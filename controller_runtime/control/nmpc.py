@@ -26,6 +26,7 @@ import msgspec
 import numpy as np
 
 from controller_runtime.control.constraints import NonNegative, Positive
+from controller_runtime.control.delay_compensation import Delay, StateAge, StatePredictor
 from controller_runtime.control.eq3_casadi import rk4_interval
 from controller_runtime.control.interface import Diagnostics
 from controller_runtime.control.references import REF_SIZE, Reference
@@ -52,7 +53,10 @@ class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_fi
     plan_budget [s]: the planner's time for a solve, at most one interval: a plan solved from the
     state at t is flown from t + plan_budget (the simulated clock models the solve as taking
     exactly that; on the wall clock a plan not ready by then is late, counted, and flown when it
-    arrives), its controls taken at the time they were planned for (the plan shifted)."""
+    arrives), its controls taken at the time they were planned for (the plan shifted);
+    command_delay and state_age [s]: as the vehicle controller's (control.delay_compensation): over
+    a link, the state is carried forward over each part's age plus the command's delay before it is
+    planned from (all 0: as measured)."""
 
     horizon: Positive = 8.0
     interval: Positive = 0.2
@@ -67,6 +71,8 @@ class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_fi
     max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 100
     cold_max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 1000
     plan_budget: NonNegative = 0.0
+    command_delay: Delay = 0.0
+    state_age: StateAge = msgspec.field(default_factory=StateAge)
 
     def __post_init__(self) -> None:
         n = self.horizon / self.interval
@@ -132,6 +138,7 @@ class NMPC:
         self._preview = np.zeros((4, self.n + 1))
         self.diag = Diagnostics()
         self.planner = None  # runtime.planner.PlannerProcess, or None: plans solved here
+        self.predictor = StatePredictor(self.model, p.state_age.horizons(p.command_delay), dt)
         self.reset()
 
     def _build(self):
@@ -176,6 +183,8 @@ class NMPC:
         self.plans_flown = self.late_plans = self.fallback_ticks = 0
         self.age_max = self.age_total = 0.0
         self.age_ticks = 0
+        if hasattr(self, "predictor"):
+            self.predictor.reset()
 
     def _fill_preview(self, t: float) -> None:
         out, h = self._sample, self.params.interval
@@ -254,9 +263,16 @@ class NMPC:
         self.t_plan, self.t_next = t, t + self.params.interval
         self.pending = Plan(t + budget, t + budget, self.X.copy(), self.U.copy())
 
-    def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
+    def planning_state(self, measured: list[float]) -> list[float]:
+        """The state a plan starts from: carried over the link's delays (as measured without any)."""
+        return self.predictor.predict(measured)
+
+    def step(self, t: float, measured: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]:
         eps = 1e-9 * max(1.0, abs(t))
-        if self.planner is None and t >= self.t_next - eps:
+        state = self.planning_state(measured)
+        if self.planner is not None:  # the state and the command flown, for the planner's next solve
+            self.planner.publish_state(t, state, self.command)
+        elif t >= self.t_next - eps:
             self.plan(t, state)
         newest = self.pending if self.planner is None else self.planner.latest(t)
         if (newest is not None and newest is not self.flown and t >= newest.ready - eps
@@ -277,7 +293,8 @@ class NMPC:
             thrust, delta, _, _ = self.limits.apply(float(f.U[0, j]), float(f.U[1, j]))
             self.command = (thrust, delta)
         thrust, delta = self.command
-        return thrust, delta, self._record(t, state, ref)
+        self.predictor.push(thrust, delta)
+        return thrust, delta, self._record(t, measured, ref)
 
     def _record(self, t: float, state: list[float], ref: list[float]) -> Diagnostics:
         """The plan's state now (interpolated between its first two nodes) as the desired one:

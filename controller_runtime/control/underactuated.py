@@ -41,7 +41,7 @@ import msgspec
 
 from controller_runtime.control.constant_bearing import BearingGains, ConstantBearingGuidance
 from controller_runtime.control.constraints import NonNegative, Positive, PositiveInt, check_exponents
-from controller_runtime.control.delay_compensation import StatePredictor
+from controller_runtime.control.delay_compensation import Delay, StateAge, StatePredictor
 from controller_runtime.control.interface import Diagnostics, GuidedController
 from controller_runtime.control.notation import sgm, sign
 from controller_runtime.control.percussion_point import PercussionPoint
@@ -52,25 +52,6 @@ from controller_runtime.control.velocity_trim import VelocityTrim
 from controller_runtime.control.virtual_craft import virtual_craft
 
 TWO_PI = 2.0 * math.pi
-
-
-MAX_DELAY_S = 1.0  # the longest age or command delay the state predictor takes
-Delay = Annotated[float, msgspec.Meta(ge=0.0, le=MAX_DELAY_S)]
-
-
-class StateAge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    """How old each part of the state is when it reaches the controller [s] (position x, y;
-    heading theta; velocity u, v; yaw rate r)."""
-
-    position: Delay = 0.0
-    heading: Delay = 0.0
-    velocity: Delay = 0.0
-    yaw_rate: Delay = 0.0
-
-    def horizons(self, command_delay: float) -> tuple[float, ...]:
-        """The prediction horizon of each of (x, y, theta, u, v, r)."""
-        p, h, v, r = self.position, self.heading, self.velocity, self.yaw_rate
-        return tuple(age + command_delay for age in (p, p, h, v, v, r))
 
 
 class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field="type",

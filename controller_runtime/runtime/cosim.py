@@ -154,8 +154,6 @@ def _executive(scenario: Scenario, plant: PlantFMU, sink, realtime: bool,
 
     def control(k: int) -> None:  # read -> update -> write
         t = k * base_dt
-        if planner is not None:  # the state and the command flown, for the planner's next solve
-            planner.publish_state(t, outputs[0:6], loop.controller.command)
         thrust, delta, d = loop.command(k // divider, t, outputs[0:6])
         if has_dist:
             plant.set_inputs(thrust, delta, f_wu.at(t), f_wv.at(t), m_wr.at(t))

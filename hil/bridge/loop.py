@@ -105,8 +105,6 @@ class BridgeLoop:
             row[:] = b.zero_row
         else:
             self.stale_since = None
-            if b.planner is not None:  # the state and the command flown, for the planner's next solve
-                b.planner.publish_state(t, state, b.loop.controller.command)
             try:
                 thrust, delta, d = b.loop.command(k, t, state)  # bounded by the calibration
             except DivergenceError as exc:

@@ -12,6 +12,10 @@ name = "nmpc_sitl"
 [controller]
 type = "nmpc"
 plan_budget = 0.15
+command_delay = 0.045   # vehicle_sitl's: the state carried over the link's delays
+[controller.state_age]
+position = 0.135
+yaw_rate = 0.05
 """
 
 
