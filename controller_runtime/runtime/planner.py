@@ -3,7 +3,7 @@ beside the fast loop (PX4's work queues, ArduPilot's slower threads).
 
 It is a process, not a thread: CasADi's solver holds the GIL for the whole solve (26-123 ms on
 average, the built-in scenarios), so a thread would stop the control task as surely as solving in
-it. The process runs at normal priority, nice +5, off the control loop's CPU. Each control tick
+it. The process runs under the normal scheduler at nice 19, off the control loop's CPU. Each control tick
 writes the state and the command it flies into a state box; the planner solves once an interval
 from the newest state (control.nmpc.NMPC.plan, the plan starting plan_budget later) and writes the
 plan into a slot. Neither side waits for the other:
@@ -37,6 +37,7 @@ COUNTERS = ("solves", "failures", "iterations_max", "rescues", "solve_ns_total",
             "failed")
 STATE = 1 + 1 + 6 + 2  # seq, t, x, command
 POLL_S = 5e-4
+NICE = 19  # the lowest priority: the planner takes what the control task, the autopilot and its physics leave
 START_TIMEOUT_S = 120.0
 
 
@@ -104,7 +105,7 @@ def _serve(scenario: Any, name: str, helper_cpus: set[int]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run's stop comes from the parent
     with contextlib.suppress(OSError, AttributeError):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        os.nice(5)
+        os.nice(NICE)
         if helper_cpus:
             os.sched_setaffinity(0, helper_cpus)
     shm = shared_memory.SharedMemory(name=name)

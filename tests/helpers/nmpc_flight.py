@@ -27,7 +27,7 @@ def nmpc_scenario(folder: Path) -> Path:
 
 def check_nmpc_flight(log: Path, duration: float) -> dict:
     """The solves beside the 50 Hz loop, never in it, and the plans flown. How well it tracks is
-    not asserted: on a machine busy with another autopilot the planner (nice +5) falls seconds
+    not asserted: on a machine busy with another autopilot the planner (nice 19) falls seconds
     behind, which is what it is for (the loop keeps its period); bench/planner.py measures it."""
     record = read_run(log)
     r, ticks = record.result(), record.ticks
