@@ -131,9 +131,7 @@ class NMPC:
         self.n = p.intervals
         self.plan_period = p.interval
         self._ca = import_casadi()
-        (self._warm, self._cold), self._one = self._build()
-        self._lead = (rk4_interval(self._ca, self.model, p.plan_budget, p.substeps, p.sign_smoothing)
-                      if p.plan_budget > 0 else None)  # the state at the end of the solve's budget
+        self._built = False  # the solver, built at the first plan: a follower of a planner process never needs it
         self._sample = [0.0] * REF_SIZE
         self._preview = np.zeros((4, self.n + 1))
         self.diag = Diagnostics()
@@ -203,6 +201,17 @@ class NMPC:
         xs[:, 0] = state
         thrust = np.clip(md.d_u * speed[:-1] + md.d_us, 0.0, self.limits.T_max)
         return xs, np.vstack([thrust, np.zeros(self.n)])
+
+    def __getattr__(self, name: str):
+        """The solver's functions (_warm, _cold, _one, _lead), built the first time one is asked for."""
+        if name in ("_warm", "_cold", "_one", "_lead") and not self.__dict__.get("_built", True):
+            p = self.params
+            (self._warm, self._cold), self._one = self._build()
+            self._lead = (rk4_interval(self._ca, self.model, p.plan_budget, p.substeps, p.sign_smoothing)
+                          if p.plan_budget > 0 else None)  # the state at the end of the solve's budget
+            self._built = True
+            return getattr(self, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def _observe(self, state: np.ndarray) -> None:
         """The disturbance estimate moved toward what the last interval's prediction missed:
