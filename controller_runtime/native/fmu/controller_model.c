@@ -223,26 +223,19 @@ static ModelStatus none_expected(ModelInstance *M, size_t n, const char *what) {
     return model_fail(M);
 }
 
-ModelStatus model_set_states(ModelInstance *M, const double *x, size_t n) {
-    (void)x;
-    return none_expected(M, n, "continuous states");
-}
-ModelStatus model_get_states(ModelInstance *M, double *x, size_t n) {
-    (void)x;
-    return none_expected(M, n, "continuous states");
-}
-ModelStatus model_get_derivatives(ModelInstance *M, double *dx, size_t n) {
-    (void)dx;
-    return none_expected(M, n, "state derivatives");
-}
-ModelStatus model_get_event_indicators(ModelInstance *M, double *z, size_t n) {
-    (void)z;
-    return none_expected(M, n, "event indicators");
-}
-ModelStatus model_get_nominals(ModelInstance *M, double *nominals, size_t n) {
-    (void)nominals;
-    return none_expected(M, n, "continuous states");
-}
+/* Each model-exchange array the wrappers ask for: empty, or an error naming it. */
+#define NONE_EXPECTED(function, type, what)                          \
+    ModelStatus function(ModelInstance *M, type *values, size_t n) { \
+        (void)values;                                                \
+        return none_expected(M, n, what);                            \
+    }
+NONE_EXPECTED(model_set_states, const double, "continuous states")
+NONE_EXPECTED(model_get_states, double, "continuous states")
+NONE_EXPECTED(model_get_derivatives, double, "state derivatives")
+NONE_EXPECTED(model_get_event_indicators, double, "event indicators")
+NONE_EXPECTED(model_get_nominals, double, "continuous states")
+#undef NONE_EXPECTED
+
 int model_event_update(ModelInstance *M) {
     (void)M;
     return 0;
