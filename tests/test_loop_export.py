@@ -127,8 +127,10 @@ def test_loops_the_export_cannot_hold_are_refused_naming_why(tmp_path, args, out
     assert not list(tmp_path.iterdir())
 
 
-def test_an_ssp_of_a_disturbed_scenario_is_refused(tmp_path):
+@pytest.mark.parametrize(("kind", "out"), [("ssp", "loop.ssp"), ("container", "loop.fmu")])
+def test_a_loop_of_a_disturbed_scenario_is_refused(tmp_path, kind, out):
     config = tmp_path / "gusts.toml"
     config.write_text('extends = "paper"\n[disturbance]\nF_wu = 0.01\n')
-    run = acv_run("export", "ssp", "--config", str(config), "--out", str(tmp_path / "loop.ssp"))
+    run = acv_run("export", kind, "--config", str(config), "--out", str(tmp_path / out))
     assert run.returncode == 2 and "[disturbance] drives the plant from the runtime" in run.stderr, run.stderr
+    assert not (tmp_path / out).exists()

@@ -16,14 +16,12 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from controller_runtime.errors import UserError
 from controller_runtime.export.controller_fmu import build_controller_fmu
-from controller_runtime.export.parameters import INPUTS
+from controller_runtime.export.parameters import COMMANDS, STATE, check_loop
+from controller_runtime.export.parameters import OUTPUTS as CONTROLLER_OUTPUTS
 from fmu_plant.build import ensure_fmu
 
-STATE = tuple(n for n, _, _ in INPUTS)  # the plant's outputs the controller reads
-COMMANDS = ("T", "delta")
-OUTPUTS = {"plant": STATE, "controller": ("T", "delta", "s1", "s2", "x_d", "y_d")}
+OUTPUTS = {"plant": STATE, "controller": tuple(n for n, _, _ in CONTROLLER_OUTPUTS)}  # the container's
 
 
 def _literal(value: float | bool) -> str:
@@ -33,9 +31,7 @@ def _literal(value: float | bool) -> str:
 def write_container(scenario: Any, out: Path) -> Path:
     """The container FMU (FMI 3, both components FMI 3) of the scenario's loop at `out`;
     UserError when its controller has no C version."""
-    if scenario.fmu.path:
-        raise UserError("the scenario's plant is a user FMU ([fmu] path); the container holds the "
-                        "built-in plant")
+    check_loop(scenario, "the container")
     with tempfile.TemporaryDirectory(prefix="acv-container-") as tmp:
         files = {"plant": ensure_fmu(3), "controller": build_controller_fmu(scenario, 3, tmp)[0]}
         return _pack(scenario, files, Path(out), Path(tmp) / "unzipped")

@@ -22,6 +22,8 @@ OUTPUTS = (("T", "N", "Thrust command (eqs. (17), (19) and the allocation)"),
            ("s2", "m/s", "Sliding surface S2 of the sway velocity error, eq. (12)"),
            ("x_d", "m", "Reference position x at this tick"), ("y_d", "m", "Reference position y at this tick"))
 FIRST_PARAMETER = 1 + len(INPUTS) + len(OUTPUTS)  # value references: time 0, inputs, outputs, parameters
+STATE = tuple(n for n, _, _ in INPUTS)  # in a loop: the plant's outputs the controller reads
+COMMANDS = ("T", "delta")  # and the controller's outputs the plant takes
 
 PYTHON_ONLY = {
     "underactuated_fxtsmc": "its feed-forward flies a virtual craft planned with CasADi over the whole reference",
@@ -99,6 +101,19 @@ def refusal(scenario: Any) -> str:
     if scenario.config.excitation.active():
         return "its [excitation] adds to the commands outside the controller"
     return ""
+
+
+def check_loop(scenario: Any, what: str) -> None:
+    """UserError naming why the scenario's loop cannot be `what` (an SSP, a container FMU): a
+    controller without C, a disturbance (the runtime drives it; no FMU of the loop has it), a
+    user's plant FMU (the loop holds the built-in one)."""
+    if why := refusal(scenario):
+        raise UserError(f"the controller FMU: {why}")
+    if scenario.disturbance.active():
+        raise UserError(f"the scenario's [disturbance] drives the plant from the runtime; {what} has no component "
+                        "for it (its plant inputs F_wu, F_wv, M_wr would stay 0)")
+    if scenario.fmu.path:
+        raise UserError(f"the scenario's plant is a user FMU ([fmu] path); {what} holds the built-in plant")
 
 
 def controller_parameters(scenario: Any) -> tuple[dict[str, str | int], str, list[Parameter]]:

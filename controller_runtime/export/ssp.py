@@ -17,10 +17,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from controller_runtime.errors import UserError
-from controller_runtime.export.container import COMMANDS, STATE
 from controller_runtime.export.controller_fmu import build_controller_fmu
-from controller_runtime.export.parameters import INPUTS, OUTPUTS, refusal
+from controller_runtime.export.parameters import COMMANDS, INPUTS, OUTPUTS, STATE, check_loop
 from fmu_plant.build import ensure_fmu
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -104,13 +102,7 @@ def _text(root: ET.Element) -> str:
 
 def write_ssp(scenario: Any, out: Path) -> Path:
     """The scenario's loop as an SSP at `out`; UserError for what the SSP cannot hold."""
-    if why := refusal(scenario):
-        raise UserError(f"the controller FMU: {why}")
-    if scenario.disturbance.active():
-        raise UserError("the scenario's [disturbance] drives the plant from the runtime; the SSP has "
-                        "no component for it (its plant inputs F_wu, F_wv, M_wr would stay 0)")
-    if scenario.fmu.path:
-        raise UserError("the scenario's plant is a user FMU ([fmu] path); the SSP holds the built-in plant")
+    check_loop(scenario, "the SSP")
     with tempfile.TemporaryDirectory(prefix="acv-ssp-") as tmp:
         files = {"plant": ensure_fmu(2), "controller": build_controller_fmu(scenario, 2, tmp)[0]}
         return _pack(scenario, files, Path(out))
