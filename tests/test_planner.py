@@ -66,7 +66,7 @@ class _LatePlanner:
     """A planner whose one plan arrives after it was due."""
 
     def __init__(self, plan: Plan, arrives: float) -> None:
-        self.plan, self.arrives, self.states = plan, arrives, []
+        self.plan, self.arrives, self.states, self.seen = plan, arrives, [], False
 
     def publish_state(self, t: float, state, command) -> None:
         self.states.append((t, list(state), command))
@@ -74,7 +74,8 @@ class _LatePlanner:
     def latest(self, now: float) -> Plan | None:
         if now < self.arrives:
             return None
-        self.plan.arrived = min(self.plan.arrived, now) if self.plan.arrived > self.plan.ready else now
+        if not self.seen:  # first seen now, as PlanSlot.latest records it
+            self.plan.arrived, self.seen = now, True
         return self.plan
 
     def was_late(self, plan: Plan) -> bool:

@@ -181,8 +181,7 @@ class NMPC:
         self.plans_flown = self.late_plans = self.fallback_ticks = 0
         self.age_max = self.age_total = 0.0
         self.age_ticks = 0
-        if hasattr(self, "predictor"):
-            self.predictor.reset()
+        self.predictor.reset()
 
     def _fill_preview(self, t: float) -> None:
         out, h = self._sample, self.params.interval
@@ -202,16 +201,13 @@ class NMPC:
         thrust = np.clip(md.d_u * speed[:-1] + md.d_us, 0.0, self.limits.T_max)
         return xs, np.vstack([thrust, np.zeros(self.n)])
 
-    def __getattr__(self, name: str):
-        """The solver's functions (_warm, _cold, _one, _lead), built the first time one is asked for."""
-        if name in ("_warm", "_cold", "_one", "_lead") and not self.__dict__.get("_built", True):
-            p = self.params
-            (self._warm, self._cold), self._one = self._build()
-            self._lead = (rk4_interval(self._ca, self.model, p.plan_budget, p.substeps, p.sign_smoothing)
-                          if p.plan_budget > 0 else None)  # the state at the end of the solve's budget
-            self._built = True
-            return getattr(self, name)
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+    def _build_solver(self) -> None:
+        """The solver's functions, built at the first plan: a follower of a planner process never plans."""
+        p = self.params
+        (self._warm, self._cold), self._one = self._build()
+        self._lead = (rk4_interval(self._ca, self.model, p.plan_budget, p.substeps, p.sign_smoothing)
+                      if p.plan_budget > 0 else None)  # the state at the end of the solve's budget
+        self._built = True
 
     def _observe(self, state: np.ndarray) -> None:
         """The disturbance estimate moved toward what the last interval's prediction missed:
@@ -241,6 +237,8 @@ class NMPC:
         """Solve the plan from the state at t; with a plan_budget, from the state eq. (3) predicts
         at t + plan_budget under the command flown now, the plan starting there (the solve's time
         is not lost from its first interval)."""
+        if not self._built:
+            self._build_solver()
         measured = np.array(state[:6], dtype=float)
         self._observe(measured)
         budget = self.params.plan_budget
@@ -284,41 +282,41 @@ class NMPC:
         elif t >= self.t_next - eps:
             self.plan(t, state)
         newest = self.pending if self.planner is None else self.planner.latest(t)
-        if (newest is not None and newest is not self.flown and t >= newest.ready - eps
-                and (self.flown is None or newest.t > self.flown.t)):
+        if newest is not None and t >= newest.ready - eps and (self.flown is None or newest.t > self.flown.t):
             self.flown = newest
             self.plans_flown += 1
             self.late_plans += self.planner is not None and self.planner.was_late(newest)
-        f, h = self.flown, self.params.interval
+        f = self.flown
         if f is None or t - f.t >= self.params.horizon - eps:  # nothing to fly: the safe law
             self.fallback_ticks += 1
-            self.command = (0.0, 0.0)
+            self.command, f = (0.0, 0.0), None
+            into, j = 0.0, 0
         else:
             age = t - f.t
             self.age_total += age
             self.age_ticks += 1
             self.age_max = max(self.age_max, age)
-            j = min(int(age / h + 1e-9), self.n - 1)
+            into = age / self.params.interval  # intervals into the plan
+            j = min(int(into + 1e-9), self.n - 1)
             thrust, delta, _, _ = self.limits.apply(float(f.U[0, j]), float(f.U[1, j]))
             self.command = (thrust, delta)
         thrust, delta = self.command
         self.predictor.push(thrust, delta)
-        return thrust, delta, self._record(t, measured, ref)
+        return thrust, delta, self._record(measured, ref, f, into, j)
 
-    def _record(self, t: float, state: list[float], ref: list[float]) -> Diagnostics:
-        """The plan's state now (interpolated between its first two nodes) as the desired one:
-        u_d, v_d, heading_d; e_u, e_v, e_heading the errors to it, s1 the position's distance
-        from it and s2 the yaw rate's error to it (what the plan expected against what came)."""
-        d, lim, f = self.diag, self.limits, self.flown
+    def _record(self, state: list[float], ref: list[float], f: Plan | None, into: float, j: int) -> Diagnostics:
+        """The flown plan's state now (interpolated between the nodes of interval j, `into`
+        intervals into the plan) as the desired one: u_d, v_d, heading_d; e_u, e_v, e_heading the errors to it, s1 the
+        position's distance from it and s2 the yaw rate's error to it (what the plan expected
+        against what came). `f` None: the safe law, nothing planned to compare with."""
+        d, lim = self.diag, self.limits
         x, y, theta, u, v, r = state[:6]
         d.x_d, d.y_d, d.x_e, d.y_e = ref[0], ref[1], x - ref[0], y - ref[1]
-        if f is None:  # the safe law: nothing planned to compare with
+        if f is None:
             d.u_d = d.v_d = d.heading_d = d.e_u = d.e_v = d.s1 = d.s2 = d.e_heading = d.T_raw = d.delta_raw = 0.0
             d.thrust_clipped = d.delta_clipped = False
             return d
-        age = (t - f.t) / self.params.interval
-        j = min(int(age + 1e-9), self.n - 1)
-        a = min(max(age - j, 0.0), 1.0)
+        a = min(max(into - j, 0.0), 1.0)
         want = (1.0 - a) * f.X[:, j] + a * f.X[:, j + 1]
         d.u_d, d.v_d, d.heading_d = float(want[3]), float(want[4]), float(want[2])
         d.e_u, d.e_v = u - d.u_d, v - d.v_d

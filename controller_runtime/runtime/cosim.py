@@ -21,7 +21,7 @@ from controller_runtime.runtime.closed_loop import ClosedLoop, check_state
 from controller_runtime.runtime.executive import Executive, SimulatedClock, Task, WallClock
 from controller_runtime.runtime.metadata import default_log_path, reference_path, run_metadata
 from controller_runtime.runtime.native_loop import native_cycles
-from controller_runtime.runtime.planner import PlannerProcess
+from controller_runtime.runtime.planner import PlannerProcess, planner_for
 from controller_runtime.runtime.plant_fmu import FmuError, PlantFMU
 from controller_runtime.runtime.plants import open_plant, plant_fmu_path
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
@@ -75,8 +75,8 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
         raise
     status, message, executive, loop, wall, rt_note, planner = "completed", "", None, None, 0.0, "", None
     try:
-        if realtime and scenario.controller_type == "nmpc":  # its solves beside the loop, started before it
-            planner = PlannerProcess(scenario, list(plant.read_outputs()[0:6]))
+        planner = planner_for(scenario, list(plant.read_outputs()[0:6])) if realtime else None
+        if planner is not None:  # the NMPC's solves beside the loop, its first plan out before the loop starts
             planner.wait_ready()
         with realtime_settings(realtime) as rt:
             rt_note = rt.description

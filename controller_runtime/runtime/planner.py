@@ -3,8 +3,8 @@ beside the fast loop (PX4's work queues, ArduPilot's slower threads).
 
 It is a process, not a thread: CasADi's solver holds the GIL for the whole solve (26-123 ms on
 average, the built-in scenarios), so a thread would stop the control task as surely as solving in
-it. The process runs under the normal scheduler at nice 19, off the control loop's CPU. Each control tick
-writes the state and the command it flies into a state box; the planner solves once an interval
+it. The process runs under the normal scheduler at nice 19, off the control loop's CPU. Each
+control tick writes the state and the command it flies into a state box; the planner solves once an interval
 from the newest state (control.nmpc.NMPC.plan, the plan starting plan_budget later) and writes the
 plan into a slot. Neither side waits for the other:
 
@@ -41,22 +41,34 @@ NICE = 19  # the lowest priority: the planner takes what the control task, the a
 START_TIMEOUT_S = 120.0
 
 
+def counters_of(shm: shared_memory.SharedMemory) -> np.ndarray:
+    """The counters of a slot's memory, wherever its plans' size is not known yet."""
+    return np.ndarray((len(COUNTERS),), dtype=np.float64, buffer=shm.buf, offset=2 * 8)
+
+
 class PlanSlot:
     """[seq, published buffer] + two buffers of [t, ready, X, U] + the counters, in shared memory."""
 
+    HEAD = 2 + len(COUNTERS)  # seq, published buffer, then the counters: the same for every n
+
     def __init__(self, n: int, shm: shared_memory.SharedMemory) -> None:
         self.n, self.shm = n, shm
-        self.size = 2 + 6 * (n + 1) + 2 * n
+        size = self.buffer_words(n)
         whole = np.ndarray((self.words(n),), dtype=np.float64, buffer=shm.buf)
-        self.head, self.counters = whole[:2], whole[2:2 + len(COUNTERS)]
-        body = whole[2 + len(COUNTERS):2 + len(COUNTERS) + 2 * self.size]
-        self.buffers = (body[:self.size], body[self.size:])
-        self.state = whole[2 + len(COUNTERS) + 2 * self.size:]
+        self.head, self.counters = whole[:2], counters_of(shm)
+        body = whole[self.HEAD:self.HEAD + 2 * size]
+        self.buffers = (body[:size], body[size:])
+        self.state = whole[self.HEAD + 2 * size:]
         self._seen, self._plan = -1.0, None
 
     @staticmethod
-    def words(n: int) -> int:
-        return 2 + len(COUNTERS) + 2 * (2 + 6 * (n + 1) + 2 * n) + STATE
+    def buffer_words(n: int) -> int:
+        """One plan: t, ready, X (6 x n+1), U (2 x n)."""
+        return 2 + 6 * (n + 1) + 2 * n
+
+    @classmethod
+    def words(cls, n: int) -> int:
+        return cls.HEAD + 2 * cls.buffer_words(n) + STATE
 
     def publish(self, plan: Plan) -> None:
         """The planner's side: fill the other buffer, then point at it."""
@@ -109,10 +121,10 @@ def _serve(scenario: Any, name: str, helper_cpus: set[int]) -> None:
         if helper_cpus:
             os.sched_setaffinity(0, helper_cpus)
     shm = shared_memory.SharedMemory(name=name)
+    c, slot = counters_of(shm), None
     try:
         ctrl = scenario.build_controller()
         slot = PlanSlot(ctrl.n, shm)
-        c = slot.counters
         budget_ns = ctrl.params.plan_budget * 1e9
         due = -math.inf
         while c[COUNTERS.index("failed")] == 0.0:
@@ -137,11 +149,17 @@ def _serve(scenario: Any, name: str, helper_cpus: set[int]) -> None:
                 c[COUNTERS.index("ready")] = 1.0  # the first plan, from the initial state, is out
             due = t + ctrl.params.interval
     except BaseException:
-        c = np.ndarray((PlanSlot.words(1),), dtype=np.float64, buffer=shm.buf)[2:2 + len(COUNTERS)]
         c[COUNTERS.index("failed")] = 1.0
         raise
     finally:
+        c = slot = None  # no view of the memory may outlive it
         shm.close()
+
+
+def planner_for(scenario: Any, initial_state) -> PlannerProcess | None:
+    """The planner process of a wall-clock run whose controller plans (the NMPC), started; None
+    for the others."""
+    return PlannerProcess(scenario, initial_state) if scenario.controller_type == "nmpc" else None
 
 
 class PlannerProcess:
@@ -150,9 +168,7 @@ class PlannerProcess:
     closed after it. `latest(t)`, `was_late(plan)` and `publish_state` are the control task's."""
 
     def __init__(self, scenario: Any, initial_state, command=(0.0, 0.0)) -> None:
-        probe = scenario.config.controller
-        n = round(probe.horizon / probe.interval)
-        self.budget = probe.plan_budget
+        n = scenario.config.controller.intervals
         self.shm = shared_memory.SharedMemory(create=True, size=8 * PlanSlot.words(n))
         np.ndarray((PlanSlot.words(n),), dtype=np.float64, buffer=self.shm.buf)[:] = 0.0
         self.slot = PlanSlot(n, self.shm)

@@ -25,7 +25,7 @@ from controller_runtime.log import mavlink_frames
 from controller_runtime.log.messages import TICK_FIELDS
 from controller_runtime.log.writer import LogSpec, LogWriteError, RunLog
 from controller_runtime.runtime import ClosedLoop, Executive, default_log_path, reference_path, run_metadata
-from controller_runtime.runtime.planner import PlannerProcess
+from controller_runtime.runtime.planner import planner_for
 from controller_runtime.runtime.plants import plant_fmu_path
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.runtime.stop_signals import stop_of
@@ -113,7 +113,7 @@ class HilBridge:
         if work := scenario.startup_work():
             say(f"controller: {work} ...")
         # the NMPC's solves in a process of their own (runtime.planner), its solver built beside the checks
-        self.planner = PlannerProcess(scenario, scenario.initial) if scenario.controller_type == "nmpc" else None
+        self.planner = planner_for(scenario, scenario.initial)
         try:
             self.loop = ClosedLoop(scenario, bound=(self.cal.T_max, self.cal.delta_max))  # the link's range
         except BaseException:
@@ -198,12 +198,12 @@ class HilBridge:
                 raise UserError(str(exc)) from None
             sender = ActuatorSender(self.link.mav, cfg.autopilot, cfg.method, self.cal, self.link.target_system,
                                     self.link.target_component)
+            if self.planner is not None:  # its first plan out before the checks, never between arming and loop
+                self.planner.wait_ready()
             if not cfg.dry_run:
                 self._prepare(sender)
             self.log.event(None, "info", f"connected to system {self.link.target_system}; {cfg.method} at "
                                         f"{cfg.rate:g} Hz")
-            if self.planner is not None:
-                self.planner.wait_ready()  # its first plan, from the scenario's initial state
             with realtime_settings(True):
                 ticks = self._loop(sender)
         except RunEnded as exc:
