@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import acv, acv_run, follow_until_armed, log_messages, mavlink_frames
-from helpers.nmpc_flight import check_nmpc_flight, nmpc_scenario
 from helpers.sitl_harness import HELPERS, ROOT, Netns, ardupilot_binary, netns_problem
 
 from controller_runtime.log import sitl_plant
@@ -349,12 +348,3 @@ def test_a_signal_to_acv_sitl_stops_everything_it_started(tmp_path, signum, grou
     orphans = [r.name for r in set(Path("/dev/shm").glob("acv_ring_*")) - rings
                if not Path(f"/proc/{r.name.split('_')[2]}").exists()]  # its process is gone, the ring stayed
     assert not orphans, f"shared-memory rings were left in /dev/shm: {orphans}"
-
-
-
-def test_acv_sitl_flies_the_nmpc_with_its_solves_beside_the_loop(tmp_path):
-    log = tmp_path / "nmpc.mcap"
-    result = acv_run("sitl", "--ardupilot", str(ARDUPILOT), "--config", str(nmpc_scenario(tmp_path)), "--duration",
-                     str(DURATION), "--out", str(log), timeout=DURATION + 180)
-    assert result.returncode == 0, result.stdout + result.stderr
-    check_nmpc_flight(log, DURATION)

@@ -24,7 +24,6 @@ import time
 import numpy as np
 import pytest
 from conftest import acv, acv_run, follow_until_armed, foxglove_ticks, free_port, mavlink_frames
-from helpers.nmpc_flight import check_nmpc_flight, nmpc_scenario
 from helpers.sitl_harness import HELPERS, Netns, netns_problem, px4_dir, px4_rootfs
 
 from controller_runtime.log import sitl_plant
@@ -282,11 +281,3 @@ def test_a_lost_simulator_ends_the_px4_run_neutral_and_disarming(tmp_path):
             and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and m.param1 == 0]
     assert sent, "no DISARM sent after the simulator was lost"
     assert subprocess.run(["pgrep", "-f", "bin/px4 -d"], capture_output=True).returncode != 0, "PX4 left running"
-
-
-def test_acv_sitl_flies_the_nmpc_through_px4_with_its_solves_beside_the_loop(tmp_path):
-    log = tmp_path / "nmpc.mcap"
-    result = acv_run("sitl", "--autopilot", "px4", "--px4", str(PX4), "--config", str(nmpc_scenario(tmp_path)),
-                     "--duration", "20", "--out", str(log), timeout=200)
-    assert result.returncode == 0, result.stdout + result.stderr
-    check_nmpc_flight(log, 20.0)

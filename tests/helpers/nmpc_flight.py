@@ -1,5 +1,5 @@
-"""The NMPC flown through a real autopilot by `acv sitl`, its solves in the planner process
-(runtime.planner): the scenario file, and what every such flight must show, whichever autopilot."""
+"""The NMPC flown through a real autopilot by `acv sitl --scenario vehicle_sitl_nmpc`, its solves in
+the planner process (runtime.planner): what every such flight must show, whichever autopilot."""
 
 from __future__ import annotations
 
@@ -7,22 +7,7 @@ from pathlib import Path
 
 from controller_runtime.log.reader import read_run
 
-SCENARIO = """extends = "vehicle_sitl"
-name = "nmpc_sitl"
-[controller]
-type = "nmpc"
-plan_budget = 0.15
-command_delay = 0.045   # vehicle_sitl's: the state carried over the link's delays
-[controller.state_age]
-position = 0.135
-yaw_rate = 0.05
-"""
-
-
-def nmpc_scenario(folder: Path) -> Path:
-    path = folder / "nmpc_sitl.toml"
-    path.write_text(SCENARIO)
-    return path
+SCENARIO = "vehicle_sitl_nmpc"
 
 
 def check_nmpc_flight(log: Path, duration: float) -> dict:
