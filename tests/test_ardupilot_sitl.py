@@ -225,7 +225,9 @@ def test_acv_sitl_flies_in_one_command(tmp_path, sim_rms):
     record = read_run(log)
     late = record.ticks[record.ticks["t"] >= DURATION / 2]  # vehicle_sitl: the state predicted over the delays
     at_stop = np.mean(np.abs(late["delta"]) >= 0.5 - 1e-9)
-    assert at_stop < 0.1, f"the rudder sits at a stop {at_stop:.0%} of the time: the yaw-rate loop limit-cycles"
+    # The limit cycle this guards against holds the rudder at a stop 76 % of the time; a sound flight 0.3 % on
+    # an idle machine and 11 % beside the rest of the suite on two CPUs (the link's delays grow with the load)
+    assert at_stop < 0.3, f"the rudder sits at a stop {at_stop:.0%} of the time: the yaw-rate loop limit-cycles"
     reported, trimmed, true = _speeds(record)
     # The velocity trim on the real EKF: it reads the speed about 9 % low; what the controller acted on is the plant's
     assert reported < 0.96 * true and abs(trimmed - true) < 0.03 * true, (reported, trimmed, true)
