@@ -54,4 +54,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from results_page import results_page
+
+    with results_page("control_point_grid", "The FxTSMC around its gains on the gusts, by tracked point"):
+        sys.exit(main())

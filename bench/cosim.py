@@ -148,4 +148,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("cosim", "acv sim against fmpy's simulate_fmu; the wall clock against a bare loop"):
+        main()

@@ -60,9 +60,12 @@ def main() -> int:
     print(f"{'driver':<34}{'us/tick':>10}")
     print(f"{'fmpy low-level (PlantFMU)':<34}{py_us:>10.2f}")
     print(f"{'C harness (dlopen, same FMU)':<34}{c_us:>10.2f}")
-    print(f"ratio fmpy / C: {py_us / c_us:.1f}   final x: fmpy {py_x:.12g}, C {c_x:.12g}")
+    print(f"ratio fmpy / C: {py_us / c_us:.1f}   final x: fmpy {py_x!r}, C {c_x!r}")
     return 0 if py_x == c_x else 1
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from results_page import results_page
+
+    with results_page("fmu_step", "The plant FMU's cost per tick: fmpy against C"):
+        sys.exit(main())

@@ -42,7 +42,8 @@ int main(int argc, char **argv) {
         in[0] = 0.4;
         in[1] = 0.25 * sin(0.7 * k * 1e-3);
         if (fmi3SetFloat64(inst, in_vr, 2, in, 2) > fmi3Warning) return 1;
-        if (fmi3DoStep(inst, k * 1e-3, 1e-3, fmi3True, &ev, &term, &early, &last) > fmi3Warning) return 1;
+        /* the step as PlantFMU.advance_to gives it, the difference of two tick times: x equal to the last bit */
+        if (fmi3DoStep(inst, k * 1e-3, (k + 1) * 1e-3 - k * 1e-3, fmi3True, &ev, &term, &early, &last) > fmi3Warning) return 1;
         if (fmi3GetFloat64(inst, out_vr, 11, out, 11) > fmi3Warning) return 1;
     }
     t1 = now();

@@ -66,4 +66,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from results_page import results_page
+
+    with results_page("gain_search", "A random search over the FxTSMC's gains"):
+        sys.exit(main())

@@ -66,4 +66,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("identify_sitl", "acv identify on an ArduPilot SITL flight of a known plant"):
+        main()

@@ -70,4 +70,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("log_format", "The log's size, writer CPU and read speed by compression"):
+        main()

@@ -66,4 +66,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("loop_export", "The closed loop in other FMI masters: SSP and container against acv sim"):
+        main()

@@ -77,4 +77,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("mavlink_latency", "MAVLink command-to-telemetry round trip"):
+        main()

@@ -58,4 +58,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("memory", "Peak memory of acv sim and acv replay by run length"):
+        main()

@@ -136,4 +136,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from results_page import results_page
+
+    with results_page("optimal_bound", "The optimal-control limit of tracking"):
+        sys.exit(main())

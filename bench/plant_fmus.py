@@ -120,4 +120,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("plant_fmus", "Other exporters' plant FMUs in the runtime"):
+        main()

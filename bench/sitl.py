@@ -132,4 +132,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("sitl", "ArduPilot SITL's physics frame rate and the bridge's latency"):
+        main()

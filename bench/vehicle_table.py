@@ -80,4 +80,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from results_page import results_page
+
+    with results_page("vehicle_table", "The vehicle scenarios flown by the FxTSMC and the NMPC"):
+        sys.exit(main())

@@ -299,4 +299,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("vs_ardupilot", "The circle: ours against ArduPilot Rover's own controllers"):
+        main()

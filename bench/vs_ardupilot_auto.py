@@ -158,4 +158,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results_page import results_page
+
+    with results_page("vs_ardupilot_auto", "The figure eight: ours against Rover AUTO"):
+        main()

@@ -178,4 +178,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from results_page import results_page
+
+    with results_page("vs_px4", "The circle: ours against PX4's own controllers"):
+        sys.exit(main())

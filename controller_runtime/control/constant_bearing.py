@@ -27,8 +27,8 @@ class BearingGains(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """U_a [m/s], the largest approach speed, and Delta [m], the distance within which the
     approach slows down linearly (CB-1)."""
 
-    approach_speed: Positive = 0.1
-    approach_distance: Positive = 0.5
+    approach_speed: Positive = 0.1  # m/s, U_a of (CB-1)
+    approach_distance: Positive = 0.5  # m, Delta of (CB-1)
 
 
 class ConstantBearingGuidance:

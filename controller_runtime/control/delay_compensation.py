@@ -33,10 +33,10 @@ class StateAge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """How old each part of the state is when it reaches the controller [s] (position x, y;
     heading theta; velocity u, v; yaw rate r)."""
 
-    position: Delay = 0.0
-    heading: Delay = 0.0
-    velocity: Delay = 0.0
-    yaw_rate: Delay = 0.0
+    position: Delay = 0.0  # s, x and y
+    heading: Delay = 0.0  # s, theta
+    velocity: Delay = 0.0  # s, u and v
+    yaw_rate: Delay = 0.0  # s, r
 
     def horizons(self, command_delay: float) -> tuple[float, ...]:
         """The prediction horizon of each of (x, y, theta, u, v, r)."""

@@ -13,10 +13,10 @@ from controller_runtime.control.constraints import Positive
 class GuidanceGains(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """k_x, l_x, k_y, l_y of eqs. (4)-(5); Table 2: 16, 8, 64, 32."""
 
-    k_x: Positive = 16.0
-    l_x: Positive = 8.0
-    k_y: Positive = 64.0
-    l_y: Positive = 32.0
+    k_x: Positive = 16.0  # eq. (4)
+    l_x: Positive = 8.0  # eq. (4)
+    k_y: Positive = 64.0  # eq. (5)
+    l_y: Positive = 32.0  # eq. (5)
 
 
 class Guidance:

@@ -58,20 +58,20 @@ class NMPCParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_fi
     a link, the state is carried forward over each part's age plus the command's delay before it is
     planned from (all 0: as measured)."""
 
-    horizon: Positive = 8.0
-    interval: Positive = 0.2
-    substeps: Annotated[int, msgspec.Meta(gt=0, le=MAX_SUBSTEPS)] = 2
-    position_weight: Positive = 1e4
-    velocity_weight: NonNegative = 0.3
-    thrust_weight: NonNegative = 100.0
-    rate_weight: NonNegative = 1.0
-    sign_smoothing: Positive = 0.02
-    observer_gain: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
-    rescue_distance: Positive = 0.1
-    max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 100
-    cold_max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 1000
-    plan_budget: NonNegative = 0.0
-    command_delay: Delay = 0.0
+    horizon: Positive = 8.0  # s
+    interval: Positive = 0.2  # s, one control move
+    substeps: Annotated[int, msgspec.Meta(gt=0, le=MAX_SUBSTEPS)] = 2  # RK4 steps an interval
+    position_weight: Positive = 1e4  # w_p
+    velocity_weight: NonNegative = 0.3  # w_v, relative to the position's
+    thrust_weight: NonNegative = 100.0  # w_T
+    rate_weight: NonNegative = 1.0  # w_du
+    sign_smoothing: Positive = 0.02  # m/s, rad/s
+    observer_gain: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0  # in [0, 1], the disturbance estimate's step
+    rescue_distance: Positive = 0.1  # m, a plan ending farther is solved again cold
+    max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 100  # IPOPT, a warm start
+    cold_max_iter: Annotated[int, msgspec.Meta(gt=0, le=MAX_ITER)] = 1000  # IPOPT, a cold start
+    plan_budget: NonNegative = 0.0  # s, the planner's time for a solve
+    command_delay: Delay = 0.0  # s, from a command sent to the actuator
     state_age: StateAge = msgspec.field(default_factory=StateAge)
 
     def __post_init__(self) -> None:

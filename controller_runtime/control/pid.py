@@ -17,10 +17,10 @@ from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleMode
 class PIDParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag="pid", tag_field="type"):
     """Force commands F = -(kp*e + ki*int(e) + kd*de/dt) per body axis, in N per m/s."""
 
-    kp: Positive = 3.0
-    ki: NonNegative = 1.0
-    kd: NonNegative = 0.0
-    allocation: Literal["paper", "vectored"] = "paper"
+    kp: Positive = 3.0  # N per m/s
+    ki: NonNegative = 1.0  # N per m
+    kd: NonNegative = 0.0  # N per m/s^2
+    allocation: Literal["paper", "vectored"] = "paper"  # how (F_x, F_y) become T and delta
     guidance: GuidanceGains = msgspec.field(default_factory=GuidanceGains)
 
 

@@ -31,34 +31,34 @@ class _Params(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field
 class PaperParams(_Params, tag="paper"):
     """docs/spec.md §8 [choice]: xd_dot = A sin(w t), yd_dot = A cos(w t) from the origin."""
 
-    amplitude: float = 0.1
-    omega: Positive = 1.0
+    amplitude: float = 0.1  # m/s, A
+    omega: Positive = 1.0  # rad/s, w
 
 
 class CircleParams(_Params, tag="circle"):
-    radius: Positive = 2.0
-    omega: float = 0.2
-    center: Point = (0.0, 0.0)
-    phase: float = -math.pi / 2
+    radius: Positive = 2.0  # m
+    omega: float = 0.2  # rad/s, counter-clockwise when positive
+    center: Point = (0.0, 0.0)  # m, [x, y]
+    phase: float = -math.pi / 2  # rad, the start's angle on the circle
 
 
 class FigureEightParams(_Params, tag="figure_eight"):
-    width: Positive = 2.0
-    height: Positive = 1.0
-    omega: float = 0.2
-    center: Point = (0.0, 0.0)
+    width: Positive = 2.0  # m
+    height: Positive = 1.0  # m
+    omega: float = 0.2  # rad/s
+    center: Point = (0.0, 0.0)  # m, [x, y]
 
 
 class LineParams(_Params, tag="line"):
-    start: Point = (0.0, 0.0)
-    heading: float = 0.0
-    speed: float = 0.2
+    start: Point = (0.0, 0.0)  # m, [x, y]
+    heading: float = 0.0  # rad
+    speed: float = 0.2  # m/s
 
 
 class WaypointParams(_Params, tag="waypoints"):
-    points: Annotated[list[Point], msgspec.Meta(min_length=2)] = msgspec.field(
+    points: Annotated[list[Point], msgspec.Meta(min_length=2)] = msgspec.field(  # m, [[x, y], ...]
         default_factory=lambda: [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0)])
-    speed: Positive = 0.2
+    speed: Positive = 0.2  # m/s along the legs
 
     def __post_init__(self) -> None:
         for i, (a, b) in enumerate(zip(self.points, self.points[1:], strict=False)):
@@ -70,10 +70,10 @@ class PolygonParams(_Params, tag="polygon"):
     """A closed polygon flown round and round at constant speed, each corner a circular arc of
     corner_radius [m] (a craft that cannot brake with its fan keeps moving through a corner)."""
 
-    points: Annotated[list[Point], msgspec.Meta(min_length=3)] = msgspec.field(
+    points: Annotated[list[Point], msgspec.Meta(min_length=3)] = msgspec.field(  # m, [[x, y], ...], the corners
         default_factory=lambda: [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)])
-    speed: Positive = 0.2
-    corner_radius: Positive = 0.5
+    speed: Positive = 0.2  # m/s
+    corner_radius: Positive = 0.5  # m
 
     def __post_init__(self) -> None:
         corners = _polygon_corners(self.points)

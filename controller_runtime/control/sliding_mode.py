@@ -31,12 +31,12 @@ class _Params(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field
     allocation: F_x -= b_f k_T sgm(S1), F_y -= k_delta |F| sgm(S2), the force delta_r would add at
     the equivalent thrust, its sign always toward S = 0 even when T is negative)."""
 
-    allocation: Allocation = "paper"
-    reaching: Literal["actuator", "force"] = "actuator"
+    allocation: Allocation = "paper"  # how (F_x, F_y) become T and delta (control.allocation)
+    reaching: Literal["actuator", "force"] = "actuator"  # where the reaching terms (19)-(20) enter
     guidance: GuidanceGains = msgspec.field(default_factory=GuidanceGains)
     heading_gain: Positive = 1.0  # allocation = 'heading' alone uses these three (control.allocation)
-    yaw_damping: NonNegative = 0.2
-    turn_thrust: NonNegative = 0.5
+    yaw_damping: NonNegative = 0.2  # rad per rad/s
+    turn_thrust: NonNegative = 0.5  # N
 
 
 class FxTSMCParams(_Params, tag="fxtsmc"):
@@ -48,17 +48,17 @@ class FxTSMCParams(_Params, tag="fxtsmc"):
     'heading' (T >= 0, rudder turns the craft: control.allocation), which alone uses
     heading_gain [rad/rad], yaw_damping [rad per rad/s] and turn_thrust [N], as the baselines do."""
 
-    p: PositiveInt = 2
+    p: PositiveInt = 2  # p/q in (1/2, 1): the terminal power of eq. (12)
     q: PositiveInt = 3
-    m: PositiveInt = 3
+    m: PositiveInt = 3  # m/n > 1: the fixed-time power
     n: PositiveInt = 2
-    alpha: Positive = 4.0
-    beta: Positive = 2.0
-    k_T: Positive = 10.0
-    k_delta: Positive = 0.1
-    gamma: Positive = 1.0
-    sigma: Positive = 1.0
-    lam: float = 0.9
+    alpha: Positive = 4.0  # weight of the m/n power term of eq. (12)
+    beta: Positive = 2.0  # weight of the p/q power term of eq. (12)
+    k_T: Positive = 10.0  # N, switching gain of (19)
+    k_delta: Positive = 0.1  # rad, switching gain of (20)
+    gamma: Positive = 1.0  # of the sigmoid (21)
+    sigma: Positive = 1.0  # of the sigmoid (21)
+    lam: float = 0.9  # Table 2's lambda, recorded, unused
 
     def __post_init__(self) -> None:
         check_exponents(self.p, self.q, self.m, self.n)
@@ -67,13 +67,13 @@ class FxTSMCParams(_Params, tag="fxtsmc"):
 class FiniteTimeParams(_Params, tag="finite_time_tsmc"):
     """Finite-time TSMC baseline: the FxTSMC with the alpha (m/n) power term removed."""
 
-    p: PositiveInt = 2
+    p: PositiveInt = 2  # p/q in (0, 1)
     q: PositiveInt = 3
-    beta: Positive = 2.0
-    k_T: Positive = 10.0
-    k_delta: Positive = 0.1
-    gamma: Positive = 1.0
-    sigma: Positive = 1.0
+    beta: Positive = 2.0  # weight of the p/q power term
+    k_T: Positive = 10.0  # N, switching gain of (19)
+    k_delta: Positive = 0.1  # rad, switching gain of (20)
+    gamma: Positive = 1.0  # of the sigmoid (21)
+    sigma: Positive = 1.0  # of the sigmoid (21)
 
     def __post_init__(self) -> None:
         check_exponents(self.p, self.q, half=False)
@@ -82,9 +82,9 @@ class FiniteTimeParams(_Params, tag="finite_time_tsmc"):
 class BoundaryLayerParams(_Params, tag="boundary_layer_smc"):
     """Conventional SMC: S = e + lam*int(e), reaching dS/dt = -eta*sat(S/phi)."""
 
-    lam: Positive = 2.0
-    eta: Positive = 2.0
-    phi: Positive = 0.1
+    lam: Positive = 2.0  # S = e + lam int(e)
+    eta: Positive = 2.0  # reaching rate
+    phi: Positive = 0.1  # boundary layer's width
 
 
 class SlidingModeController(GuidedController):

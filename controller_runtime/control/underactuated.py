@@ -74,31 +74,31 @@ class UnderactuatedParams(msgspec.Struct, frozen=True, forbid_unknown_fields=Tru
     rudder's centre of percussion, 0: the centre of mass; control.percussion_point), and
     sideslip_time [s], the lag of the sideslip that point's reference turns with."""
 
-    p: PositiveInt = 2
+    p: PositiveInt = 2  # p/q in (1/2, 1)
     q: PositiveInt = 3
-    m: PositiveInt = 3
+    m: PositiveInt = 3  # m/n > 1
     n: PositiveInt = 2
-    alpha: Positive = 0.3
-    beta: Positive = 0.1
-    alpha_psi: Positive = 0.5
-    beta_psi: Positive = 1.5
-    k_T: NonNegative = 0.05
-    k_M: NonNegative = 0.002
-    gamma: Positive = 10.0
-    sigma: Positive = 1.0
-    max_yaw_rate: Positive = 1.5
-    steerage_thrust: NonNegative = 0.05
-    heading_eps: Positive = 0.01
-    forward_force: Positive = 0.02
+    alpha: Positive = 0.3  # of the surfaces (12)-(13)
+    beta: Positive = 0.1  # of the surfaces (12)-(13)
+    alpha_psi: Positive = 0.5  # of the heading law
+    beta_psi: Positive = 1.5  # of the heading law
+    k_T: NonNegative = 0.05  # N, reaching force (19)
+    k_M: NonNegative = 0.002  # N m, reaching torque (20)
+    gamma: Positive = 10.0  # of sgm (21)
+    sigma: Positive = 1.0  # of sgm (21)
+    max_yaw_rate: Positive = 1.5  # rad/s
+    steerage_thrust: NonNegative = 0.05  # N, kept for the rudder to bite
+    heading_eps: Positive = 0.01  # rad
+    forward_force: Positive = 0.02  # N
     heading_bandwidth: Annotated[float, msgspec.Meta(gt=0.0, le=1e3)] = 2.0  # rad/s; per period: Scenario
-    observer_time: NonNegative = 0.3
-    heading_feedback: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.3
-    feedforward: bool = False
-    coulomb_smoothing: NonNegative = 0.0
-    command_delay: Delay = 0.0
+    observer_time: NonNegative = 0.3  # s, the disturbance observer's (0: none)
+    heading_feedback: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.3  # the share of the feedback turned for
+    feedforward: bool = False  # the virtual craft's path fed forward (control.virtual_craft)
+    coulomb_smoothing: NonNegative = 0.0  # m/s, rad/s: tanh(z / this) for the sign (0: sign)
+    command_delay: Delay = 0.0  # s, from a command sent to the actuator
     velocity_trim: Annotated[float, msgspec.Meta(ge=0.0, le=1e3)] = 0.0  # s; 0 or >= 4 periods: Scenario
-    control_point: Annotated[float, msgspec.Meta(ge=0.0, le=2.0)] = 0.0
-    sideslip_time: Positive = 40.0
+    control_point: Annotated[float, msgspec.Meta(ge=0.0, le=2.0)] = 0.0  # in J/(m a) ahead of the centre of mass
+    sideslip_time: Positive = 40.0  # s
     state_age: StateAge = msgspec.field(default_factory=StateAge)
     guidance: BearingGains = msgspec.field(default_factory=BearingGains)
 

@@ -17,16 +17,16 @@ class VehicleModel(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     m, J and a are the paper's; b_f and the friction coefficients are docs/spec.md §2's labelled
     assumptions (the paper takes them from its references without printing them)."""
 
-    m: Positive = 0.585
-    J: Positive = 0.01
-    a: float = 0.14
-    b_f: Positive = 1.0
-    d_u: NonNegative = 0.10
-    d_v: NonNegative = 0.20
-    d_r: NonNegative = 0.005
-    d_us: NonNegative = 0.01
-    d_vs: NonNegative = 0.01
-    d_rs: NonNegative = 0.0005
+    m: Positive = 0.585  # kg, mass
+    J: Positive = 0.01  # kg m^2, yaw inertia
+    a: float = 0.14  # m, the rudder's lever arm behind the centre of mass
+    b_f: Positive = 1.0  # thrust per unit command
+    d_u: NonNegative = 0.10  # N s/m, surge drag
+    d_v: NonNegative = 0.20  # N s/m, sway drag
+    d_r: NonNegative = 0.005  # N m s, yaw drag
+    d_us: NonNegative = 0.01  # N, surge Coulomb friction
+    d_vs: NonNegative = 0.01  # N, sway Coulomb friction
+    d_rs: NonNegative = 0.0005  # N m, yaw Coulomb friction
 
     def scaled(self, mass: float = 1.0, friction: float = 1.0, lever: float = 1.0) -> VehicleModel:
         """The same vehicle with mass/inertia, every friction coefficient and the rudder's lever

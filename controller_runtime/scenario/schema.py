@@ -47,9 +47,9 @@ class Signal(_Table):
 class Disturbance(_Table):
     """Body-frame disturbance inputs of eq. (3): F_wu, F_wv [N], M_wr [N m]; a number is a constant."""
 
-    F_wu: float | Signal = 0.0
-    F_wv: float | Signal = 0.0
-    M_wr: float | Signal = 0.0
+    F_wu: float | Signal = 0.0  # N, along the body's u axis
+    F_wv: float | Signal = 0.0  # N, along the body's v axis
+    M_wr: float | Signal = 0.0  # N m, about r
 
     def signals(self) -> tuple[Signal, Signal, Signal]:
         return tuple(s if isinstance(s, Signal) else Signal(constant=float(s))  # type: ignore[return-value]
@@ -62,12 +62,12 @@ class Disturbance(_Table):
 class Initial(_Table):
     """Initial state of the plant (docs/spec.md §1 frames)."""
 
-    x: float = 0.0
-    y: float = 0.0
-    theta: float = 0.0
-    u: float = 0.0
-    v: float = 0.0
-    r: float = 0.0
+    x: float = 0.0  # m, east
+    y: float = 0.0  # m, north
+    theta: float = 0.0  # rad, heading counter-clockwise from east
+    u: float = 0.0  # m/s, surge (body forward)
+    v: float = 0.0  # m/s, sway (body left)
+    r: float = 0.0  # rad/s, yaw rate counter-clockwise
 
     def as_tuple(self) -> tuple[float, ...]:
         return tuple(float(getattr(self, k)) for k in STATE_NAMES)
@@ -77,17 +77,17 @@ class Limits(_Table):
     """T_max [N] and delta_max [rad]: the actuator limits in vehicle mode, and the full scale of
     the PWM calibration of the MAVLink links in either mode."""
 
-    T_max: Positive = 2.0
-    delta_max: Positive = 0.5
+    T_max: Positive = 2.0  # N, the fan's most thrust
+    delta_max: Positive = 0.5  # rad, the rudder's stop
 
 
 class ModelMismatch(_Table):
     """The plant's factors against the controller's nominal model: mass (m and J), friction (every
     drag and Coulomb term), lever (a, the rudder's arm)."""
 
-    mass: Positive = 1.0
-    friction: Positive = 1.0
-    lever: Positive = 1.0
+    mass: Positive = 1.0  # the plant's m and J over the controller's
+    friction: Positive = 1.0  # every drag and Coulomb term
+    lever: Positive = 1.0  # the rudder's arm a
 
 
 class Excitation(_Table):
@@ -101,7 +101,7 @@ class Excitation(_Table):
     thrust: NonNegative = 0.0  # N
     rudder: NonNegative = 0.0  # rad
     hold: Annotated[float, Meta(ge=0.01, le=100.0)] = 0.5  # s
-    seed: Annotated[int, Meta(ge=0, le=2**31 - 1)] = 1
+    seed: Annotated[int, Meta(ge=0, le=2**31 - 1)] = 1  # of the sequence's draw
     coast: Annotated[float, Meta(ge=0.0, le=100.0)] = 0.0  # s
     coast_every: Annotated[float, Meta(ge=0.1, le=1000.0)] = 10.0  # s
 
@@ -121,22 +121,22 @@ class FmuVariables(_Table):
     """[fmu.variables]: the user's FMU's variable for each role the runtime drives (runtime.plant_binding);
     a role left out takes the built-in's name where the FMU has it; "" says the FMU has none."""
 
-    thrust: VariableName | None = None
-    rudder: VariableName | None = None
-    F_wu: VariableName | None = None
-    F_wv: VariableName | None = None
-    M_wr: VariableName | None = None
-    x: VariableName | None = None
-    y: VariableName | None = None
-    theta: VariableName | None = None
-    u: VariableName | None = None
-    v: VariableName | None = None
-    r: VariableName | None = None
-    x_dot: VariableName | None = None
-    y_dot: VariableName | None = None
-    u_dot: VariableName | None = None
-    v_dot: VariableName | None = None
-    r_dot: VariableName | None = None
+    thrust: VariableName | None = None  # input, N
+    rudder: VariableName | None = None  # input, rad
+    F_wu: VariableName | None = None  # input, N
+    F_wv: VariableName | None = None  # input, N
+    M_wr: VariableName | None = None  # input, N m
+    x: VariableName | None = None  # output, m
+    y: VariableName | None = None  # output, m
+    theta: VariableName | None = None  # output, rad
+    u: VariableName | None = None  # output, m/s
+    v: VariableName | None = None  # output, m/s
+    r: VariableName | None = None  # output, rad/s
+    x_dot: VariableName | None = None  # output, m/s
+    y_dot: VariableName | None = None  # output, m/s
+    u_dot: VariableName | None = None  # output, m/s^2
+    v_dot: VariableName | None = None  # output, m/s^2
+    r_dot: VariableName | None = None  # output, rad/s^2
 
 
 class FmuOptions(_Table):
@@ -144,13 +144,13 @@ class FmuOptions(_Table):
     sign_epsilon are its own), or `path`, a user's FMU (relative to the scenario file), bound by
     `variables`, started from `start` (its own names), through `interface` cs or me."""
 
-    fmi: Literal[2, 3] = 3
+    fmi: Literal[2, 3] = 3  # the built-in plant's FMI version
     h_internal: Annotated[float, Meta(ge=1e-9, le=0.1)] = 1e-4  # the FMU takes at most 1e9 steps a tick
-    sign_epsilon: NonNegative = 0.0
-    path: Annotated[str, Meta(max_length=4096)] = ""
-    interface: Literal["cs", "me"] = "cs"
+    sign_epsilon: NonNegative = 0.0  # the built-in's Coulomb sign smoothing (0: sign)
+    path: Annotated[str, Meta(max_length=4096)] = ""  # a user's FMU, relative to this file ("": the built-in)
+    interface: Literal["cs", "me"] = "cs"  # co-simulation or model exchange
     variables: FmuVariables = field(default_factory=FmuVariables)
-    start: dict[VariableName, float | bool] = field(default_factory=dict)
+    start: dict[VariableName, float | bool] = field(default_factory=dict)  # start values by the FMU's own names
 
 
 class DivergenceLimits(_Table):
@@ -163,10 +163,10 @@ class DivergenceLimits(_Table):
 
 
 class _ChannelTable(_Table):
-    pwm_min: Pwm = 1000
-    pwm_trim: Pwm = 1500
-    pwm_max: Pwm = 2000
-    reversed: bool = False
+    pwm_min: Pwm = 1000  # us at full negative
+    pwm_trim: Pwm = 1500  # us at neutral
+    pwm_max: Pwm = 2000  # us at full positive
+    reversed: bool = False  # the channel's direction flipped
 
     def __post_init__(self) -> None:
         if not self.pwm_min < self.pwm_trim < self.pwm_max:
@@ -175,18 +175,18 @@ class _ChannelTable(_Table):
 
 
 class SteeringChannel(_ChannelTable):
-    channel: Channel = 1
+    channel: Channel = 1  # the RC or servo channel
 
 
 class ThrottleChannel(_ChannelTable):
-    channel: Channel = 3
+    channel: Channel = 3  # the RC or servo channel
 
 
 class Calibration(_Table):
     """PWM of the MAVLink links and the SITL servo frames (hil.craft.calibration gives it behaviour):
     T = T_max sign(n) |n|^thrust_exponent for the throttle's normalized n."""
 
-    thrust_exponent: Annotated[float, Meta(gt=0.0, le=10.0)] = 1.0
+    thrust_exponent: Annotated[float, Meta(gt=0.0, le=10.0)] = 1.0  # T = T_max sign(n) |n|^this
     steering: SteeringChannel = field(default_factory=SteeringChannel)
     throttle: ThrottleChannel = field(default_factory=ThrottleChannel)
 
@@ -198,12 +198,12 @@ class Calibration(_Table):
 class ScenarioConfig(_Table):
     """A whole scenario file (`extends` is resolved by the loader before decoding)."""
 
-    name: Annotated[str, Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")] = "scenario"
-    description: str = ""
-    duration: Annotated[float, Meta(gt=0.0, le=MAX_DURATION_S)] = 10.0
-    rate: Annotated[float, Meta(ge=MIN_RATE_HZ, le=MAX_RATE_HZ)] = 1000.0
-    plant_rate: Annotated[float, Meta(ge=MIN_RATE_HZ, le=MAX_RATE_HZ)] | None = None
-    actuator_mode: Literal["paper", "vehicle"] = "paper"
+    name: Annotated[str, Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")] = "scenario"  # in the log's name
+    description: str = ""  # one line for people, shown by acv replay
+    duration: Annotated[float, Meta(gt=0.0, le=MAX_DURATION_S)] = 10.0  # s of the run
+    rate: Annotated[float, Meta(ge=MIN_RATE_HZ, le=MAX_RATE_HZ)] = 1000.0  # Hz of the control task
+    plant_rate: Annotated[float, Meta(ge=MIN_RATE_HZ, le=MAX_RATE_HZ)] | None = None  # Hz, n x rate (unset: rate)
+    actuator_mode: Literal["paper", "vehicle"] = "paper"  # paper: as published, no limits; vehicle: [limits] hold
     vehicle: VehicleModel = field(default_factory=VehicleModel)
     limits: Limits = field(default_factory=Limits)
     initial: Initial = field(default_factory=Initial)

@@ -1,0 +1,55 @@
+site_name: acv-cosim
+site_description: Fixed-time sliding mode control of air-cushion vehicles, co-simulated with FMUs and flown through ArduPilot and PX4
+repo_url: https://github.com/acv-cosim/acv-cosim
+docs_dir: docs
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+hooks:
+  - docs/hooks.py
+exclude_docs: |
+  *.py
+  sweeps/
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+  - admonition
+validation:
+  links:
+    absolute_links: warn
+    unrecognized_links: warn
+    anchors: warn
+nav:
+  - Home: index.md
+  - Guides:
+      - Simulate a scenario: guide/sim.md
+      - Replay a log: guide/replay.md
+      - Sweeps: guide/sweep.md
+      - Fly a craft (acv hil): guide/hil.md
+      - ArduPilot SITL: guide/sitl-ardupilot.md
+      - PX4 SITL: guide/sitl-px4.md
+      - Identify your craft: guide/identify.md
+      - Your own plant FMU: guide/your-plant-fmu.md
+      - The controller in other FMI tools: guide/export.md
+  - Reference:
+      - Commands: reference/cli.md
+      - Scenario keys: reference/scenario.md
+      - Exit statuses: reference/exit-status.md
+  - Design:
+      - The paper, as implemented: spec.md
+      - The controllers: design/controller.md
+      - The vehicle controller: vehicle_controller.md
+      - The NMPC: nmpc.md
+      - The runtime and the log: design/runtime.md
+      - Bad input and how a run ends: design/errors.md
+      - The plant FMU: design/plant-fmu.md
+      - Architecture: architecture.md
+  - Results:
+      - Benchmarks: results/benchmarks.md
+      - Where Theorem 3 holds: region_of_attraction.md
+  - Developing: development.md
+  - Changelog: changelog.md
