@@ -1,6 +1,5 @@
 site_name: acv-cosim
 site_description: Fixed-time sliding mode control of air-cushion vehicles, co-simulated with FMUs and flown through ArduPilot and PX4
-repo_url: https://github.com/acv-cosim/acv-cosim
 docs_dir: docs
 strict: true
 theme:
@@ -50,6 +49,17 @@ nav:
       - Architecture: architecture.md
   - Results:
       - Benchmarks: results/benchmarks.md
+      - The vehicle scenarios: results/vehicle_table.md
+      - The planner beside the control task: results/planner.md
+      - The loop in other FMI masters: results/loop_export.md
+      - acv sim against simulate_fmu: results/cosim.md
+      - The plant FMU per tick: results/fmu_step.md
+      - One controller step: results/controller_step.md
+      - The log's format: results/log_format.md
+      - Memory by run length: results/memory.md
+      - Replay speed: results/replay.md
+      - Sweeps on Dask: results/sweep.md
+      - Other exporters' plant FMUs: results/plant_fmus.md
       - Where Theorem 3 holds: region_of_attraction.md
   - Developing: development.md
   - Changelog: changelog.md

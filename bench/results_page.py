@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import datetime
-import io
 import os
 import platform
 import subprocess
 import sys
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -23,16 +23,33 @@ ROOT = Path(__file__).resolve().parent.parent
 FLAG = "--write-page"
 
 
-class _Tee(io.TextIOBase):
-    def __init__(self, terminal: io.TextIOBase) -> None:
-        self.terminal, self.text = terminal, io.StringIO()
+class _FdTee:
+    """Standard output at the file-descriptor level, so a bench's child processes (one that
+    reruns itself in a network namespace) are captured too: what reaches fd 1 still reaches the
+    terminal, and is kept."""
 
-    def write(self, s: str) -> int:
-        self.terminal.write(s)
-        return self.text.write(s)
+    def __init__(self) -> None:
+        sys.stdout.flush()
+        self.saved = os.dup(1)
+        read, write = os.pipe()
+        os.dup2(write, 1)
+        os.close(write)
+        self.chunks: list[bytes] = []
+        self.thread = threading.Thread(target=self._copy, args=(read,), daemon=True)
+        self.thread.start()
 
-    def flush(self) -> None:
-        self.terminal.flush()
+    def _copy(self, read: int) -> None:
+        while chunk := os.read(read, 65536):
+            os.write(self.saved, chunk)
+            self.chunks.append(chunk)
+        os.close(read)
+
+    def stop(self) -> str:
+        sys.stdout.flush()
+        os.dup2(self.saved, 1)  # the pipe's last writer closed: the copier sees its end
+        self.thread.join(10.0)
+        os.close(self.saved)
+        return b"".join(self.chunks).decode(errors="replace")
 
 
 @contextlib.contextmanager
@@ -45,19 +62,19 @@ def results_page(name: str, title: str) -> Iterator[None]:
         yield
         return
     sys.argv.remove(FLAG)
-    tee = _Tee(sys.stdout)
-    sys.stdout = tee
+    tee = _FdTee()
     started = datetime.datetime.now(datetime.UTC)
     try:
         yield
     except SystemExit as exc:  # `sys.exit(main())`: a page for a bench that succeeded, none for one that failed
-        sys.stdout = tee.terminal
+        output = tee.stop()
         if exc.code in (None, 0):
-            _write(name, title, command, started, tee.text.getvalue())
+            _write(name, title, command, started, output)
         raise
-    finally:
-        sys.stdout = tee.terminal
-    _write(name, title, command, started, tee.text.getvalue())
+    except BaseException:
+        tee.stop()
+        raise
+    _write(name, title, command, started, tee.stop())
 
 
 def _write(name: str, title: str, command: str, started: datetime.datetime, output: str) -> None:

@@ -20,7 +20,7 @@ def site_text(name: str) -> str:
     return text.replace("](CHANGELOG.md)", "](changelog.md)").replace("](README.md)", "](index.md)")
 
 
-def on_files(files: Files, config) -> Files:  # noqa: ANN001 (mkdocs' config object)
+def on_files(files: Files, config) -> Files:
     for uri, name in FROM_ROOT.items():
         files.append(File.generated(config, uri, content=site_text(name)))
     return files

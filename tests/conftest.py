@@ -194,11 +194,13 @@ SLOW_TESTS = {
     "test_live_view.py::test_a_foxglove_client_watches_a_realtime_run_live",
     "test_log_destinations.py::test_a_second_run_on_the_same_out_is_refused_while_the_first_writes",
     "test_px4_physics.py::test_a_log_of_two_connections_is_described_as_two_runs_of_the_clock",
+    "test_readme_tour.py::test_the_tour_runs_as_written",
     "test_sim_log.py::test_the_flown_path_is_drawn_at_least_every_2_s_in_bounded_memory",
     "test_sitl_physics.py::test_bad_packets_are_refused_and_counted",
     "test_sitl_physics.py::test_acv_sitl_physics_command_answers_and_logs",
     "test_sweep_sensitivity.py::test_a_sweep_with_an_analysis_table_writes_indices_and_an_unused_key_explains_nothing",
     "test_virtual_craft.py::test_the_virtual_craft_flies_the_figure_eight_and_is_consistent",
+    "test_virtual_craft.py::test_the_bridge_checks_the_vehicle_while_the_virtual_craft_is_computed_and_a_second_flight_reads_it",
 }
 
 

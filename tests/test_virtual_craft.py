@@ -1,16 +1,22 @@
 """The virtual craft the FxTSMC feeds forward (control/virtual_craft.py): its samples are
 eq. (3)'s own kinematics (velocity the derivative of position, checked by finite differences),
-it flies the reference within millimetres, and a reference
-equal by value is flown once per process."""
+it flies the reference within millimetres, a reference equal by value is flown once per
+process, and the HIL bridge has it computed beside its checks (runtime.virtual_craft_process)."""
 
 from __future__ import annotations
 
 import math
+import os
+import re
+import signal
 
 import msgspec
 import numpy as np
+import pytest
+from conftest import acv, free_port
 
 from controller_runtime.control import virtual_craft as vc
+from controller_runtime.log.reader import read_run
 from controller_runtime.scenario import load_scenario
 
 
@@ -94,3 +100,55 @@ def test_an_empty_cache_setting_keeps_it_in_the_process_only(tmp_path, monkeypat
     assert vc.cache_dir() is None
     vc.virtual_craft(*_short(), 1e-2, 2.0)
     assert not list(tmp_path.rglob("*.npz"))
+
+
+def test_only_kept_refuses_to_compute_and_a_kept_craft_is_given(tmp_path, monkeypatch):
+    monkeypatch.setenv(vc.CACHE_ENV, str(tmp_path))
+    scenario = load_scenario("vehicle_figure_eight")
+    args = (scenario.build_reference(), scenario.vehicle, scenario.limits, 1e-2, 3.5)
+    with vc.only_kept(), pytest.raises(vc.NotKept):
+        vc.virtual_craft(*args)
+    assert list(tmp_path.rglob("*.npz")) == []  # nothing flown
+    craft = vc.virtual_craft(*args)
+    vc._KEPT.clear()
+    with vc.only_kept():
+        assert np.array_equal(vc.virtual_craft(*args).states, craft.states)  # read back from the disk
+    monkeypatch.setenv(vc.CACHE_ENV, "")  # no disk to hand it over through: computed where it is asked for
+    vc._KEPT.clear()
+    with vc.only_kept():
+        assert np.array_equal(vc.virtual_craft(*args).states, craft.states)
+
+
+def test_the_bridge_checks_the_vehicle_while_the_virtual_craft_is_computed_and_a_second_flight_reads_it(tmp_path):
+    """acv hil against acv vehicle on the figure eight, with an empty cache: the craft is computed in
+    a process of its own while the bridge connects and checks; it is waited for after the checks,
+    before MANUAL and arming; the second flight finds it on disk and starts at once."""
+    config = tmp_path / "eight.toml"
+    config.write_text('extends = "vehicle_figure_eight"\nduration = 8.0\n')
+    env = {**os.environ, vc.CACHE_ENV: str(tmp_path / "cache")}
+    port = free_port()
+    vehicle = acv("vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--config", str(config), "--duration", "120")
+    try:
+        outs = []
+        for k in range(2):
+            hil = acv("hil", "--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", "--config",
+                      str(config), "--duration", "3", "--out", str(tmp_path / f"hil{k}.mcap"), env=env)
+            out, err = hil.communicate(timeout=180)
+            assert hil.returncode == 0, out + err
+            outs.append(out.splitlines())
+    finally:
+        vehicle.send_signal(signal.SIGINT)
+        vehicle.communicate(timeout=30)
+    first, second = outs
+    beside = next(i for i, line in enumerate(first) if "beside the checks" in line)
+    checked = next(i for i, line in enumerate(first) if line.startswith("telemetry:"))
+    ready = next(i for i, line in enumerate(first) if "the virtual craft is ready" in line)
+    armed = first.index("armed")
+    assert beside < checked < ready < armed, first
+    took, waited = map(float, re.search(r"ready after ([\d.]+) s \(([\d.]+) s of them", first[ready]).groups())
+    assert waited < took  # the checks ran while it was computed
+    assert len(list((tmp_path / "cache").rglob("*.npz"))) == 1
+    assert not any("virtual craft" in line for line in second), second  # read from the disk, no process
+    for k in range(2):
+        record = read_run(tmp_path / f"hil{k}.mcap")
+        assert record.complete and record.ticks.size > 100

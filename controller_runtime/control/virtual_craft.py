@@ -14,11 +14,15 @@ Computed once for each (reference, model, limits, period, duration) and this cod
 process and on disk (cache_dir(), an .npz file named by the digest of all of them, the sources of
 the planner and CasADi's version included), so a sweep's runs, a second flight and a second
 process of one scenario pay for it once, and a changed input or a changed planner computes it anew.
+Under only_kept() a craft that is not kept raises NotKept instead of being computed, so a caller
+with other work to do meanwhile (the HIL bridge's checks) has it computed in a process of its own
+(runtime.virtual_craft_process) and builds the controller once it is on disk.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import functools
 import hashlib
 import math
@@ -40,6 +44,7 @@ MARGIN_S = 1.0  # flown past the run's end, so its last tick has a sample
 _KEPT: dict[str, VirtualCraft] = {}
 MAX_KEPT = 16
 CACHE_ENV = "ACV_CACHE_DIR"  # where the virtual craft is kept on disk; "" keeps it in the process only
+_ONLY_KEPT = contextvars.ContextVar("only_kept", default=False)
 _SOURCES = ("virtual_craft.py", "nmpc.py", "eq3_casadi.py", "vehicle_model.py", "references.py")
 
 
@@ -63,6 +68,21 @@ class VirtualCraft:
         out[2], out[3] = c * u - s * v, s * u + c * v
         out[4], out[5] = c * au - s * av, s * au + c * av
         return float(th), float(r), float(dr)
+
+
+class NotKept(LookupError):
+    """Raised under only_kept(): the virtual craft is neither in this process nor on disk."""
+
+
+@contextlib.contextmanager
+def only_kept():
+    """Within it, virtual_craft() raises NotKept where it would compute (and a disk cache exists
+    to hand the craft over through)."""
+    token = _ONLY_KEPT.set(True)
+    try:
+        yield
+    finally:
+        _ONLY_KEPT.reset(token)
 
 
 def cache_dir() -> Path | None:
@@ -104,6 +124,8 @@ def virtual_craft(reference: Reference, model: VehicleModel, limits: ActuatorLim
         if len(_KEPT) >= MAX_KEPT:
             _KEPT.pop(next(iter(_KEPT)))
         craft = _load(key, period)
+        if craft is None and _ONLY_KEPT.get() and cache_dir() is not None:
+            raise NotKept(key)
         if craft is None:
             craft = _fly(reference, model, limits, period, duration + MARGIN_S)
             _store(key, craft)

@@ -29,6 +29,7 @@ from controller_runtime.runtime.planner import planner_for
 from controller_runtime.runtime.plants import plant_fmu_path
 from controller_runtime.runtime.realtime import control_cpu_split, realtime_settings
 from controller_runtime.runtime.stop_signals import stop_of
+from controller_runtime.runtime.virtual_craft_process import closed_loop_or_craft
 from controller_runtime.scenario import Scenario
 from hil.bridge.actuator_messages import METHODS, ActuatorSender
 from hil.bridge.loop import BridgeLoop, RunEnded
@@ -110,17 +111,16 @@ class HilBridge:
         self.scenario, self.cfg, self.say = scenario, config, say
         self.cal = config.calibration or calibration_of(scenario)
         self.out = Path(out) if out else default_log_path(scenario.name, "hil")
-        if work := scenario.startup_work():
-            say(f"controller: {work} ...")
-        # the NMPC's solves in a process of their own (runtime.planner), its solver built beside the checks
-        self.planner = planner_for(scenario, scenario.initial)
-        try:
-            self.loop = ClosedLoop(scenario, bound=(self.cal.T_max, self.cal.delta_max))  # the link's range
+        self.planner = planner_for(scenario, scenario.initial)  # the NMPC's solves: runtime.planner
+        try:  # a virtual craft that no run left on disk is computed beside the checks (runtime.virtual_craft_process)
+            self.loop, self.craft = closed_loop_or_craft(scenario, bound=(self.cal.T_max, self.cal.delta_max))
         except BaseException:
             if self.planner is not None:
                 self.planner.close()
             raise
-        if self.planner is not None:
+        if self.craft is not None or self.planner is not None:  # seconds of work, done beside the checks
+            say(f"controller: {scenario.startup_work()}, in a process of its own beside the checks ...")
+        if self.loop is not None and self.planner is not None:  # no NMPC has a virtual craft
             self.loop.controller.planner = self.planner
         # An autopilot's EKF puts its local origin where the craft was when it first had a position:
         # the craft starts at the scenario's initial (x, y), so that is where LOCAL_POSITION_NED's origin lies.
@@ -134,6 +134,15 @@ class HilBridge:
         self.stop_report: StopReport | None = None
         self.stale = 0
         self.zero_row = [0.0] * len(TICK_FIELDS)
+
+    def _await_loop(self) -> None:
+        """The closed loop, once the virtual craft computed beside the checks is on disk (the link
+        kept alive meanwhile: our heartbeat, PX4's neutral stream)."""
+        if self.loop is not None:
+            return
+        took, waited = self.craft.wait(self.link.pump)
+        self.loop = ClosedLoop(self.scenario, bound=(self.cal.T_max, self.cal.delta_max))
+        self.say(f"controller: the virtual craft is ready after {took:.2f} s ({waited:.2f} s of them after the checks)")
 
     # -- what the link hands us ----------------------------------------------------------------
     def _frame(self, topic: str, data: bytes) -> None:
@@ -202,6 +211,7 @@ class HilBridge:
                 self.planner.wait_ready()
             if not cfg.dry_run:
                 self._prepare(sender)
+            self._await_loop()  # a dry run's: its checks are the vehicle's heartbeat alone
             self.log.event(None, "info", f"connected to system {self.link.target_system}; {cfg.method} at "
                                         f"{cfg.rate:g} Hz")
             with realtime_settings(True):
@@ -224,6 +234,8 @@ class HilBridge:
             self._shut_down(sender)
             if self.planner is not None:
                 self.planner.close()
+            if self.craft is not None:
+                self.craft.close()
             if self.stop_report is not None and self.stop_report.unsafe:  # outranks whatever ended the run
                 status, message = "unsafe", f"{self.stop_report.describe()}; the run ended: {message or status}"
             result = self._finish(status, message, ticks)
@@ -265,6 +277,7 @@ class HilBridge:
         if self.after_ready is not None:
             self.after_ready(link)
         pre.check_telemetry(cfg.min_telemetry_rate)
+        self._await_loop()  # before MANUAL and arming: nothing waits between arming and the loop
         pre.enter_manual()
         if cfg.arm:
             self.armed_by_us = True  # from here on, the shut-down disarms whatever happens
@@ -325,7 +338,7 @@ class HilBridge:
                                "counts": dict(self.link.tel.counts) if self.link is not None else {}}
         if self.executive is not None:
             self.control_result["overruns"] = {t.name: t.overruns for t in self.executive.tasks}
-        if hasattr(self.loop.controller, "report"):  # the NMPC's solves and plans
+        if self.loop is not None and hasattr(self.loop.controller, "report"):  # the NMPC's solves and plans
             self.control_result.update(self.loop.controller.report())
         result = self.control_result
         if self.log is not None:
