@@ -10,11 +10,25 @@ SITL (../shared/ardupilot-sitl or --ardupilot / ACV_ARDUPILOT) driving the plant
     loop of this ground station's. Rover's handler (Rover/GCS_MAVLink_Rover.cpp) takes either a
     position or a velocity, never both (a position wins), and drops a message whose acceleration
     is not masked out, so position + velocity + acceleration feed-forward cannot be sent;
+(b') (b) with S-curve navigation (GUID_OPTIONS bit 6, bench/ardupilot_guided_scurve.parm) in
+    place of the position controller's input shaping;
+(c') Rover GUIDED following speed and turn-rate targets at 10 Hz: SET_POSITION_TARGET_LOCAL_NED
+    with a body-frame velocity and yaw_rate, which Rover flies as a speed and a turn rate
+    (set_desired_turn_rate_and_speed); the speed is (c)'s, the turn rate the reference's own plus a
+    course loop of this ground station's toward (c)'s velocity. (A velocity in MAV_FRAME_LOCAL_NED
+    with a yaw rate is driven backwards whenever its north component is negative: the handler takes
+    the direction from vx alone.) SET_ATTITUDE_TARGET reaches the same two calls of Rover's GUIDED
+    (set_desired_heading_and_speed with a heading, set_desired_turn_rate_and_speed with a body yaw
+    rate, the thrust taken as a share of WP_SPEED), so (c) and (c') stand for it;
 (d) Rover's own CIRCLE mode (CIRC_RADIUS 3, CIRC_SPEED 0.3, CIRC_DIR 1), the plant started at the
     circle's centre (the mode circles where it was entered). The mode keeps no time along the
-    circle, so its measure is the radial error.
-(b)-(d) with Rover tuned for this craft by bench/ardupilot_guided.parm (every name read back; one
-this ArduPilot lacks is an error), (d) also bench/ardupilot_circle.parm.
+    circle, so its measure is the radial error;
+(f) Rover FOLLOW behind a virtual lead at the reference point: GLOBAL_POSITION_INT with the
+    reference's velocity at 10 Hz from system id 10 (bench/ardupilot_follow.parm: FOLL_SYSID 10,
+    FOLL_OFS_X 0.001 m, since offsets of exactly zero are taken from the first distance). Rover
+    commands the lead's velocity plus FOLL_POS_P times the distance, capped at WP_SPEED.
+(b)-(f) with Rover tuned for this craft by bench/ardupilot_guided.parm (every name read back; one
+this ArduPilot lacks is an error), (d) also bench/ardupilot_circle.parm. `--routes` flies a few.
 
 All errors come from the vehicle's own LOCAL_POSITION_NED (for (a) the bridge's ticks, else this
 ground station's samples at --rate), RMS over the second half of the run: against the reference
@@ -22,7 +36,7 @@ at the time, and as the radial error |p| - 3 m; printed with ours over ArduPilot
 <= 0.25). The figure eight, ours against Rover AUTO on a dense mission: bench/vs_ardupilot_auto.py.
 
 Runs itself inside a private network namespace (SITL listens on 0.0.0.0); needs root.
-usage: python bench/vs_ardupilot.py [--ardupilot PATH] [--duration 60] [--rate 50]
+usage: python bench/vs_ardupilot.py [--ardupilot PATH] [--duration 60] [--rate 50] [--routes b,c,c2,...]
 """
 
 from __future__ import annotations
@@ -51,9 +65,15 @@ from hil.sitl.netns import run_in_private_netns
 ROOT = Path(__file__).resolve().parent.parent
 GUIDED = Path(__file__).resolve().parent / "ardupilot_guided.parm"
 CIRCLE = Path(__file__).resolve().parent / "ardupilot_circle.parm"
+SCURVE = Path(__file__).resolve().parent / "ardupilot_guided_scurve.parm"
+FOLLOW = Path(__file__).resolve().parent / "ardupilot_follow.parm"
+LEAD_SYSID = 10  # the virtual lead of (f): FOLL_SYSID in bench/ardupilot_follow.parm
+EARTH_RADIUS = 6378137.0  # m: ArduPilot's Location offsets use the same sphere at these distances
+ROUTES = ("ours", "b", "b2", "c", "c2", "d", "f")
 TARGET_HZ = 10.0
 RADIUS = 3.0  # the `vehicle` circle's, centred on the origin
 GAIN, CORRECTION = 0.5, 0.15  # the ground station's position loop of (c) [1/s, m/s]
+COURSE_GAIN = 1.0  # 1/s: the ground station's course loop of (c')
 POSITION_ONLY = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
                  | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
                  | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
@@ -63,6 +83,7 @@ VELOCITY_ONLY = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TA
                  | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
                  | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
                  | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+SPEED_AND_TURN_RATE = VELOCITY_ONLY & ~mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
 
 
 def _acv(*args: str) -> list[str]:
@@ -194,32 +215,110 @@ def _tracking(samples: np.ndarray, duration: float, origin: tuple[float, float])
             float(speed))
 
 
-def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path,
-                     tuning: Path = GUIDED, velocity: bool = False) -> tuple[float, float, float]:
-    """Rover GUIDED following the reference streamed at TARGET_HZ: its point (position only), or
-    with `velocity` its velocity plus a position loop of ours (GAIN, at most CORRECTION), sent as
-    a velocity-only target. Rover takes no more than one of them: its handler of
-    SET_POSITION_TARGET_LOCAL_NED (Rover/GCS_MAVLink_Rover.cpp) uses the position alone when one
-    is given, and drops any message whose acceleration is not masked out."""
+def turn_rate_target(ref, velocity_ne: tuple[float, float], tel) -> float:
+    """The NED yaw rate (clockwise) of (c'): the reference's own turn rate, plus COURSE_GAIN times
+    the error of the craft's measured course (its heading while it barely moves) toward
+    `velocity_ne`. The course, not the heading: a hovercraft slides sideways through a turn."""
+    vx, vy, ax, ay = ref[2], ref[3], ref[4], ref[5]
+    omega = (vx * ay - vy * ax) / max(vx * vx + vy * vy, 1e-6)  # counter-clockwise, the paper's frame
+    if tel.position is not None and math.hypot(tel.position[2], tel.position[3]) > 0.05:
+        have = math.atan2(tel.position[3], tel.position[2])
+    elif tel.attitude is not None:
+        have = tel.attitude[0]
+    else:
+        return -omega
+    error = (math.atan2(velocity_ne[1], velocity_ne[0]) - have + math.pi) % (2 * math.pi) - math.pi
+    return -omega + COURSE_GAIN * error
+
+
+def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path, tuning: list[Path],
+                     target: str = "position") -> tuple[float, float, float]:
+    """Rover GUIDED following the reference streamed at TARGET_HZ as SET_POSITION_TARGET_LOCAL_NED:
+    `target` "position": its point; "velocity": its velocity plus a position loop of ours (GAIN,
+    at most CORRECTION), velocity only; "turn_rate": that velocity's speed with the turn rate of
+    turn_rate_target, in the body frame. Rover's handler (Rover/GCS_MAVLink_Rover.cpp) uses a
+    position alone when one is given, and drops any message whose acceleration is not masked out."""
     scenario = load_scenario("vehicle")
     x0, y0 = scenario.initial[:2]
     reference, ref = scenario.build_reference(), [0.0] * 6
 
     def send(t: float, link: VehicleLink) -> None:
         reference.sample(t, ref)
-        if not velocity:
-            link.mav.set_position_target_local_ned_send(int(t * 1e3), link.target_system, link.target_component,
-                                                        mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY,
-                                                        ref[1] - y0, ref[0] - x0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0)
+        mav, ids = link.mav, (int(t * 1e3), link.target_system, link.target_component)
+        if target == "position":
+            mav.set_position_target_local_ned_send(*ids, mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY,
+                                                   ref[1] - y0, ref[0] - x0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0)
             return
         vn, ve = corrected_velocity(ref, (ref[1] - y0, ref[0] - x0), link.tel.position)
-        link.mav.set_position_target_local_ned_send(int(t * 1e3), link.target_system, link.target_component,
-                                                    mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY,
-                                                    0, 0, 0, vn, ve, 0, 0, 0, 0, 0, 0)
+        if target == "velocity":
+            mav.set_position_target_local_ned_send(*ids, mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY,
+                                                   0, 0, 0, vn, ve, 0, 0, 0, 0, 0, 0)
+            return
+        mav.set_position_target_local_ned_send(*ids, mavlink.MAV_FRAME_BODY_NED, SPEED_AND_TURN_RATE, 0, 0, 0,
+                                               math.hypot(vn, ve), 0, 0, 0, 0, 0, 0,
+                                               turn_rate_target(ref, (vn, ve), link.tel))
 
-    samples = _fly_rover(binary, duration, rate, work, [tuning], "GUIDED", ["--scenario", "vehicle"], send,
-                         name="guided-velocity" if velocity else "guided")
+    samples = _fly_rover(binary, duration, rate, work, tuning, "GUIDED", ["--scenario", "vehicle"], send,
+                         name=f"guided-{target}-{len(tuning)}")
     return _tracking(samples, duration, (x0, y0))
+
+
+def home(link: VehicleLink, timeout: float = 30.0) -> tuple[float, float, int]:
+    """(lat, lon) in degrees and the altitude above sea level in mm where the craft is now (before
+    it moves: its EKF's origin)."""
+    deadline = time.monotonic() + timeout
+    link.send_command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    while time.monotonic() < deadline:
+        for msg in link.receive():
+            if msg.get_type() == "GLOBAL_POSITION_INT" and msg.lat != 0:
+                return msg.lat / 1e7, msg.lon / 1e7, msg.alt
+        link.wait_step()
+    raise SystemExit("no GLOBAL_POSITION_INT from the vehicle")
+
+
+def offset_location(origin: tuple[float, ...], north: float, east: float) -> tuple[float, float]:
+    """(lat, lon) in degrees `north`, `east` metres from `origin`, as ArduPilot's Location.offset."""
+    lat0, lon0 = origin[:2]
+    return (lat0 + math.degrees(north / EARTH_RADIUS),
+            lon0 + math.degrees(east / (EARTH_RADIUS * math.cos(math.radians(lat0)))))
+
+
+def ardupilot_follow(binary: Path, duration: float, rate: float, work: Path) -> tuple[float, float, float]:
+    """(f) on the circle: (RMS second half, radial RMS, mean speed)."""
+    samples, origin = follow_samples(binary, duration, rate, work, "vehicle")
+    return _tracking(samples, duration, origin)
+
+
+def follow_samples(binary: Path, duration: float, rate: float, work: Path, scenario_name: str,
+                   tuning: tuple[Path, ...] = (GUIDED, FOLLOW)) -> tuple[np.ndarray, tuple[float, float]]:
+    """Rover FOLLOW behind a virtual lead at the scenario's reference point: GLOBAL_POSITION_INT at
+    TARGET_HZ from LEAD_SYSID with the reference's velocity and course, and its HEARTBEAT at 1 Hz;
+    the samples of _fly_rover and the craft's start (SITL's origin)."""
+    scenario = load_scenario(scenario_name)
+    x0, y0 = scenario.initial[:2]
+    reference, ref, lead = scenario.build_reference(), [0.0] * 6, {}
+
+    def before_mode(link: VehicleLink) -> None:
+        lead["origin"] = home(link)
+        lead["mav"] = mavlink.MAVLink(link.conn, srcSystem=LEAD_SYSID, srcComponent=1)
+        lead["beat"] = -1.0
+
+    def send(t: float, link: VehicleLink) -> None:
+        reference.sample(t, ref)
+        mav = lead["mav"]
+        if t - lead["beat"] >= 1.0:
+            mav.heartbeat_send(mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                               mavlink.MAV_STATE_ACTIVE)
+            lead["beat"] = t
+        lat, lon = offset_location(lead["origin"], ref[1] - y0, ref[0] - x0)
+        course = math.degrees(math.atan2(ref[2], ref[3])) % 360.0
+        # at the craft's own height, above the sea as above home: a lead 584 m below is out of FOLL_DIST_MAX
+        mav.global_position_int_send(int(t * 1e3), round(lat * 1e7), round(lon * 1e7), lead["origin"][2], 0,
+                                     round(ref[3] * 100), round(ref[2] * 100), 0, round(course * 100) % 36000)
+
+    samples = _fly_rover(binary, duration, rate, work, list(tuning), "FOLLOW", ["--scenario", scenario_name], send,
+                         name=f"follow-{scenario_name}", before_mode=before_mode)
+    return samples, (x0, y0)
 
 
 def ardupilot_circle(binary: Path, duration: float, rate: float, work: Path) -> tuple[float, float, float]:
@@ -237,28 +336,56 @@ def ardupilot_circle(binary: Path, duration: float, rate: float, work: Path) -> 
 
 def inner(args: argparse.Namespace) -> None:
     binary = Path(args.ardupilot).resolve()
+    routes = args.routes.split(",") if args.routes else [r for r in ROUTES if args.only != ("ardupilot" if r == "ours"
+                                                                                            else "ours")]
+    routes = [r for r in routes for _ in range(args.repeat)]
+    tuning = Path(args.tuning).resolve()
+    rms, radial = {}, {}  # a route flown again keeps its best flight
     with work_dir(args, "acv-bench-vs-") as work:
         print(f"bench/vs_ardupilot.py: the `vehicle` circle (3 m, 0.3 m/s, 0.3 m off at the start), "
               f"{args.duration:g} s, on {binary}", flush=True)
-        if args.only != "ardupilot":
-            rms_a, radial_a, peak = ours(binary, args.duration, args.rate, work)
-            print(f"(a) acv hil, underactuated FxTSMC, MANUAL at {args.rate:g} Hz: RMS {rms_a:.3f} m, radial "
-                  f"{radial_a:.3f} m (peak thrust {peak:.2f} N)", flush=True)
-        if args.only != "ours":
-            tuning = Path(args.tuning).resolve()
-            rms_b, radial_b, speed = ardupilot_guided(binary, args.duration, args.rate, work, tuning)
-            print(f"(b) Rover GUIDED, position targets at {TARGET_HZ:g} Hz, {tuning.name}: RMS {rms_b:.3f} m, "
-                  f"radial {radial_b:.3f} m (mean speed {speed:.2f} m/s)", flush=True)
-            rms_c, radial_c, speed = ardupilot_guided(binary, args.duration, args.rate, work, tuning, velocity=True)
-            print(f"(c) Rover GUIDED, velocity targets at {TARGET_HZ:g} Hz (the reference's velocity plus "
-                  f"{GAIN:g}/s of its position error, at most {CORRECTION:g} m/s): RMS {rms_c:.3f} m, radial "
-                  f"{radial_c:.3f} m (mean speed {speed:.2f} m/s)", flush=True)
-            rms_d, radial_d, speed = ardupilot_circle(binary, args.duration, args.rate, work)
-            print(f"(d) Rover CIRCLE, {CIRCLE.name}: radial {radial_d:.3f} m (RMS against the timed reference "
-                  f"{rms_d:.3f} m, which the mode does not follow; mean speed {speed:.2f} m/s)", flush=True)
-    if args.only is None:
-        print(f"ours / ArduPilot's best: {rms_a / min(rms_b, rms_c):.2f} against GUIDED's best on the timed "
-              f"reference, {radial_a / min(radial_b, radial_c, radial_d):.2f} on the radial error (goal <= 0.25)")
+        for route in routes:
+            if route == "ours":
+                e, r, peak = ours(binary, args.duration, args.rate, work)
+                print(f"(a) acv hil, underactuated FxTSMC, MANUAL at {args.rate:g} Hz: RMS {e:.3f} m, "
+                      f"radial {r:.3f} m (peak thrust {peak:.2f} N)", flush=True)
+            else:
+                what, (e, r, speed) = _fly_route(route, binary, args, work, tuning)
+                print(f"{what}: RMS {e:.3f} m, radial {r:.3f} m (mean speed {speed:.2f} m/s)", flush=True)
+            rms[route], radial[route] = min(e, rms.get(route, e)), min(r, radial.get(route, r))
+    theirs = [r for r in rms if r != "ours"]
+    if "ours" in rms and theirs:
+        best = min((r for r in theirs if r != "d"), key=rms.get, default=None)  # CIRCLE keeps no time
+        best_radial = min(theirs, key=radial.get)
+        if best is not None:
+            print(f"ours / ArduPilot's best on the timed reference ({best}): {rms['ours'] / rms[best]:.2f}")
+        print(f"ours / ArduPilot's best on the radial error ({best_radial}): "
+              f"{radial['ours'] / radial[best_radial]:.2f} (goal <= 0.25)")
+
+
+def _fly_route(route: str, binary: Path, args: argparse.Namespace, work: Path, tuning: Path):
+    """(its line's words, its figures) of one of Rover's routes."""
+    d, r = args.duration, args.rate
+    if route == "b":
+        return (f"(b) Rover GUIDED, position targets at {TARGET_HZ:g} Hz, {tuning.name}",
+                ardupilot_guided(binary, d, r, work, [tuning]))
+    if route == "b2":
+        return (f"(b') Rover GUIDED, position targets at {TARGET_HZ:g} Hz, S-curves ({SCURVE.name})",
+                ardupilot_guided(binary, d, r, work, [tuning, SCURVE]))
+    if route == "c":
+        return (f"(c) Rover GUIDED, velocity targets at {TARGET_HZ:g} Hz (the reference's velocity plus {GAIN:g}/s "
+                f"of its position error, at most {CORRECTION:g} m/s)",
+                ardupilot_guided(binary, d, r, work, [tuning], "velocity"))
+    if route == "c2":
+        return (f"(c') Rover GUIDED, speed and turn-rate targets at {TARGET_HZ:g} Hz (c's speed, the reference's "
+                f"turn rate plus {COURSE_GAIN:g}/s of the course error)",
+                ardupilot_guided(binary, d, r, work, [tuning], "turn_rate"))
+    if route == "d":
+        return f"(d) Rover CIRCLE, {CIRCLE.name} (radial is its measure)", ardupilot_circle(binary, d, r, work)
+    if route == "f":
+        return (f"(f) Rover FOLLOW, a virtual lead at the reference point at {TARGET_HZ:g} Hz, {FOLLOW.name}",
+                ardupilot_follow(binary, d, r, work))
+    raise SystemExit(f"unknown route {route!r}: one of {', '.join(ROUTES)}")
 
 
 def bench_parser(doc: str, tuning: Path, tuning_help: str) -> argparse.ArgumentParser:
@@ -295,7 +422,10 @@ def work_dir(args: argparse.Namespace, prefix: str) -> Iterator[Path]:
 
 
 def main() -> None:
-    run_bench(bench_parser(__doc__, GUIDED, "Rover's parameters for (b) and (c)"), inner)
+    parser = bench_parser(__doc__, GUIDED, "Rover's parameters for (b)-(c')")
+    parser.add_argument("--routes", help=f"comma-separated, of {', '.join(ROUTES)} (default: all)")
+    parser.add_argument("--repeat", type=int, default=1, help="fly each route this many times")
+    run_bench(parser, inner)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,12 @@ Rover's AUTO mode on a dense waypoint mission, the same plant on real Rover SITL
     `vehicle_sitl` delays on `vehicle_figure_eight`), the underactuated FxTSMC flying MANUAL;
 (e) Rover AUTO: the path as a mission of NAV_WAYPOINTs, one every --spacing s of the reference
     (two laps), uploaded with the MISSION protocol, flown with bench/ardupilot_guided.parm's speed
-    and steering tuning and bench/ardupilot_auto.parm's waypoint tuning.
+    and steering tuning and bench/ardupilot_auto.parm's waypoint tuning (--tuning: a comma-separated
+    list of files in its place);
+(e') (e) with AUTO's S-curves set for this craft: bench/ardupilot_auto_scurve.parm's WP_ACCEL and
+    WP_JERK after bench/ardupilot_auto.parm;
+(f) Rover FOLLOW behind a virtual lead at the reference point (bench/vs_ardupilot.py's route f),
+    timed, so also measured against the timed reference.
 
 AUTO keeps no time along the path, so both are measured by their distance to the path (the
 nearest point of the curve sampled every 5 ms), RMS over the second half, from the vehicle's own
@@ -14,7 +19,7 @@ LOCAL_POSITION_NED; ours also against the timed reference. Printed: ours over AU
 Runs itself inside a private network namespace (SITL listens on 0.0.0.0); needs root.
 
 usage: python bench/vs_ardupilot_auto.py [--ardupilot PATH] [--duration 60] [--spacing 0.5]
-       [--only ours|ardupilot] [--tuning PARM]
+       [--only ours|ardupilot] [--tuning PARM[,PARM...]] [--routes ours,e,e2,f] [--repeat N]
 """
 
 from __future__ import annotations
@@ -26,7 +31,18 @@ import time
 from pathlib import Path
 
 import numpy as np
-from vs_ardupilot import GUIDED, ROOT, _acv, _fly_rover, bench_parser, run_bench, work_dir
+from vs_ardupilot import (
+    GUIDED,
+    ROOT,
+    _acv,
+    _fly_rover,
+    bench_parser,
+    follow_samples,
+    home,
+    offset_location,
+    run_bench,
+    work_dir,
+)
 
 from controller_runtime.log.reader import read_run
 from controller_runtime.scenario import load_scenario
@@ -34,7 +50,7 @@ from hil.mavlink.dialect import mavlink
 from hil.mavlink.link import VehicleLink
 
 AUTO = Path(__file__).resolve().parent / "ardupilot_auto.parm"
-EARTH_RADIUS = 6378137.0  # m: ArduPilot's Location offsets use the same sphere at these distances
+AUTO_SCURVE = Path(__file__).resolve().parent / "ardupilot_auto_scurve.parm"
 SCENARIO = "vehicle_figure_eight"
 
 
@@ -76,26 +92,12 @@ def ours(binary: Path, duration: float, work: Path, curve: np.ndarray) -> tuple[
     return float(np.sqrt(np.mean(err ** 2))), float(np.sqrt(np.mean(timed ** 2)))
 
 
-def _home(link: VehicleLink, timeout: float = 30.0) -> tuple[float, float]:
-    """(lat, lon) in degrees where the craft is now (it has not moved: the mission's origin)."""
-    deadline = time.monotonic() + timeout
-    link.send_command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
-    while time.monotonic() < deadline:
-        for msg in link.receive():
-            if msg.get_type() == "GLOBAL_POSITION_INT" and msg.lat != 0:
-                return msg.lat / 1e7, msg.lon / 1e7
-        link.wait_step()
-    raise SystemExit("no GLOBAL_POSITION_INT from the vehicle")
-
-
 def upload(link: VehicleLink, points: list[tuple[float, float]], timeout: float = 60.0) -> None:
     """The mission protocol (MISSION_COUNT, then one MISSION_ITEM_INT per MISSION_REQUEST(_INT),
     until MISSION_ACK): item 0 is home (ArduPilot keeps its own), then a NAV_WAYPOINT per
     (north, east) offset from home, relative altitude 0."""
-    lat0, lon0 = _home(link)
-    items = [(lat0, lon0)] + [(lat0 + math.degrees(n / EARTH_RADIUS),
-                               lon0 + math.degrees(e / (EARTH_RADIUS * math.cos(math.radians(lat0)))))
-                              for n, e in points]
+    origin = home(link)
+    items = [origin[:2]] + [offset_location(origin, n, e) for n, e in points]
     link.mav.mission_count_send(link.target_system, link.target_component, len(items), 0)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -115,7 +117,7 @@ def upload(link: VehicleLink, points: list[tuple[float, float]], timeout: float 
 
 
 def ardupilot_auto(binary: Path, duration: float, rate: float, work: Path, spacing: float,
-                   curve: np.ndarray, tuning: Path = AUTO) -> tuple[float, int]:
+                   curve: np.ndarray, tuning: tuple[Path, ...] = (AUTO,)) -> tuple[float, int]:
     """(path RMS over the second half, waypoints) of Rover AUTO on the figure eight's mission."""
     scenario = load_scenario(SCENARIO)
     x0, y0 = scenario.initial[:2]
@@ -124,36 +126,65 @@ def ardupilot_auto(binary: Path, duration: float, rate: float, work: Path, spaci
     for t in np.arange(spacing, 2 * (2 * math.pi / ref.omega), spacing):  # two laps, from the path's start
         ref.sample(float(t), out)
         points.append((out[1] - y0, out[0] - x0))  # north, east of the craft's start (SITL's origin)
-    samples = _fly_rover(binary, duration, rate, work, [GUIDED, tuning], "AUTO", ["--scenario", SCENARIO],
+    samples = _fly_rover(binary, duration, rate, work, [GUIDED, *tuning], "AUTO", ["--scenario", SCENARIO],
                          name="auto", before_mode=lambda link: upload(link, points))
     late = samples[samples[:, 0] >= duration / 2]
     err = path_error(x0 + late[:, 2], y0 + late[:, 1], curve)
     return float(np.sqrt(np.mean(err ** 2))), len(points)
 
 
+def ardupilot_follow(binary: Path, duration: float, rate: float, work: Path, curve: np.ndarray) -> tuple[float, float]:
+    """(path RMS, timed RMS) over the second half of Rover FOLLOW on the figure eight."""
+    samples, (x0, y0) = follow_samples(binary, duration, rate, work, SCENARIO)
+    late = samples[samples[:, 0] >= duration / 2]
+    x, y = x0 + late[:, 2], y0 + late[:, 1]
+    ref, out, timed = load_scenario(SCENARIO).build_reference(), [0.0] * 6, []
+    for t, xi, yi in zip(late[:, 0], x, y, strict=True):
+        ref.sample(float(t), out)
+        timed.append(math.hypot(xi - out[0], yi - out[1]))
+    return float(np.sqrt(np.mean(path_error(x, y, curve) ** 2))), float(np.sqrt(np.mean(np.square(timed))))
+
+
 def inner(args: argparse.Namespace) -> None:
     binary = Path(args.ardupilot).resolve()
     curve = _path()
     speed = np.hypot(*np.diff(curve, axis=0).T) / 0.005
+    routes = args.routes.split(",") if args.routes else [r for r in ("ours", "e", "e2", "f")
+                                                         if args.only != ("ardupilot" if r == "ours" else "ours")]
+    routes = [r for r in routes for _ in range(args.repeat)]
+    tuning = tuple(Path(p).resolve() for p in args.tuning.split(","))
+    path = {}
     with work_dir(args, "acv-bench-auto-") as work:
         print(f"bench/vs_ardupilot_auto.py: {SCENARIO} (speed {speed.min():.2f}-{speed.max():.2f} m/s, mean "
               f"{speed.mean():.2f}), {args.duration:g} s, on {binary}", flush=True)
-        if args.only != "ardupilot":
-            path_a, timed_a = ours(binary, args.duration, work, curve)
-            print(f"(a) acv sitl, underactuated FxTSMC: path RMS {path_a:.3f} m (timed RMS {timed_a:.3f} m)",
-                  flush=True)
-        if args.only != "ours":
-            tuning = Path(args.tuning).resolve()
-            path_e, n = ardupilot_auto(binary, args.duration, args.rate, work, args.spacing, curve, tuning)
-            print(f"(e) Rover AUTO, {n} waypoints every {args.spacing:g} s of the path, {tuning.name}: path RMS "
-                  f"{path_e:.3f} m", flush=True)
-    if args.only is None:
-        print(f"ours / Rover AUTO on the path: {path_a / path_e:.2f} (goal <= 0.25)")
+        for route in routes:  # a route flown again keeps its best flight
+            if route == "ours":
+                e, timed = ours(binary, args.duration, work, curve)
+                print(f"(a) acv sitl, underactuated FxTSMC: path RMS {e:.3f} m (timed RMS {timed:.3f} m)", flush=True)
+            elif route in ("e", "e2"):
+                files = tuning if route == "e" else (*tuning, AUTO_SCURVE)
+                e, n = ardupilot_auto(binary, args.duration, args.rate, work, args.spacing, curve, files)
+                label = "(e)" if route == "e" else "(e')"
+                print(f"{label} Rover AUTO, {n} waypoints every {args.spacing:g} s of the path, "
+                      f"{', '.join(p.name for p in files)}: path RMS {e:.3f} m", flush=True)
+            elif route == "f":
+                e, timed = ardupilot_follow(binary, args.duration, args.rate, work, curve)
+                print(f"(f) Rover FOLLOW, a virtual lead at the reference point: path RMS {e:.3f} m "
+                      f"(timed RMS {timed:.3f} m)", flush=True)
+            else:
+                raise SystemExit(f"unknown route {route!r}: one of ours, e, e2, f")
+            path[route] = min(e, path.get(route, e))
+    theirs = [r for r in path if r != "ours"]
+    if "ours" in path and theirs:
+        best = min(theirs, key=path.get)
+        print(f"ours / Rover's best on the path ({best}): {path['ours'] / path[best]:.2f} (goal <= 0.25)")
 
 
 def main() -> None:
     parser = bench_parser(__doc__, AUTO, "Rover's waypoint parameters for (e)")
     parser.add_argument("--spacing", type=float, default=0.5, help="seconds of the path between waypoints")
+    parser.add_argument("--routes", help="comma-separated, of ours, e, e2, f (default: all)")
+    parser.add_argument("--repeat", type=int, default=1, help="fly each route this many times")
     run_bench(parser, inner)
 
 

@@ -9,18 +9,26 @@
     yaw-rate controllers), and a position target by pure pursuit to the point at its speed limit,
     never both at once (a position wins: AckermannPosControl);
 (c) PX4 OFFBOARD following the reference point itself (position only), the way PX4's rover
-    chases a moving target.
-(b) and (c) with PX4 tuned for this craft by bench/px4_offboard.params (through PX4_PARAM_*; every
+    chases a moving target;
+(d) PX4 OFFBOARD with the reference's position and velocity in one setpoint. PX4's rover takes the
+    position and drops the velocity (AckermannOffboardMode / AckermannPosVelControl: a position
+    setpoint wins, its cruising speed the speed limit) and consumes no acceleration, so (d) flies
+    as (c) does: flown to show it;
+(e) a mission flown by PX4's own rover position controller (AUTO.MISSION): the circle as
+    waypoints every --spacing s of the reference after a DO_CHANGE_SPEED to its 0.3 m/s, with the
+    acceptance radius of bench/px4_mission.params. A mission keeps no time, so its measure is the
+    radial error (the distance to the path).
+(b)-(e) with PX4 tuned for this craft by bench/px4_offboard.params (through PX4_PARAM_*; every
 name read back, one this PX4 lacks is an error): the throttle that holds a speed (RO_MAX_THR_SPEED
 from the plant's drag: T = d_u u + d_us), speed, heading and yaw-rate gains for a craft whose
-rudder turns it through the fan's thrust, not through wheels.
+rudder turns it through the fan's thrust, not through wheels; (e) also bench/px4_mission.params.
 
 All errors come from PX4's own LOCAL_POSITION_NED (for (a) the bridge's ticks, else this ground
 station's samples at --rate), RMS over the second half: against the reference at the time, and
 as the radial error |p| - 3 m; printed with ours over PX4's best (goal <= 0.5).
 
 Runs itself inside a private network namespace (PX4 listens on 0.0.0.0); needs root.
-usage: python bench/vs_px4.py [--px4 DIR] [--duration 60] [--rate 50]
+usage: python bench/vs_px4.py [--px4 DIR] [--duration 60] [--rate 50] [--routes ours,b,c,d,e] [--spacing 1]
 """
 
 from __future__ import annotations
@@ -47,6 +55,8 @@ from bench.vs_ardupilot import (
     _tracking,
     corrected_velocity,
     fly_sampled,
+    home,
+    offset_location,
 )
 from controller_runtime.log.reader import read_run
 from controller_runtime.scenario import load_scenario
@@ -59,6 +69,13 @@ from hil.sitl.netns import run_in_private_netns
 
 ROOT = Path(__file__).resolve().parent.parent
 TUNING = Path(__file__).resolve().parent / "px4_offboard.params"
+MISSION = Path(__file__).resolve().parent / "px4_mission.params"
+POSITION_AND_VELOCITY = POSITION_ONLY & ~(mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
+                                          | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE)
+ROUTES = {"ours": "(a) ours: acv sitl --autopilot px4 (FxTSMC, MANUAL)",
+          "b": "(b) PX4 OFFBOARD, velocity targets + position loop", "c": "(c) PX4 OFFBOARD, the reference point",
+          "d": "(d) PX4 OFFBOARD, position and velocity in one setpoint",
+          "e": "(e) PX4 AUTO.MISSION, the circle as waypoints (radial is its measure)"}
 OFFBOARD = 6  # PX4's main mode
 
 
@@ -88,10 +105,11 @@ def _until(link: VehicleLink, send, ok, timeout: float, what: str) -> None:
         link.pump(1.0 / TARGET_HZ)
 
 
-def _fly_offboard(px4: Path, duration: float, rate: float, work: Path, velocity: bool) -> np.ndarray:
-    """Boot PX4 on `acv px4-physics`, stream OFFBOARD targets, arm; rows (t, north, east, vn, ve)."""
-    name = "velocity" if velocity else "position"
-    tuning = read_parm_file(TUNING)
+def _fly_px4(px4: Path, duration: float, rate: float, work: Path, route: str, spacing: float = 1.0) -> np.ndarray:
+    """Boot PX4 on `acv px4-physics`, stream OFFBOARD targets of `route` (b, c, d) or upload its
+    mission (e), arm; rows (t, north, east, vn, ve)."""
+    name = f"route-{route}"
+    tuning = {**read_parm_file(TUNING), **(read_parm_file(MISSION) if route == "e" else {})}
     instance = free_instance()
     physics = subprocess.Popen(_acv("px4-physics", "--listen", f"127.0.0.1:{4560 + instance}", "--duration",
                                     f"{duration + 300:g}", "--out", str(work / f"{name}-physics.mcap")), cwd=ROOT,
@@ -107,10 +125,11 @@ def _fly_offboard(px4: Path, duration: float, rate: float, work: Path, velocity:
         """The target of time t along the reference."""
         reference.sample(t, ref)
         north, east = ref[1] - y0, ref[0] - x0
-        if not velocity:
+        if route in ("c", "d"):
+            mask, vn, ve = (POSITION_ONLY, 0, 0) if route == "c" else (POSITION_AND_VELOCITY, ref[3], ref[2])
             link.mav.set_position_target_local_ned_send(int(t * 1e3), link.target_system, link.target_component,
-                                                        mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY, north, east, 0,
-                                                        0, 0, 0, 0, 0, 0, 0, 0)
+                                                        mavlink.MAV_FRAME_LOCAL_NED, mask, north, east, 0,
+                                                        vn, ve, 0, 0, 0, 0, 0, 0)
             return
         vn, ve = corrected_velocity(ref, (north, east), link.tel.position)
         link.mav.set_position_target_local_ned_send(int(t * 1e3), link.target_system, link.target_component,
@@ -129,11 +148,18 @@ def _fly_offboard(px4: Path, duration: float, rate: float, work: Path, velocity:
             raise SystemExit(f"this PX4 does not know {unknown} ({TUNING})")
         link.set_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / rate)
         Preflight(link, "px4", say=lambda text: None).wait_ready(120, 0.5)
-        link.send_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, OFFBOARD, 0)
-        _until(link, streaming, lambda: link.tel.custom_mode == px4_custom_mode("OFFBOARD"), 10, "enter OFFBOARD")
+        if route == "e":
+            upload_px4_mission(link, mission_points(spacing, 2 * duration))
+            main, sub = 4, 4  # AUTO.MISSION
+            streaming = lambda: None  # noqa: E731 - a mission needs no stream
+        else:
+            main, sub = OFFBOARD, 0
+        link.send_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+        mode = px4_custom_mode("MISSION" if route == "e" else "OFFBOARD")
+        _until(link, streaming, lambda: link.tel.custom_mode == mode, 10, f"enter {'MISSION' if sub else 'OFFBOARD'}")
         link.send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         _until(link, streaming, lambda: link.tel.armed, 10, "arm")
-        samples = fly_sampled(link, duration, rate, send, "PX4")
+        samples = fly_sampled(link, duration, rate, None if route == "e" else send, "PX4")
         link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
     finally:
         if link is not None:
@@ -144,36 +170,90 @@ def _fly_offboard(px4: Path, duration: float, rate: float, work: Path, velocity:
     return np.array(samples)
 
 
+def mission_points(spacing: float, seconds: float) -> list[tuple[float, float]]:
+    """(north, east) of the craft's start, a waypoint every `spacing` s of the reference."""
+    scenario = load_scenario("vehicle")
+    x0, y0 = scenario.initial[:2]
+    reference, out, points = scenario.build_reference(), [0.0] * 6, []
+    for t in np.arange(spacing, seconds, spacing):
+        reference.sample(float(t), out)
+        points.append((out[1] - y0, out[0] - x0))
+    return points
+
+
+def upload_px4_mission(link: VehicleLink, points: list[tuple[float, float]], timeout: float = 60.0) -> None:
+    """The mission protocol as PX4 takes it (no home item): a DO_CHANGE_SPEED to the reference's
+    speed, then a NAV_WAYPOINT per point, offsets from where the craft is now."""
+    origin = home(link)
+    out = [0.0] * 6
+    load_scenario("vehicle").build_reference().sample(0.0, out)
+    speed = math.hypot(out[2], out[3])
+    items = [(mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_CHANGE_SPEED, (1.0, speed, -1.0, 0.0), 0, 0)]
+    items += [(mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, math.nan),
+               *(round(v * 1e7) for v in offset_location(origin, n, e))) for n, e in points]
+    link.mav.mission_count_send(link.target_system, link.target_component, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for msg in link.receive():
+            kind = msg.get_type()
+            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                frame, command, params, lat, lon = items[msg.seq]
+                link.mav.mission_item_int_send(link.target_system, link.target_component, msg.seq, frame, command,
+                                               0, 1, *params, lat, lon, 0.0, mavlink.MAV_MISSION_TYPE_MISSION)
+            elif kind == "MISSION_ACK":
+                if msg.type != mavlink.MAV_MISSION_ACCEPTED:
+                    raise SystemExit(f"PX4 refused the mission (MISSION_ACK type {msg.type})")
+                return
+        link.wait_step()
+    raise SystemExit("the mission upload did not finish (no MISSION_ACK)")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--px4", help="PX4 SITL folder (default: $ACV_PX4, ../shared/px4-sitl)")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=50.0)
     ap.add_argument("--only", choices=["ours"], help="fly row (a) alone")
+    ap.add_argument("--routes", help=f"comma-separated, of {', '.join(ROUTES)} (default: all)")
+    ap.add_argument("--spacing", type=float, default=1.0, help="seconds of the reference between (e)'s waypoints")
+    ap.add_argument("--repeat", type=int, default=1, help="fly each route this many times")
     args = ap.parse_args()
     if os.environ.get("ACV_SITL_NETNS") != "1":
         return run_in_private_netns([sys.executable, *sys.argv])
     px4 = default_px4(args.px4)
     x0, y0 = load_scenario("vehicle").initial[:2]
+    routes = args.routes.split(",") if args.routes else (["ours"] if args.only else list(ROUTES))
+    routes = [r for r in routes for _ in range(args.repeat)]
+    rows = {}  # a route flown again keeps its best flight
     with tempfile.TemporaryDirectory(prefix="acv-vs-px4-") as tmp:
         work = Path(tmp)
-        rows = {"(a) ours: acv sitl --autopilot px4 (FxTSMC, MANUAL)": ours(px4, args.duration, args.rate, work)}
-        flights = () if args.only else ((True, "(b) PX4 OFFBOARD, velocity targets + position loop"),
-                                        (False, "(c) PX4 OFFBOARD, the reference point"))
-        for velocity, label in flights:
+        for route in routes:
+            label = ROUTES[route]
             try:
-                rms, radial, speed = _tracking(_fly_offboard(px4, args.duration, args.rate, work, velocity),
-                                               args.duration, (x0, y0))
-                rows[label] = (rms, radial)
-                print(f"{label}: mean speed {speed:.3f} m/s", flush=True)
+                if route == "ours":
+                    rms, radial = ours(px4, args.duration, args.rate, work)
+                    speed = math.nan
+                else:
+                    rms, radial, speed = _tracking(_fly_px4(px4, args.duration, args.rate, work, route, args.spacing),
+                                                   args.duration, (x0, y0))
             except SystemExit as exc:
                 print(f"{label}: failed: {exc}", flush=True)
-    print(f"{'':56s} {'RMS 2nd half':>13s} {'radial RMS':>11s}")
-    for label, (rms, radial) in rows.items():
-        print(f"{label:56s} {rms:10.3f} m {radial:9.3f} m")
-    ours_rms = next(iter(rows.values()))[0]
-    best = min((v[0] for k, v in rows.items() if not k.startswith("(a)")), default=math.nan)
-    print(f"ours / PX4's best: {ours_rms / best:.2f} (goal <= 0.5)")
+                continue
+            print(f"{label}: RMS {rms:.3f} m, radial {radial:.3f} m, mean speed {speed:.3f} m/s", flush=True)
+            best = rows.get(route, (rms, radial))
+            rows[route] = (min(rms, best[0]), min(radial, best[1]))
+    print(f"{'':72s} {'RMS 2nd half':>13s} {'radial RMS':>11s}")
+    for route, (rms, radial) in rows.items():
+        print(f"{ROUTES[route]:72s} {rms:10.3f} m {radial:9.3f} m")
+    theirs = {r: v for r, v in rows.items() if r != "ours"}
+    if "ours" in rows and theirs:
+        timed = {r: v for r, v in theirs.items() if r != "e"}  # a mission keeps no time
+        if timed:
+            best = min(timed, key=lambda r: timed[r][0])
+            print(f"ours / PX4's best on the timed reference ({best}): {rows['ours'][0] / timed[best][0]:.2f} "
+                  "(goal <= 0.5)")
+        best = min(theirs, key=lambda r: theirs[r][1])
+        print(f"ours / PX4's best on the radial error ({best}): {rows['ours'][1] / theirs[best][1]:.2f}")
     return 0
 
 
