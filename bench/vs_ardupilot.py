@@ -73,7 +73,8 @@ ROUTES = ("ours", "b", "b2", "c", "c2", "d", "f")
 TARGET_HZ = 10.0
 RADIUS = 3.0  # the `vehicle` circle's, centred on the origin
 GAIN, CORRECTION = 0.5, 0.15  # the ground station's position loop of (c) [1/s, m/s]
-COURSE_GAIN = 1.0  # 1/s: the ground station's course loop of (c')
+REFERENCE_SPEED, STALLED = 0.3, 0.5  # m/s; a route slower than this share of it did not fly the circle
+COURSE_GAIN = 1.0  # 1/s: the ground station's course loop of (c'), --course-gain
 POSITION_ONLY = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
                  | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
                  | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
@@ -215,7 +216,7 @@ def _tracking(samples: np.ndarray, duration: float, origin: tuple[float, float])
             float(speed))
 
 
-def turn_rate_target(ref, velocity_ne: tuple[float, float], tel) -> float:
+def turn_rate_target(ref, velocity_ne: tuple[float, float], tel, gain: float = COURSE_GAIN) -> float:
     """The NED yaw rate (clockwise) of (c'): the reference's own turn rate, plus COURSE_GAIN times
     the error of the craft's measured course (its heading while it barely moves) toward
     `velocity_ne`. The course, not the heading: a hovercraft slides sideways through a turn."""
@@ -228,11 +229,11 @@ def turn_rate_target(ref, velocity_ne: tuple[float, float], tel) -> float:
     else:
         return -omega
     error = (math.atan2(velocity_ne[1], velocity_ne[0]) - have + math.pi) % (2 * math.pi) - math.pi
-    return -omega + COURSE_GAIN * error
+    return -omega + gain * error
 
 
 def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path, tuning: list[Path],
-                     target: str = "position") -> tuple[float, float, float]:
+                     target: str = "position", course_gain: float = COURSE_GAIN) -> tuple[float, float, float]:
     """Rover GUIDED following the reference streamed at TARGET_HZ as SET_POSITION_TARGET_LOCAL_NED:
     `target` "position": its point; "velocity": its velocity plus a position loop of ours (GAIN,
     at most CORRECTION), velocity only; "turn_rate": that velocity's speed with the turn rate of
@@ -256,7 +257,7 @@ def ardupilot_guided(binary: Path, duration: float, rate: float, work: Path, tun
             return
         mav.set_position_target_local_ned_send(*ids, mavlink.MAV_FRAME_BODY_NED, SPEED_AND_TURN_RATE, 0, 0, 0,
                                                math.hypot(vn, ve), 0, 0, 0, 0, 0, 0,
-                                               turn_rate_target(ref, (vn, ve), link.tel))
+                                               turn_rate_target(ref, (vn, ve), link.tel, course_gain))
 
     samples = _fly_rover(binary, duration, rate, work, tuning, "GUIDED", ["--scenario", "vehicle"], send,
                          name=f"guided-{target}-{len(tuning)}")
@@ -352,6 +353,9 @@ def inner(args: argparse.Namespace) -> None:
             else:
                 what, (e, r, speed) = _fly_route(route, binary, args, work, tuning)
                 print(f"{what}: RMS {e:.3f} m, radial {r:.3f} m (mean speed {speed:.2f} m/s)", flush=True)
+                if speed < STALLED * REFERENCE_SPEED:
+                    print(f"  ({route} did not fly the circle: under {STALLED:g} of its speed, left out of the best)")
+                    continue
             rms[route], radial[route] = min(e, rms.get(route, e)), min(r, radial.get(route, r))
     theirs = [r for r in rms if r != "ours"]
     if "ours" in rms and theirs:
@@ -378,8 +382,8 @@ def _fly_route(route: str, binary: Path, args: argparse.Namespace, work: Path, t
                 ardupilot_guided(binary, d, r, work, [tuning], "velocity"))
     if route == "c2":
         return (f"(c') Rover GUIDED, speed and turn-rate targets at {TARGET_HZ:g} Hz (c's speed, the reference's "
-                f"turn rate plus {COURSE_GAIN:g}/s of the course error)",
-                ardupilot_guided(binary, d, r, work, [tuning], "turn_rate"))
+                f"turn rate plus {args.course_gain:g}/s of the course error)",
+                ardupilot_guided(binary, d, r, work, [tuning], "turn_rate", args.course_gain))
     if route == "d":
         return f"(d) Rover CIRCLE, {CIRCLE.name} (radial is its measure)", ardupilot_circle(binary, d, r, work)
     if route == "f":
@@ -425,6 +429,7 @@ def main() -> None:
     parser = bench_parser(__doc__, GUIDED, "Rover's parameters for (b)-(c')")
     parser.add_argument("--routes", help=f"comma-separated, of {', '.join(ROUTES)} (default: all)")
     parser.add_argument("--repeat", type=int, default=1, help="fly each route this many times")
+    parser.add_argument("--course-gain", type=float, default=COURSE_GAIN, help="(c')'s course loop [1/s]")
     run_bench(parser, inner)
 
 

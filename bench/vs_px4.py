@@ -49,6 +49,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.vs_ardupilot import (
     POSITION_ONLY,
     RADIUS,
+    REFERENCE_SPEED,
+    STALLED,
     TARGET_HZ,
     VELOCITY_ONLY,
     _acv,
@@ -240,6 +242,9 @@ def main() -> int:
                 print(f"{label}: failed: {exc}", flush=True)
                 continue
             print(f"{label}: RMS {rms:.3f} m, radial {radial:.3f} m, mean speed {speed:.3f} m/s", flush=True)
+            if speed < STALLED * REFERENCE_SPEED:
+                print(f"  ({route} did not fly the circle: under {STALLED:g} of its speed, left out)", flush=True)
+                continue
             best = rows.get(route, (rms, radial))
             rows[route] = (min(rms, best[0]), min(radial, best[1]))
     print(f"{'':72s} {'RMS 2nd half':>13s} {'radial RMS':>11s}")
