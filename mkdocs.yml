@@ -49,6 +49,9 @@ nav:
       - Architecture: architecture.md
   - Results:
       - Benchmarks: results/benchmarks.md
+      - "The circle: ours against ArduPilot": results/vs_ardupilot.md
+      - "The figure eight: ours against Rover AUTO and FOLLOW": results/vs_ardupilot_auto.md
+      - "The circle: ours against PX4": results/vs_px4.md
       - The vehicle scenarios: results/vehicle_table.md
       - The planner beside the control task: results/planner.md
       - The loop in other FMI masters: results/loop_export.md

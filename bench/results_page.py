@@ -101,7 +101,7 @@ def revision() -> str:
 
     rev = git("rev-parse", "--short=10", "HEAD") or "unknown"
     changed = [line for line in git("status", "--porcelain", "--untracked-files=no").splitlines()
-               if not line[3:].startswith("docs/results/")]
+               if not line[3:].startswith("docs/") and not line[3:].endswith((".md", "mkdocs.yml"))]  # code only
     return rev + (" with uncommitted changes" if changed else "")
 
 

@@ -110,7 +110,7 @@ def _until(link: VehicleLink, send, ok, timeout: float, what: str) -> None:
 def _fly_px4(px4: Path, duration: float, rate: float, work: Path, route: str, spacing: float = 1.0) -> np.ndarray:
     """Boot PX4 on `acv px4-physics`, stream OFFBOARD targets of `route` (b, c, d) or upload its
     mission (e), arm; rows (t, north, east, vn, ve)."""
-    name = f"route-{route}"
+    name = Path(tempfile.mkdtemp(dir=work, prefix=f"route-{route}-")).name  # a flight's own, when flown again
     tuning = {**read_parm_file(TUNING), **(read_parm_file(MISSION) if route == "e" else {})}
     instance = free_instance()
     physics = subprocess.Popen(_acv("px4-physics", "--listen", f"127.0.0.1:{4560 + instance}", "--duration",
