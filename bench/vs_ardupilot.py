@@ -277,6 +277,38 @@ def home(link: VehicleLink, timeout: float = 30.0) -> tuple[float, float, int]:
     raise SystemExit("no GLOBAL_POSITION_INT from the vehicle")
 
 
+MissionItem = tuple[int, int, tuple[float, float, float, float], int, int]  # frame, command, params 1-4, lat, lon
+MISSION_TIMEOUT_S = 60.0
+
+
+def upload_mission(link: VehicleLink, items: list[MissionItem], who: str = "the vehicle") -> None:
+    """The mission protocol: MISSION_COUNT, then one MISSION_ITEM_INT per MISSION_REQUEST(_INT),
+    until MISSION_ACK; lat and lon in 1e-7 degrees, relative altitude 0."""
+    link.mav.mission_count_send(link.target_system, link.target_component, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+    deadline = time.monotonic() + MISSION_TIMEOUT_S
+    while time.monotonic() < deadline:
+        for msg in link.receive():
+            kind = msg.get_type()
+            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                frame, command, params, lat, lon = items[msg.seq]
+                link.mav.mission_item_int_send(link.target_system, link.target_component, msg.seq, frame, command,
+                                               0, 1, *params, lat, lon, 0.0, mavlink.MAV_MISSION_TYPE_MISSION)
+            elif kind == "MISSION_ACK":
+                if msg.type != mavlink.MAV_MISSION_ACCEPTED:
+                    raise SystemExit(f"{who} refused the mission (MISSION_ACK type {msg.type})")
+                return
+        link.wait_step()
+    raise SystemExit("the mission upload did not finish (no MISSION_ACK)")
+
+
+def waypoint(origin: tuple[float, ...], north: float, east: float, yaw: float = 0.0) -> MissionItem:
+    """A NAV_WAYPOINT `north`, `east` metres from `origin`, at relative altitude 0 (`yaw`: its
+    param 4, NaN for PX4's "unchanged")."""
+    lat, lon = offset_location(origin, north, east)
+    return (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, yaw),
+            round(lat * 1e7), round(lon * 1e7))
+
+
 def offset_location(origin: tuple[float, ...], north: float, east: float) -> tuple[float, float]:
     """(lat, lon) in degrees `north`, `east` metres from `origin`, as ArduPilot's Location.offset."""
     lat0, lon0 = origin[:2]
@@ -337,9 +369,7 @@ def ardupilot_circle(binary: Path, duration: float, rate: float, work: Path) -> 
 
 def inner(args: argparse.Namespace) -> None:
     binary = Path(args.ardupilot).resolve()
-    routes = args.routes.split(",") if args.routes else [r for r in ROUTES if args.only != ("ardupilot" if r == "ours"
-                                                                                            else "ours")]
-    routes = [r for r in routes for _ in range(args.repeat)]
+    routes = flights(args, ROUTES)
     tuning = Path(args.tuning).resolve()
     rms, radial = {}, {}  # a route flown again keeps its best flight
     with work_dir(args, "acv-bench-vs-") as work:
@@ -390,6 +420,13 @@ def _fly_route(route: str, binary: Path, args: argparse.Namespace, work: Path, t
         return (f"(f) Rover FOLLOW, a virtual lead at the reference point at {TARGET_HZ:g} Hz, {FOLLOW.name}",
                 ardupilot_follow(binary, d, r, work))
     raise SystemExit(f"unknown route {route!r}: one of {', '.join(ROUTES)}")
+
+
+def flights(args: argparse.Namespace, routes: tuple[str, ...]) -> list[str]:
+    """The routes to fly, in order, each --repeat times: --routes, else those --only leaves."""
+    chosen = args.routes.split(",") if args.routes else [r for r in routes
+                                                         if args.only != ("ardupilot" if r == "ours" else "ours")]
+    return [r for r in chosen for _ in range(args.repeat)]
 
 
 def bench_parser(doc: str, tuning: Path, tuning_help: str) -> argparse.ArgumentParser:

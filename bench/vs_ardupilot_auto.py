@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import math
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -37,16 +36,17 @@ from vs_ardupilot import (
     _acv,
     _fly_rover,
     bench_parser,
+    flights,
     follow_samples,
     home,
-    offset_location,
     run_bench,
+    upload_mission,
+    waypoint,
     work_dir,
 )
 
 from controller_runtime.log.reader import read_run
 from controller_runtime.scenario import load_scenario
-from hil.mavlink.dialect import mavlink
 from hil.mavlink.link import VehicleLink
 
 AUTO = Path(__file__).resolve().parent / "ardupilot_auto.parm"
@@ -92,28 +92,11 @@ def ours(binary: Path, duration: float, work: Path, curve: np.ndarray) -> tuple[
     return float(np.sqrt(np.mean(err ** 2))), float(np.sqrt(np.mean(timed ** 2)))
 
 
-def upload(link: VehicleLink, points: list[tuple[float, float]], timeout: float = 60.0) -> None:
-    """The mission protocol (MISSION_COUNT, then one MISSION_ITEM_INT per MISSION_REQUEST(_INT),
-    until MISSION_ACK): item 0 is home (ArduPilot keeps its own), then a NAV_WAYPOINT per
-    (north, east) offset from home, relative altitude 0."""
+def upload(link: VehicleLink, points: list[tuple[float, float]]) -> None:
+    """The mission as ArduPilot takes it: item 0 is home (ArduPilot keeps its own), then a
+    NAV_WAYPOINT per (north, east) offset from home."""
     origin = home(link)
-    items = [origin[:2]] + [offset_location(origin, n, e) for n, e in points]
-    link.mav.mission_count_send(link.target_system, link.target_component, len(items), 0)
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        for msg in link.receive():
-            kind = msg.get_type()
-            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-                lat, lon = items[msg.seq]
-                link.mav.mission_item_int_send(link.target_system, link.target_component, msg.seq,
-                                               mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT,
-                                               0, 1, 0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 0.0, 0)
-            elif kind == "MISSION_ACK":
-                if msg.type != mavlink.MAV_MISSION_ACCEPTED:
-                    raise SystemExit(f"the vehicle refused the mission (MISSION_ACK type {msg.type})")
-                return
-        link.wait_step()
-    raise SystemExit("the mission upload did not finish (no MISSION_ACK)")
+    upload_mission(link, [waypoint(origin, 0.0, 0.0)] + [waypoint(origin, n, e) for n, e in points])
 
 
 def ardupilot_auto(binary: Path, duration: float, rate: float, work: Path, spacing: float,
@@ -149,9 +132,7 @@ def inner(args: argparse.Namespace) -> None:
     binary = Path(args.ardupilot).resolve()
     curve = _path()
     speed = np.hypot(*np.diff(curve, axis=0).T) / 0.005
-    routes = args.routes.split(",") if args.routes else [r for r in ("ours", "e", "e2", "f")
-                                                         if args.only != ("ardupilot" if r == "ours" else "ours")]
-    routes = [r for r in routes for _ in range(args.repeat)]
+    routes = flights(args, ("ours", "e", "e2", "f"))
     tuning = tuple(Path(p).resolve() for p in args.tuning.split(","))
     path = {}
     with work_dir(args, "acv-bench-auto-") as work:

@@ -58,7 +58,8 @@ from bench.vs_ardupilot import (
     corrected_velocity,
     fly_sampled,
     home,
-    offset_location,
+    upload_mission,
+    waypoint,
 )
 from controller_runtime.log.reader import read_run
 from controller_runtime.scenario import load_scenario
@@ -183,31 +184,15 @@ def mission_points(spacing: float, seconds: float) -> list[tuple[float, float]]:
     return points
 
 
-def upload_px4_mission(link: VehicleLink, points: list[tuple[float, float]], timeout: float = 60.0) -> None:
-    """The mission protocol as PX4 takes it (no home item): a DO_CHANGE_SPEED to the reference's
-    speed, then a NAV_WAYPOINT per point, offsets from where the craft is now."""
+def upload_px4_mission(link: VehicleLink, points: list[tuple[float, float]]) -> None:
+    """The mission as PX4 takes it (no home item): a DO_CHANGE_SPEED to the reference's speed,
+    then a NAV_WAYPOINT per point, offsets from where the craft is now."""
     origin = home(link)
     out = [0.0] * 6
     load_scenario("vehicle").build_reference().sample(0.0, out)
     speed = math.hypot(out[2], out[3])
-    items = [(mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_CHANGE_SPEED, (1.0, speed, -1.0, 0.0), 0, 0)]
-    items += [(mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, math.nan),
-               *(round(v * 1e7) for v in offset_location(origin, n, e))) for n, e in points]
-    link.mav.mission_count_send(link.target_system, link.target_component, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        for msg in link.receive():
-            kind = msg.get_type()
-            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-                frame, command, params, lat, lon = items[msg.seq]
-                link.mav.mission_item_int_send(link.target_system, link.target_component, msg.seq, frame, command,
-                                               0, 1, *params, lat, lon, 0.0, mavlink.MAV_MISSION_TYPE_MISSION)
-            elif kind == "MISSION_ACK":
-                if msg.type != mavlink.MAV_MISSION_ACCEPTED:
-                    raise SystemExit(f"PX4 refused the mission (MISSION_ACK type {msg.type})")
-                return
-        link.wait_step()
-    raise SystemExit("the mission upload did not finish (no MISSION_ACK)")
+    change_speed = (mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_CHANGE_SPEED, (1.0, speed, -1.0, 0.0), 0, 0)
+    upload_mission(link, [change_speed] + [waypoint(origin, n, e, math.nan) for n, e in points], who="PX4")
 
 
 def main() -> int:
