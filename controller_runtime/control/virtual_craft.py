@@ -121,14 +121,14 @@ def virtual_craft(reference: Reference, model: VehicleModel, limits: ActuatorLim
     """The virtual craft over [0, duration + MARGIN_S], computed or kept from before."""
     key = _key(reference, model, limits, period, duration)
     if key not in _KEPT:
-        if len(_KEPT) >= MAX_KEPT:
-            _KEPT.pop(next(iter(_KEPT)))
         craft = _load(key, period)
         if craft is None and _ONLY_KEPT.get() and cache_dir() is not None:
             raise NotKept(key)
         if craft is None:
             craft = _fly(reference, model, limits, period, duration + MARGIN_S)
             _store(key, craft)
+        if len(_KEPT) >= MAX_KEPT:  # evicted only for a craft that is kept
+            _KEPT.pop(next(iter(_KEPT)))
         _KEPT[key] = craft
     return _KEPT[key]
 

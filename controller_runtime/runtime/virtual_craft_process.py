@@ -44,7 +44,7 @@ class CraftProcess:
     def done(self) -> bool:
         return not self.process.is_alive()
 
-    def wait(self, idle: Callable[[float, Callable[[], bool]], object] | None = None) -> tuple[float, float]:
+    def wait(self, idle: Callable[[float, Callable[[], bool]], object]) -> tuple[float, float]:
         """Until the craft is on disk; `idle(seconds, until)` runs meanwhile (a link's pump). The
         seconds it took since the start, and how many of them were waited for here; RuntimeError
         where the process failed."""
@@ -53,10 +53,7 @@ class CraftProcess:
             if time.monotonic() > deadline:
                 self.close()
                 raise RuntimeError(f"the virtual craft was not computed within {TIMEOUT_S:g} s")
-            if idle is not None:
-                idle(0.5, self.done)
-            else:
-                self.process.join(0.5)
+            idle(0.5, self.done)
         self.process.join()
         if self.process.exitcode != 0:
             raise RuntimeError(f"computing the virtual craft failed (its process's exit code {self.process.exitcode})")

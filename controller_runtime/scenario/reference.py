@@ -102,16 +102,18 @@ def _escape(text: str) -> str:
     return text.replace("|", "\\|")
 
 
+_KINDS = {mi.FloatType: "number", mi.IntType: "integer", mi.BoolType: "boolean", mi.StrType: "string",
+          mi.StructType: "table", mi.DictType: "table of name = value"}
+
+
 def _kind(t: mi.Type) -> str:
     if isinstance(t, mi.UnionType):
         kinds = [_kind(x) for x in t.types if not isinstance(x, mi.NoneType)]
         text = " or ".join(dict.fromkeys(kinds))
         return text + (" (optional)" if any(isinstance(x, mi.NoneType) for x in t.types) else "")
-    return {
-        mi.FloatType: "number", mi.IntType: "integer", mi.BoolType: "boolean", mi.StrType: "string",
-        mi.LiteralType: "string" if isinstance(t, mi.LiteralType) and isinstance(t.values[0], str) else "integer",
-        mi.StructType: "table", mi.DictType: "table of name = value",
-    }.get(type(t), _array_kind(t))
+    if isinstance(t, mi.LiteralType):
+        return "string" if isinstance(t.values[0], str) else "integer"
+    return _KINDS.get(type(t)) or _array_kind(t)
 
 
 def _array_kind(t: mi.Type) -> str:
