@@ -71,6 +71,19 @@ def test_hovercraft_parm_names_are_all_known_to_this_ardupilot(sitl):
     assert {name: got[name] for name in wanted} == pytest.approx(wanted)
 
 
+def test_rovers_stick_disarm_stops_a_craft_held_at_full_left_unless_hovercraft_parm_turns_it_off(sitl):
+    """ARMING_RUDDER 2 (Rover's default): 3 s of steering at full left with the motor idle disarm the
+    vehicle, which is what a controller coasting into a turn with the rudder at its stop commands
+    (an NMPC flight was disarmed so at 58 s); hovercraft.parm's 0 keeps it armed, and acv hil
+    refuses 2 (tests/test_rudder_disarm.py)."""
+    ns, _, _ = sitl
+    held = ns.python("sitl_gcs.py", "rudder", "2")
+    assert held.stdout.split()[-1:] == ["disarmed"], held.stdout + held.stderr
+    off = ns.python("sitl_gcs.py", "rudder", "0")
+    assert off.stdout.split()[-1:] == ["armed"], off.stdout + off.stderr
+    assert json.loads(ns.python("sitl_gcs.py", "params", "ARMING_RUDDER").stdout) == {"ARMING_RUDDER": 0}
+
+
 def _timing(record) -> str:
     """The loop's timing, for a failure's message: where the missed cycles went."""
     result, t = record.result(), record.ticks["t"]

@@ -27,6 +27,9 @@ CONFIRM_S = 3.0  # for the HEARTBEAT to show what was acknowledged
 SERVO_TELEMETRY_HZ = 10.0  # SERVO_OUTPUT_RAW, by which the shut-down confirms neutral (hil.bridge.safe_stop)
 STEERING_FUNCTIONS = {26: "GroundSteering"}
 THROTTLE_FUNCTIONS = {70: "Throttle", 73: "ThrottleLeft", 74: "ThrottleRight"}
+# ARMING_RUDDER's "arm and disarm": RC_Channels::rudder_arm_disarm_check disarms after 3 s of the arming
+# (steering) channel's input below -4000 of 4500, which AP_Arming_Rover::disarm takes while the motors are idle
+RUDDER_ARM_DISARM = 2
 PX4_MOTOR1, PX4_MOTORS = 101, 12  # PX4's output functions Motor 1..12 (PWM_MAIN_FUNCn)
 
 
@@ -128,6 +131,12 @@ class Preflight:
         if uses_overrides and gcs is not None and int(gcs) != sysid:
             raise Refused(f"the vehicle takes overrides only from MAV_GCS_SYSID {int(gcs)}, and acv hil sends as "
                           f"system {sysid}: every command would be ignored (use --sysid {int(gcs)})")
+        rudder = self.param("ARMING_RUDDER")
+        if rudder is not None and int(rudder) == RUDDER_ARM_DISARM:
+            raise Refused("ARMING_RUDDER is 2: Rover disarms when the steering input stays beyond 8/9 of its travel "
+                          "to the left for 3 s with the motor stopped, and a controller holds the rudder at its stop "
+                          "with no thrust (the NMPC coasting into a turn does), so the craft would disarm mid-run "
+                          "(set ARMING_RUDDER 0, or 1 to keep arming by the stick)")
         timeout = self.param("RC_OVERRIDE_TIME")
         if timeout is not None and timeout <= 0:
             warnings.append(f"RC_OVERRIDE_TIME is {timeout:g}: overrides never lapse, so if this process dies "

@@ -82,6 +82,7 @@ class SimulatedVehicle:
         self.last_manual_control = -math.inf
         self.last_gcs_heartbeat = -math.inf
         self.failsafe_active = False  # the loss now going on was acted on (hil.mavlink.failsafe)
+        self.arming_rudder, self.rudder_since = 0, math.inf  # Rover's stick disarm (hil.bridge.preflight)
         self.failsafe = {p.name: p.safe for p in FAILSAFE[self.autopilot]}  # hil.mavlink.failsafe's names and values
         self.k = 0
         self.thrust = self.delta = 0.0
@@ -113,6 +114,7 @@ class SimulatedVehicle:
             table.add(f"SERVO{steer.channel}_FUNCTION", 26)
             table.add(f"SERVO{thr.channel}_FUNCTION", 70)
             table.add("MOT_SLEWRATE", 0)
+            table.add("ARMING_RUDDER", 0, lambda v: setattr(self, "arming_rudder", int(v)), limits=(0, 2), integer=True)
         else:
             table.add("MAV_SYS_ID", self.system_id)
             table.add("COM_RC_LOSS_T", self.override_timeout, set_timeout, limits=(0, 35))  # PX4's range
@@ -280,10 +282,26 @@ class SimulatedVehicle:
             self.custom_mode = self.flavour.hold_mode
             self.text(mavlink.MAV_SEVERITY_CRITICAL, "GCS Failsafe: hold")
 
+    def check_rudder_disarm(self, now: float) -> None:
+        """Rover's ARMING_RUDDER 2: steering input below -8/9 of its travel for 3 s, then a disarm
+        that the motor's being idle lets through (RC_Channels::rudder_arm_disarm_check)."""
+        ch = self.cal.steering.table
+        left = self.steer_pwm - ch.pwm_trim < -8 / 9 * (ch.pwm_trim - ch.pwm_min)
+        if not (self.arming_rudder == 2 and self.armed and left):
+            self.rudder_since = math.inf
+        elif now - min(self.rudder_since, now) >= 3.0:
+            self.rudder_since = math.inf
+            if self.thrust == 0.0:
+                self.armed = False
+                self.text(mavlink.MAV_SEVERITY_INFO, "Throttle disarmed")
+        else:
+            self.rudder_since = min(self.rudder_since, now)
+
     # -- physics and telemetry ----------------------------------------------------------------
     def step(self, now: float) -> None:
         """One physics period: commands (with their timeout) into the FMU, advance, telemetry."""
         self.check_failsafe(now)
+        self.check_rudder_disarm(now)
         if now - self.last_override > self.override_timeout and self.last_override > -math.inf:
             self.counters.override_timeouts += 1
             self.last_override = -math.inf

@@ -7,6 +7,10 @@
                                       "armed" or "disarmed" from the vehicle's own HEARTBEAT
   sitl_gcs.py watch SECONDS           on SERIAL1: prints "watching", then a JSON line {t, armed,
                                       servo3} (wall clock) for every HEARTBEAT and SERVO_OUTPUT_RAW
+  sitl_gcs.py rudder VALUE            Rover's stick disarm: ARMING_RUDDER set to VALUE, MANUAL, armed,
+                                      then 5 s of overrides with the steering at RC1_MIN (full left) and
+                                      the throttle at RC3_TRIM (idle); prints "armed" or "disarmed" after
+                                      them, releases the overrides, disarms and sets ARMING_RUDDER back
 """
 
 from __future__ import annotations
@@ -45,10 +49,31 @@ def main() -> int:
                 print("SIM_SPEEDUP not taken")
                 return 1
         print("ready", flush=True)
+    elif sys.argv[1] == "rudder":
+        rudder(link, float(sys.argv[2]))
     elif sys.argv[1] == "params":
         print(json.dumps({name: link.read_param(name, timeout=1.0, tries=4) for name in sys.argv[2:]}))
     link.close()
     return 0
+
+
+def rudder(link: VehicleLink, value: float) -> None:
+    before = link.read_param("ARMING_RUDDER")
+    assert link.set_param("ARMING_RUDDER", value) == value
+    left, idle = link.read_param("RC1_MIN"), link.read_param("RC3_TRIM")
+    pre = Preflight(link, "ardupilot", say=lambda text: None)
+    pre.enter_manual()
+    pre.arm()
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end:
+        link.mav.rc_channels_override_send(link.target_system, link.target_component, int(left), 65535, int(idle),
+                                           *([65535] * 5))
+        link.pump(0.05)
+    link.pump(1.5)  # the newest HEARTBEAT
+    print("armed" if link.tel.armed else "disarmed", flush=True)
+    link.mav.rc_channels_override_send(link.target_system, link.target_component, *([0] * 8))
+    link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    link.set_param("ARMING_RUDDER", before)
 
 
 def watch(seconds: float) -> int:
