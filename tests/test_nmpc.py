@@ -74,8 +74,22 @@ def test_the_nmpc_flies_the_figure_eight_within_a_centimetre(tmp_path, fmu3):
     assert 0 < r["nmpc_solve_mean_us"] <= r["nmpc_solve_max_us"]
 
 
-def test_a_log_of_the_nmpc_replays_bit_for_bit(tmp_path, fmu3):
-    scenario = load_scenario("vehicle", overrides={**NMPC, "duration": 6.0})
+def test_a_heading_reported_in_minus_pi_to_pi_plans_as_the_unwrapped_one():
+    """Autopilots report the heading in [-pi, pi]: where it wraps, the next plan starts on the warm
+    start's branch, so it equals the plan from the unwrapped heading (a 2 pi jump taken as it comes
+    was planned as a whole turn to unwind: the rudder at its stop and the craft spinning in SITL)."""
+    commands = []
+    for wrap in (0.0, -2 * math.pi):
+        ctrl = load_scenario("vehicle", overrides=NMPC).build_controller()
+        ctrl.plan(0.0, [0.0, 0.0, 3.1, 0.3, 0.0, 0.1])
+        ctrl.plan(0.2, [0.06, 0.0, 3.12 + wrap + 0.06, 0.3, 0.0, 0.1])  # past pi: reported as 3.18 - 2 pi
+        commands.append(ctrl.command)
+    assert commands[1] == pytest.approx(commands[0], abs=1e-6)
+
+
+@pytest.mark.parametrize("trim", [0.0, 4.0])
+def test_a_log_of_the_nmpc_replays_bit_for_bit(tmp_path, fmu3, trim):
+    scenario = load_scenario("vehicle", overrides={**NMPC, "duration": 6.0, "controller.velocity_trim": trim})
     run = run_cosim(scenario, tmp_path / "c.mcap", fmu_path=fmu3)
     assert run.status == "completed", run.message
     out = subprocess.run([sys.executable, "-m", "controller_runtime.cli", "replay", str(run.log_path), "--verify"],
@@ -91,6 +105,7 @@ def test_a_log_of_the_nmpc_replays_bit_for_bit(tmp_path, fmu3):
      "controller.interval (0.0015 s) must be a whole number of control periods"),
     ({"controller.horizon": 1.1}, "controller.horizon (1.1 s) must be a whole number of intervals"),
     ({"controller.velocity_weight": -1.0}, "controller.velocity_weight"),
+    ({"controller.velocity_trim": 0.002}, "controller.velocity_trim (0.002 s) must be 0 (off) or at least 4 periods"),
 ])
 def test_bad_nmpc_configurations_are_refused_by_name(overrides, words):
     with pytest.raises(ConfigError) as err:

@@ -20,8 +20,8 @@ pytestmark = [pytest.mark.sitl, pytest.mark.slow]
                     reason="no ArduPilot SITL binary or no network namespace")
 def test_acv_sitl_flies_the_nmpc_with_its_solves_beside_the_loop(tmp_path):
     log = tmp_path / "nmpc.mcap"
-    result = acv_run("sitl", "--ardupilot", str(ARDUPILOT), "--scenario", SCENARIO, "--duration", str(DURATION),
-                     "--out", str(log), timeout=DURATION + 180)
+    result = acv_run("sitl", "--ardupilot", str(ARDUPILOT), "--scenario", SCENARIO["ardupilot"], "--duration",
+                     str(DURATION), "--out", str(log), timeout=DURATION + 180)
     assert result.returncode == 0, result.stdout + result.stderr
     check_nmpc_flight(log, DURATION)
 
@@ -29,7 +29,7 @@ def test_acv_sitl_flies_the_nmpc_with_its_solves_beside_the_loop(tmp_path):
 @pytest.mark.skipif(PX4 is None or netns_problem() is not None, reason="no PX4 SITL or no network namespace")
 def test_acv_sitl_flies_the_nmpc_through_px4_with_its_solves_beside_the_loop(tmp_path):
     log = tmp_path / "nmpc.mcap"
-    result = acv_run("sitl", "--autopilot", "px4", "--px4", str(PX4), "--scenario", SCENARIO, "--duration",
-                     str(DURATION), "--out", str(log), timeout=DURATION + 180)
+    result = acv_run("sitl", "--autopilot", "px4", "--px4", str(PX4), "--scenario", SCENARIO["px4"],
+                     "--duration", str(DURATION), "--out", str(log), timeout=DURATION + 180)
     assert result.returncode == 0, result.stdout + result.stderr
     check_nmpc_flight(log, DURATION)

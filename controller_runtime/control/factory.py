@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from controller_runtime.control.interface import Controller
-from controller_runtime.control.nmpc import NMPC, NMPCParams
+from controller_runtime.control.nmpc import NMPC
+from controller_runtime.control.nmpc_params import NMPCParams
 from controller_runtime.control.pid import PIDController, PIDParams
 from controller_runtime.control.references import Reference
 from controller_runtime.control.sliding_mode import (

@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from controller_runtime.control.eq3_casadi import eq3, rk4_interval
-from controller_runtime.control.nmpc import NMPC, NMPCParams, import_casadi
+from controller_runtime.control.nmpc import NMPC, import_casadi
+from controller_runtime.control.nmpc_params import NMPCParams
 from controller_runtime.control.references import REF_SIZE, Reference
 from controller_runtime.control.vehicle_model import ActuatorLimits, VehicleModel
 
@@ -45,7 +46,7 @@ _KEPT: dict[str, VirtualCraft] = {}
 MAX_KEPT = 16
 CACHE_ENV = "ACV_CACHE_DIR"  # where the virtual craft is kept on disk; "" keeps it in the process only
 _ONLY_KEPT = contextvars.ContextVar("only_kept", default=False)
-_SOURCES = ("virtual_craft.py", "nmpc.py", "eq3_casadi.py", "vehicle_model.py", "references.py")
+_SOURCES = ("virtual_craft.py", "nmpc.py", "nmpc_params.py", "eq3_casadi.py", "vehicle_model.py", "references.py")
 
 
 @dataclass(frozen=True)

@@ -99,7 +99,7 @@ class ClosedLoop:
         """A planning controller's solve (the NMPC's), run as a task of its own."""
         self.state[:] = state
         try:
-            self.controller.plan(t, self.controller.planning_state(self.state))
+            self.controller.plan(t, self.controller.planning_state(t, self.state))
         except ArithmeticError as exc:
             raise DivergenceError(f"tick {tick} (t = {t:.3f} s): the controller's plan failed ({exc})") from None
 

@@ -12,7 +12,7 @@ from msgspec import Meta, field
 
 from controller_runtime.control.constraints import NonNegative, Positive
 from controller_runtime.control.factory import ControllerParams
-from controller_runtime.control.nmpc import NMPCParams
+from controller_runtime.control.nmpc_params import NMPCParams
 from controller_runtime.control.references import PaperParams, ReferenceParams
 from controller_runtime.control.sliding_mode import FxTSMCParams
 from controller_runtime.control.underactuated import UnderactuatedParams
@@ -235,18 +235,25 @@ class ScenarioConfig(_Table):
                                  f"control periods (rate {self.rate:g} Hz)")
         if isinstance(self.controller, UnderactuatedParams):
             _check_per_period(self.controller, 1.0 / self.rate)
+        if isinstance(self.controller, UnderactuatedParams | NMPCParams):
+            _check_link_terms(self.controller, 1.0 / self.rate)
 
 
 MAX_PREDICTION_STEPS = 1000  # control periods the delay predictor walks each tick (control.delay_compensation)
 
 
 def _check_per_period(c: UnderactuatedParams, dt: float) -> None:
-    """What the underactuated FxTSMC integrates once a period, against the period: the heading's
-    command filter (explicit, stable for w dt well below 1), the velocity trim's observer (gain
-    2 / T a period) and the delay predictor's walk over its horizon (work at every tick)."""
+    """The underactuated FxTSMC's heading command filter against the period (explicit, stable for
+    w dt well below 1)."""
     if c.heading_bandwidth * dt > 0.5:
         raise ValueError(f"controller.heading_bandwidth ({c.heading_bandwidth:g} rad/s) times the period ({dt:g} s) "
                          "must be at most 0.5: the command filter would not be stable")
+
+
+def _check_link_terms(c: UnderactuatedParams | NMPCParams, dt: float) -> None:
+    """What a controller over a link integrates once a period, against the period: the velocity
+    trim's observer (gain 2 / T a period) and the delay predictor's walk over its horizon (work at
+    every tick)."""
     if 0.0 < c.velocity_trim < 4.0 * dt:
         raise ValueError(f"controller.velocity_trim ({c.velocity_trim:g} s) must be 0 (off) or at least 4 periods "
                          f"({4.0 * dt:g} s): its observer would not be stable")

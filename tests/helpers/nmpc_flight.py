@@ -1,5 +1,6 @@
-"""The NMPC flown through a real autopilot by `acv sitl --scenario vehicle_sitl_nmpc`, its solves in
-the planner process (runtime.planner): what every such flight must show, whichever autopilot."""
+"""The NMPC flown through a real autopilot by `acv sitl --scenario vehicle_sitl_nmpc` (ArduPilot) or
+`vehicle_px4_nmpc` (PX4), its solves in the planner process (runtime.planner): what every such
+flight must show, whichever autopilot."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from pathlib import Path
 
 from controller_runtime.log.reader import read_run
 
-SCENARIO = "vehicle_sitl_nmpc"
+SCENARIO = {"ardupilot": "vehicle_sitl_nmpc", "px4": "vehicle_px4_nmpc"}
 
 
 def check_nmpc_flight(log: Path, duration: float) -> dict:
