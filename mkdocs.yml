@@ -54,6 +54,7 @@ nav:
       - "The circle: ours against PX4": results/vs_px4.md
       - The vehicle scenarios: results/vehicle_table.md
       - The planner beside the control task: results/planner.md
+      - "Through the autopilots, against the simulated clock": results/link_emulation.md
       - The loop in other FMI masters: results/loop_export.md
       - acv sim against simulate_fmu: results/cosim.md
       - The plant FMU per tick: results/fmu_step.md

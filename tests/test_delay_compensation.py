@@ -1,13 +1,13 @@
 """The state predictor of control/delay_compensation.py: its prediction against eq. (3) solved
 by scipy's odeint (the reference of tests/helpers/plant_reference.py) with the same commands, and the
-vehicle controller flown over a delayed link. The link is emulated here (the plant FMU at 400 Hz,
-each state component and each command as late as a flight against ArduPilot SITL measured them),
-because the delays are the thing to vary and SITL's own cannot be set."""
+vehicle controller flown over a delayed link. The link is emulated (runtime.link_emulation: the
+plant FMU at 400 Hz, each state component and each command as late as a flight against ArduPilot
+SITL measured them), because the delays are the thing to vary and SITL's own cannot be set."""
 
 from __future__ import annotations
 
-import collections
 import copy
+import dataclasses
 import math
 
 import numpy as np
@@ -17,16 +17,10 @@ from scipy.integrate import odeint
 
 from controller_runtime.control.delay_compensation import StatePredictor
 from controller_runtime.control.vehicle_model import VehicleModel
-from controller_runtime.runtime.closed_loop import ClosedLoop
-from controller_runtime.runtime.plant_fmu import PlantFMU
+from controller_runtime.runtime.link_emulation import ARDUPILOT_SITL, fly
 from controller_runtime.scenario import load_scenario, parse_scenario, with_overrides
-from fmu_plant.build import ensure_fmu
 
-PHYSICS_HZ, RATE = 400, 50
-# what a 40 s flight against ArduPilot SITL measured (README): the age of each state component as
-# acv hil gets it, and when SITL's outputs follow the commands
-AGES_MS = {"position": 135, "heading": 0, "velocity": 0, "yaw_rate": 50}
-THRUST_LATE_MS, RUDDER_LATE_MS = 20, 45
+RATE = 50
 
 
 def _odeint(s, commands, spans):
@@ -73,45 +67,19 @@ def test_each_component_is_eq3_carried_over_its_horizon_with_the_commands_sent(h
 
 def _fly_delayed(compensate: bool, duration: float = 40.0, speed_gain: complex = 1.0,
                  trim: float = 0.0) -> tuple[float, float]:
-    """(RMS position error over the second half, share of ticks with the rudder at its limit).
-    `speed_gain`: the measured body velocity (u + i v) is the true one times this (an estimator
-    that reads the speed low and turned); `trim`: the controller's velocity_trim [s]."""
+    """(RMS position error over the second half, share of ticks with the rudder at its limit) over
+    ArduPilot SITL's link as a 40 s flight measured it (runtime.link_emulation). `speed_gain`: the
+    measured body velocity (u + i v) is the true one times this (an estimator that reads the speed
+    low and turned); `trim`: the controller's velocity_trim [s]; `compensate`: the controller is
+    told the link's delays."""
     scenario = with_overrides(load_scenario("vehicle"), rate=float(RATE))
+    link = dataclasses.replace(ARDUPILOT_SITL, speed_gain=speed_gain)
     if compensate:
         table = copy.deepcopy(scenario.table)
-        table["controller"].update(command_delay=RUDDER_LATE_MS / 1000, velocity_trim=trim,
-                                   state_age={k: ms / 1000 for k, ms in AGES_MS.items()})
+        table["controller"].update(command_delay=link.rudder_late, velocity_trim=trim, state_age=dict(link.ages))
         scenario = parse_scenario(table)
-    loop = ClosedLoop(scenario)
-    loop.reset()
-    h, sub = 1.0 / PHYSICS_HZ, PHYSICS_HZ // RATE
-    ages = [round(AGES_MS[k] * PHYSICS_HZ / 1000) for k in
-            ("position", "position", "heading", "velocity", "velocity", "yaw_rate")]
-    seen: collections.deque = collections.deque(maxlen=max(ages) + 1)  # the plant's past, newest last
-    thrusts: collections.deque = collections.deque()
-    rudders: collections.deque = collections.deque()
-    applied, errors, at_limit = [0.0, 0.0], [], 0
-    with PlantFMU(ensure_fmu(scenario.fmu.fmi), scenario.plant_parameters()) as plant:
-        for k in range(round(duration * PHYSICS_HZ)):
-            t = k * h
-            out = list(plant.read_outputs())[:6]
-            seen.append(out)
-            if k % sub == 0:
-                state = [seen[max(0, len(seen) - 1 - age)][i] for i, age in enumerate(ages)]
-                measured = complex(state[3], state[4]) * speed_gain
-                state[3], state[4] = measured.real, measured.imag
-                thrust, delta, _ = loop.command(k // sub, t, state)
-                thrusts.append((t + THRUST_LATE_MS / 1000, thrust))
-                rudders.append((t + RUDDER_LATE_MS / 1000, delta))
-                if t >= duration / 2:
-                    errors.append(math.hypot(out[0] - loop.ref[0], out[1] - loop.ref[1]))
-                    at_limit += abs(delta) >= scenario.limits.delta_max - 1e-9
-            for i, queue in enumerate((thrusts, rudders)):
-                while queue and queue[0][0] <= t + 1e-9:
-                    applied[i] = queue.popleft()[1]
-            plant.set_inputs(*applied)
-            plant.advance_to((k + 1) * h)
-    return math.sqrt(np.mean(np.square(errors))), at_limit / len(errors)
+    flight = fly(scenario, link, duration)
+    return flight.rms, flight.rudder_at_limit
 
 
 def test_over_a_link_with_sitls_delays_the_predictor_ends_the_rudders_limit_cycle():
@@ -122,8 +90,7 @@ def test_over_a_link_with_sitls_delays_the_predictor_ends_the_rudders_limit_cycl
     assert predicted_rms < 0.5 * plain_rms and predicted_rms < 0.03
 
 
-# what ArduPilot's EKF3 reports in SITL (README): the speed 0.906 of its own positions' rate, turned 3.3 deg
-EKF_SPEED = 0.906 * complex(math.cos(math.radians(3.3)), math.sin(math.radians(3.3)))
+EKF_SPEED = ARDUPILOT_SITL.speed_gain  # EKF3 in SITL: the speed 0.906 of its own positions' rate, turned 3.3 deg
 
 
 def test_a_velocity_read_low_and_turned_costs_the_track_and_the_trim_takes_it_back():
