@@ -1,6 +1,8 @@
 """`acv replay`'s link delays (log/link_delays.py) recover delays put in on purpose: a made-up
 motion as the plant's true state on /sitl/plant, and ticks that see each part of it late by a
-known amount and send commands the plant applies late by another, with a steady heading offset.
+known amount and send commands the plant applies late by another, with a steady heading offset and
+a position off by a GNSS bias of its own on each axis (which one offset for both axes leaves to the
+lag to explain).
 The messages are fed in the order and with the reordering the log writer gives them."""
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ SCHEMA = "".join(f"float64 {f}\n" for f in FIELDS).encode()
 AGES_MS = {"position": 120, "heading": 10, "velocity": 30, "yaw_rate": 55}
 RUDDER_MS, THRUST_MS = 45, 20
 HEADING_OFFSET = -0.03
+GNSS_BIAS = (0.15, -0.2)  # m, a GNSS's steady error of the position, its own on each axis (hil/px4/sensors.py)
 
 
 def _truth(t: float) -> dict[str, float]:
@@ -40,6 +43,8 @@ def _feed(delays: LinkDelays, duration: float = 30.0) -> None:
             for f in fields:
                 rows[i][f] = seen[f]
         rows[i]["theta"] += HEADING_OFFSET
+        rows[i]["x"] += GNSS_BIAS[0]
+        rows[i]["y"] += GNSS_BIAS[1]
         rows[i]["t"] = t
         rows[i]["delta"] = _truth(t + RUDDER_MS / 1000)["delta"]  # what the plant applies RUDDER_MS later
         rows[i]["thrust"] = _truth(t + THRUST_MS / 1000)["thrust"]

@@ -2,7 +2,9 @@
 plant, measured on an `acv sitl` log: each tick's state against the plant's true state on
 `/sitl/plant` at the tick's log time minus a lag, each command against what the plant applied at
 the tick's time plus a lag; for each signal the lag (0..300 ms, in 5 ms steps) that leaves the
-smallest error once the steady offset is taken out. These are the `state_age` and `command_delay`
+smallest error once each field's steady offset is taken out (per axis: a GNSS's bias is its own on
+north and on east, and one offset for both would leave it to the lag to explain). These are the
+`state_age` and `command_delay`
 of the vehicle controller's prediction (docs/vehicle_controller.md, the delay predictor).
 
 Streams, in bounded memory: the plant's last seconds in a window, the ticks not yet matched in
@@ -40,7 +42,9 @@ class LinkDelays:
         self.pending: deque[tuple[int, np.ndarray]] = deque()
         self.t0: float | None = None
         n = len(LAGS_NS)
-        self.sums = {name: np.zeros((3, n)) for name in (*STATE, *COMMANDS)}  # count, sum, sum of squares
+        # per signal and field: count, sum, sum of squares at each lag
+        fields = {**{name: len(f) for name, (f, _) in STATE.items()}, **dict.fromkeys(COMMANDS, 1)}
+        self.sums = {name: np.zeros((k, 3, n)) for name, k in fields.items()}
 
     # -- feeding ------------------------------------------------------------------------------
     def other(self, item: Other) -> None:
@@ -95,28 +99,31 @@ class LinkDelays:
                 err = [rows[f] - np.interp(ns - lag, p_ns, tr) for f, tr in zip(fields, truth, strict=True)]
                 if angle:
                     err = [np.angle(np.exp(1j * e)) for e in err]
-                self._add(name, j, np.concatenate(err))
+                for i, e in enumerate(err):
+                    self._add(name, i, j, e)
         for name, field in COMMANDS.items():
             for j, lag in enumerate(LAGS_NS):
-                self._add(name, j, rows[field] - np.interp(ns + lag, p_ns, col[field]))
+                self._add(name, 0, j, rows[field] - np.interp(ns + lag, p_ns, col[field]))
 
-    def _add(self, name: str, j: int, err: np.ndarray) -> None:
-        s = self.sums[name]
+    def _add(self, name: str, field: int, j: int, err: np.ndarray) -> None:
+        s = self.sums[name][field]
         s[0, j] += err.size
         s[1, j] += float(err.sum())
         s[2, j] += float(np.dot(err, err))
 
     # -- results ------------------------------------------------------------------------------
     def result(self) -> dict[str, tuple[float, float, float]]:
-        """signal -> (lag [s], offset, error left at that lag)."""
+        """signal -> (lag [s], its first field's offset, the RMS error left at that lag once each
+        field's offset is out)."""
         out = {}
-        for name, (n, total, squares) in self.sums.items():
-            if n[0] < 50:
+        for name, sums in self.sums.items():
+            n, total, squares = sums[:, 0], sums[:, 1], sums[:, 2]
+            if n[0, 0] < 50:
                 continue
             mean = total / n
-            spread = np.sqrt(np.maximum(squares / n - mean**2, 0.0))
+            spread = np.sqrt(np.maximum(squares / n - mean**2, 0.0).mean(axis=0))
             j = int(np.argmin(spread))
-            out[name] = (float(LAGS_NS[j]) * 1e-9, float(mean[j]), float(spread[j]))
+            out[name] = (float(LAGS_NS[j]) * 1e-9, float(mean[0, j]), float(spread[j]))
         return out
 
     def lines(self) -> list[str]:

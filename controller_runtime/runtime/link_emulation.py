@@ -44,9 +44,9 @@ class Link:
 ARDUPILOT_SITL = Link(ages={"position": 0.135, "heading": 0.0, "velocity": 0.0, "yaw_rate": 0.05},
                       thrust_late=0.020, rudder_late=0.045,
                       speed_gain=0.906 * complex(math.cos(math.radians(3.3)), math.sin(math.radians(3.3))))
-# and against PX4 SITL on acv's physics (vehicle_px4's comment): EKF2's position 235 ms old, PX4's
-# rudder output 35 ms after the command
-PX4_SITL = Link(ages={"position": 0.235, "heading": 0.0, "velocity": 0.0, "yaw_rate": 0.0},
+# and against PX4 SITL on acv's physics (acv replay of four 60 s flights, each axis's GNSS bias taken
+# out): EKF2's position 25-40 ms old, PX4's rudder output 35 ms after the command
+PX4_SITL = Link(ages={"position": 0.035, "heading": 0.0, "velocity": 0.0, "yaw_rate": 0.0},
                 thrust_late=0.035, rudder_late=0.035)
 LINKS = {"ardupilot": ARDUPILOT_SITL, "px4": PX4_SITL, "none": Link()}
 
