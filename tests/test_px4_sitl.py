@@ -249,8 +249,10 @@ def test_acv_replay_verifies_a_px4_log_and_measures_its_link(px4_flight):
     assert replay.returncode == 0, replay.stdout + replay.stderr
     assert "reproduced bit for bit" in replay.stdout and "damaged" not in replay.stdout + replay.stderr
     found = {k: int(v) for k, v in re.findall(r"(position|rudder) (\d+) ms", replay.stdout)}
-    # what vehicle_px4 assumes (position 235 ms, rudder 35 ms), measured again on this flight
-    assert 120 <= found["position"] <= 300 and 10 <= found["rudder"] <= 80, found
+    # each axis's GNSS bias out, EKF2's position is nearly current (25-40 ms on four 60 s flights, 0 on
+    # one of this suite's: EKF2 predicts over its GPS's delay itself); the rudder 35 ms after the command.
+    # Far below the 120-300 ms that one offset for both axes made of the simulated GPS's 0.2 m bias.
+    assert found["position"] <= 100 and 10 <= found["rudder"] <= 80, found
 
 
 def test_a_lost_simulator_ends_the_px4_run_neutral_and_disarming(tmp_path):
