@@ -171,6 +171,7 @@ def _client(workers: int | None, scheduler: str | None):
     from dask.distributed import Client, LocalCluster
 
     dask.config.set(QUIET_WORKERS)  # before the cluster starts: its workers are given this config
+    _quiet_once_stopped()
     if scheduler:
         try:
             return Client(scheduler, timeout="10s"), None
@@ -182,6 +183,27 @@ def _client(workers: int | None, scheduler: str | None):
                                silence_logs=logging.ERROR, dashboard_address=dashboard,
                                preload=["controller_runtime.sweep.runs"])
     return Client(cluster), cluster
+
+
+class _QuietOnceStopped(logging.Filter):
+    """Drops this process's Dask and Tornado log records once a stop signal has come. A signal
+    interrupts a blocking call of the client, whose sync() then schedules a cancel that can fail
+    inside Tornado's loop (a NameError in distributed.utils.sync's cancel, logged with its
+    traceback, seen under SIGTERM); the sweep says itself how it stopped. The signal handler marks
+    the stop before the call is interrupted, so the filter is in place before any such record."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return stop_signals.received() is None
+
+
+_QUIET = _QuietOnceStopped()
+
+
+def _quiet_once_stopped() -> None:
+    for name in ("tornado", "tornado.application", "distributed"):
+        logger = logging.getLogger(name)  # records logged on it, and its children's that reach its handlers
+        for target in (logger, *logger.handlers):
+            target.addFilter(_QUIET)  # once: addFilter keeps one of each
 
 
 def _has_bokeh() -> bool:
