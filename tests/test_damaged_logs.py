@@ -38,10 +38,20 @@ def _chunk_data_spans(path) -> list[tuple[int, int]]:
     return [(i.chunk_start_offset + 60, i.chunk_start_offset + i.chunk_length) for i in summary.chunk_indexes]
 
 
-def _flip_in_middle_chunk(path, out) -> int:
-    """A copy of the log at `out` with one bit flipped inside its middle chunk; how many chunks
-    the log has."""
-    spans = _chunk_data_spans(path)
+def _tick_chunks(path) -> list[tuple[int, int]]:
+    """The data spans of the chunks that hold ticks: which chunks do depends on when the writer
+    flushed, so on the machine's load (a middle chunk of scenes and transforms alone was seen)."""
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    tick = next(c.id for c in summary.channels.values() if c.topic == "/acv/tick")
+    return [(i.chunk_start_offset + 60, i.chunk_start_offset + i.chunk_length) for i in summary.chunk_indexes
+            if tick in i.message_index_offsets]
+
+
+def _flip_in_middle_chunk(path, out, ticks: bool = False) -> int:
+    """A copy of the log at `out` with one bit flipped inside its middle chunk (of those that hold
+    ticks, with `ticks`); how many such chunks the log has."""
+    spans = _tick_chunks(path) if ticks else _chunk_data_spans(path)
     start, end = spans[len(spans) // 2]
     flipped = bytearray(path.read_bytes())
     flipped[(start + end) // 2] ^= 0x10
@@ -167,7 +177,7 @@ def test_a_skipped_chunk_is_a_gap_in_verify_not_a_false_divergence(log, tmp_path
     assert "FAILED" not in run.stderr and "a damaged chunk" in run.stdout
     long_log = tmp_path / "long.mcap"  # a gap in the middle: verified up to it, and said so
     assert acv_run("sim", "--duration", "6", "--out", str(long_log)).returncode == 0
-    assert _flip_in_middle_chunk(long_log, bad) >= 3
+    assert _flip_in_middle_chunk(long_log, bad, ticks=True) >= 3
     run = acv_run("replay", str(bad), "--verify")
     assert run.returncode == DAMAGED and "FAILED" not in run.stderr, run.stdout + run.stderr
     checked = int(run.stdout.split("verify: ")[1].split()[0])
