@@ -124,8 +124,8 @@ def mavlink_frames(record, topic: str) -> list:
 
 
 async def _foxglove_client(port: int, proc, n: int) -> tuple[dict, list[bytes], list[bool]]:
-    """Subscribe to /acv/tick on ws://127.0.0.1:port; (channels, n payloads, whether `proc` still
-    ran when each came)."""
+    """Subscribe to /acv/tick on ws://127.0.0.1:port; (channels advertised until the n-th payload,
+    n payloads, whether `proc` still ran when each came)."""
     import websockets
 
     for _ in range(2400):
@@ -144,7 +144,11 @@ async def _foxglove_client(port: int, proc, n: int) -> tuple[dict, list[bytes], 
     payloads, running = [], []
     while len(payloads) < n:
         msg = await asyncio.wait_for(ws.recv(), 60)
-        if isinstance(msg, bytes) and msg[0] == 1:  # message data: op, subscription, log time, payload
+        if isinstance(msg, str):  # the server advertises each channel as it is made: a client that
+            msg = json.loads(msg)  # came between two of them hears of the rest later
+            if msg["op"] == "advertise":
+                channels.update({c["topic"]: c for c in msg["channels"]})
+        elif msg[0] == 1:  # message data: op, subscription, log time, payload
             sub, _ = struct.unpack_from("<IQ", msg, 1)
             assert sub == 7
             payloads.append(msg[13:])
