@@ -80,7 +80,7 @@ def test_a_flipped_bit_anywhere_is_never_read_as_a_complete_log(log, tmp_path, c
 def test_a_flip_inside_a_chunk_names_the_skipped_chunk_and_keeps_the_others(log, tmp_path):
     path, _, original = log
     bad = tmp_path / "chunk.mcap"
-    _flip_in_middle_chunk(path, bad)
+    _flip_in_middle_chunk(path, bad, ticks=True)
     run = acv_run("replay", str(bad))
     assert run.returncode == DAMAGED and "Traceback" not in run.stderr
     assert "damaged: chunk" in run.stdout and "file: complete" not in run.stdout
@@ -169,12 +169,26 @@ def test_truncated_and_unfinished_logs_never_verify_as_passed(log, tmp_path):
 
 
 def test_a_skipped_chunk_is_a_gap_in_verify_not_a_false_divergence(log, tmp_path):
-    path, *_ = log
+    """Each chunk damaged in turn: one of ticks is a gap that verify stops at (or starts after),
+    one of other topics alone is none (the ticks around it verify), and the channels whose records
+    it held are read from the summary's copies; the damage is named once, as the chunk's."""
+    path, data, original = log
     bad = tmp_path / "gap.mcap"
-    _flip_in_middle_chunk(path, bad)
-    run = acv_run("replay", str(bad), "--verify")
-    assert run.returncode == DAMAGED, run.stdout + run.stderr
-    assert "FAILED" not in run.stderr and "a damaged chunk" in run.stdout
+    spans, ticks = _chunk_data_spans(path), _tick_chunks(path)
+    assert len(spans) > len(ticks) >= 1  # the first chunk holds the schemas and channels, no ticks
+    for span in spans:
+        flipped = bytearray(data)
+        flipped[sum(span) // 2] ^= 0x10
+        bad.write_bytes(flipped)
+        run = acv_run("replay", str(bad), "--verify")
+        text = run.stdout + run.stderr
+        assert run.returncode == DAMAGED and "FAILED" not in run.stderr, text
+        assert run.stdout.count("damaged: ") == 1 + run.stdout.count("messages read, the summary counts"), text
+        assert "after the end of the log" not in text and "data section CRC" not in text, text
+        if span in ticks:
+            assert "a damaged chunk" in run.stdout, text
+        else:
+            assert f"verify: {original.ticks.size} ticks reproduced bit for bit" in run.stdout, text
     long_log = tmp_path / "long.mcap"  # a gap in the middle: verified up to it, and said so
     assert acv_run("sim", "--duration", "6", "--out", str(long_log)).returncode == 0
     assert _flip_in_middle_chunk(long_log, bad, ticks=True) >= 3

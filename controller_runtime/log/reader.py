@@ -92,6 +92,8 @@ class LogStream:
         self._summary_error = ""  # why it could not be read
         self._indexed: list[tuple[int, int, int]] | None = None  # the chunks in the summary's index, in file order
         self._misplaced = False  # a chunk was met where the summary's index puts another (said once)
+        self._skipped = 0  # damaged chunks skipped
+        self.tick_gap = False  # a skipped or lost chunk held ticks, or may have (verify stops there)
         self.preload_metadata()
 
     def scenario(self) -> dict:
@@ -133,8 +135,9 @@ class LogStream:
                         yield from self._records_of((rec,))
             except CRCValidationError as exc:
                 if isinstance(exc.record, DataEnd):
-                    self.damaged.append("data section CRC mismatch: a record outside the chunks is damaged")
-                    self.complete = True
+                    if not self._skipped:  # a skipped chunk is damage the data section's CRC sees too
+                        self.damaged.append("data section CRC mismatch: a record outside the chunks is damaged")
+                    yield from self._summary_section(f)
                 else:
                     self.error = str(exc)
             except _READ_ERRORS as exc:
@@ -150,6 +153,16 @@ class LogStream:
         if self._records == 0 and self.error:
             raise UserError(f"{self.path} is not a readable MCAP log ({self.error})")
 
+    def _summary_section(self, f) -> Iterator[Ticks | Other]:
+        """The records after a DataEnd whose CRC failed, up to the footer and the closing magic
+        (mcap's reader stops at the failed check), so that what follows the log is still told apart."""
+        try:
+            for rec in StreamReader(f, skip_magic=True, emit_chunks=True, record_size_limit=RECORD_SIZE_LIMIT).records:
+                self._records += 1
+                yield from self._records_of((rec,))
+        except _READ_ERRORS as exc:
+            self.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
     def _trailing(self, f) -> None:
         """Bytes after the closing magic: another log appended (`cat a.mcap b.mcap`) or garbage."""
         end, size = f.tell(), self.path.stat().st_size
@@ -162,7 +175,7 @@ class LogStream:
         self._chunks.append(key)
         if self._indexed is not None and (at >= len(self._indexed) or self._indexed[at] != key) and \
                 not self._misplaced:  # said once, as it is met
-            self._misplaced = True
+            self._misplaced = self.tick_gap = True  # one may be lost: the ticks after it may not follow on
             self.damaged.append(f"chunk {at + 1} is not the one the summary's index puts there: chunks swapped, "
                                 "duplicated or lost")
         try:
@@ -170,8 +183,20 @@ class LogStream:
         except _READ_ERRORS as exc:
             span = f"{chunk.message_start_time / 1e9:.3f}..{chunk.message_end_time / 1e9:.3f} s (log time)"
             self.damaged.append(f"chunk {span} skipped: {exc}")
+            self._skipped += 1
+            self.tick_gap = self.tick_gap or self._held_ticks(key)
             return
         yield from self._records_of(records)
+
+    def _held_ticks(self, key: tuple[int, int, int]) -> bool:
+        """Whether the chunk of `key` held ticks, as the summary's Chunk Index says (the channels
+        its message indexes name); True where the summary cannot say."""
+        if self._summary is None:
+            return True
+        ticks = {cid for cid, ch in self._summary.channels.items() if ch.topic == TICK_TOPIC}
+        found = [c for c in self._summary.chunk_indexes
+                 if (c.message_start_time, c.message_end_time, c.uncompressed_size) == key]
+        return len(found) != 1 or not ticks or bool(ticks & set(found[0].message_index_offsets))
 
     def _records_of(self, records) -> Iterator[Ticks | Other]:
         """Ticks gathered into one batch, every other record handled in order."""
@@ -194,7 +219,15 @@ class LogStream:
 
     def _topic(self, msg: Message) -> str | None:
         ch = self._channels.get(msg.channel_id)
+        if ch is None and self._summary is not None and msg.channel_id in self._summary.channels:
+            ch = self._summary.channels[msg.channel_id]  # its record was in a damaged chunk: the summary's copy
+            self._register(ch, self._schemas.get(ch.schema_id) or self._summary.schemas.get(ch.schema_id))
         return ch.topic if ch is not None else None
+
+    def _register(self, channel: Channel, schema: Schema | None) -> None:
+        self._channels[channel.id] = channel
+        self.topics[channel.topic] = (schema.name, schema.encoding, schema.data, channel.message_encoding) \
+            if schema else ("", "", b"", channel.message_encoding)
 
     def _record(self, rec) -> Iterator[Other]:
         if isinstance(rec, Message):
@@ -205,10 +238,7 @@ class LogStream:
         elif isinstance(rec, Schema):
             self._schemas[rec.id] = rec
         elif isinstance(rec, Channel):
-            self._channels[rec.id] = rec
-            sch = self._schemas.get(rec.schema_id)
-            self.topics[rec.topic] = (sch.name, sch.encoding, sch.data, rec.message_encoding) if sch else \
-                ("", "", b"", rec.message_encoding)
+            self._register(rec, self._schemas.get(rec.schema_id))
         elif isinstance(rec, Metadata):
             self.metadata[rec.name] = decode_metadata(dict(rec.metadata))
         elif isinstance(rec, Attachment):  # outside the chunks: its own CRC (log.integrity) and the data section's

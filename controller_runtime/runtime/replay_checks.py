@@ -53,7 +53,8 @@ def verify(stream: LogStream) -> tuple[int, Divergence | None, str]:
     """Returns (ticks checked, first divergence or None, why it stopped early or ''). HIL ticks
     without fresh telemetry (lateness_us = -1: the controller did not run, the command was
     neutral) are skipped. A tick's index is its time times the rate, as the run numbered it; at
-    a damaged chunk the check stops, since the controller's state after a gap is unknown."""
+    a gap in the ticks (a damaged chunk that held ticks) the check stops, since the controller's
+    state after it is unknown; a damaged chunk of other topics alone is no gap."""
     loop: ClosedLoop | None = None
     checked, rate, last_t = 0, 0.0, -math.inf
     state = [0.0] * 6
@@ -65,10 +66,10 @@ def verify(stream: LogStream) -> tuple[int, Divergence | None, str]:
             scenario = scenario_of(meta, stream.path)
             loop, rate = ClosedLoop(scenario, bound=command_bound(meta)), scenario.rate
             t0 = float(item.rows["t"][0]) if item.rows.size else 0.0
-            if stream.damaged or round(t0 * rate) != 0:
+            if stream.tick_gap or round(t0 * rate) != 0:
                 return 0, None, (f"the ticks before t = {t0:.6f} s are missing (a damaged chunk): the controller's "
                                  "state from there on is unknown, so nothing can be verified")
-        elif stream.damaged:
+        elif stream.tick_gap:
             return checked, None, (f"a damaged chunk was skipped after t = {last_t:.6f} s: the ticks after it are not "
                                    "verified (the controller's state across a gap is unknown)")
         cols = [item.rows[name].tolist() for name in (*STATE_NAMES, "t", "thrust", "delta", "lateness_us")]
@@ -87,7 +88,8 @@ def verify(stream: LogStream) -> tuple[int, Divergence | None, str]:
                 for name, logged, mine in (("thrust", thrusts[i], thrust), ("delta", deltas[i], delta)):
                     if logged != mine:
                         return checked, Divergence(k, ts[i], name, logged, mine), ""
-    return checked, None, ""
+    return checked, None, (f"a damaged chunk was skipped after t = {last_t:.6f} s: the ticks in it are not verified"
+                           if stream.tick_gap and checked else "")
 
 
 def resimulate(stream: LogStream, tolerance: float) -> tuple[float, int, str]:
@@ -141,7 +143,7 @@ def _fresh_ticks(stream: LogStream, why: list[str] | None = None):
     back in time (a moved or duplicated chunk); `why` gets the reason it stopped early."""
     last = -math.inf
     for item in stream:
-        if stream.damaged:  # set as the item after a gap is read: that item is not used either
+        if stream.tick_gap:  # set as the item after a gap is read: that item is not used either
             if why is not None:
                 why.append("a damaged chunk was skipped")
             return
