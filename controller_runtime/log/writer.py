@@ -12,6 +12,7 @@ JSON text. The log file is locked (flock) for as long as a run writes it."""
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import fcntl
 import multiprocessing as mp
@@ -109,6 +110,8 @@ class RunLog:
             fd = -1
             if realtime:  # a paced loop starts with its writer running; as fast as possible, the
                 self._wait_ready()  # writer's start overlaps the run (the ring holds 65536 rows)
+            self._owner = os.getpid()
+            atexit.register(self._close_at_exit)
         except BaseException:  # Ctrl-C or an error while the writer starts: leave nothing behind
             if fd >= 0:
                 os.close(fd)
@@ -193,10 +196,17 @@ class RunLog:
         return HelperFrames(self._helpers[index])
 
 
+    def _close_at_exit(self) -> None:
+        """An exit that never closed the log (an error between opening it and the run): the file is
+        finished, saying so, instead of the exit waiting on the writer (a non-daemon child) for ever."""
+        if self.result is None and os.getpid() == self._owner:
+            self.close({"status": "failed", "message": "the process ended without closing its log"}, timeout=10.0)
+
     def close(self, result: dict[str, Any] | None = None, timeout: float = 60.0) -> dict:
         """Send the run's result, tell the writer to finish, wait for it; its counts and metrics."""
         if self.result is not None:
             return self.result
+        atexit.unregister(self._close_at_exit)
         self.flush_frames()
         self._events.put(("__result__", dict(result or {})))
         self._events.put(None)  # the writer stops at this sentinel, after every row and event sent before it

@@ -166,16 +166,16 @@ def fly(autopilot: Autopilot, scenario: Scenario, config: BridgeConfig, out: Pat
     config.url = f"tcp:127.0.0.1:{EMULATED_PORT}" if emulate else autopilot.url
     bridge = HilBridge(scenario, config, out, say)
     fmu = plant_fmu_path(scenario)
-    log = open_sitl_log(scenario, config, bridge, fmu, autopilot, emulate_link=emulate.text if emulate else "")
     ctx = mp.get_context("fork")
     flags = PhysicsFlags(SharedFlag(ctx), SharedFlag(ctx), SharedFlag(ctx), ctx.Value("i", 0, lock=False))
     report_in, report_out = ctx.Pipe(duplex=False)
+    console = bridge.out.with_name(bridge.out.stem + autopilot.console_suffix)
+    log = open_sitl_log(scenario, config, bridge, fmu, autopilot, emulate_link=emulate.text if emulate else "")
     physics = ctx.Process(target=_physics_main, name=autopilot.process_name,
                           args=(autopilot, fmu, scenario, calibration_of(scenario), log, flags, report_out))
-    work = Path(tempfile.mkdtemp(prefix=f"acv-{autopilot.name}-"))
-    console = bridge.out.with_name(bridge.out.stem + autopilot.console_suffix)
-    run, result, final = _Run(), None, {}
-    try:
+    run, result, final, work = _Run(), None, {}, None
+    try:  # from here on, whatever fails, the orderly stop runs and the log is closed
+        work = Path(tempfile.mkdtemp(prefix=f"acv-{autopilot.name}-"))
         physics.start()
         report_out.close()  # the child's end only: a child killed mid-report is an EOF here, never a wait
         run.watch = PhysicsWatch(physics, autopilot.label)
@@ -189,7 +189,8 @@ def fly(autopilot: Autopilot, scenario: Scenario, config: BridgeConfig, out: Pat
         result = bridge.run(log=log, after_ready=lambda link: autopilot.after_ready(link, say))
     finally:
         final = _stop(autopilot, run, physics, flags, report_in, log, bridge, console, say)
-        shutil.rmtree(work, ignore_errors=True)
+        if work is not None:
+            shutil.rmtree(work, ignore_errors=True)
     result.result = final
     say(f"{autopilot.label} console: {console.resolve()}")
     return result

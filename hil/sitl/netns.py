@@ -24,6 +24,7 @@ T = TypeVar("T")
 
 NETNS_ENV = "ACV_SITL_NETNS"
 TEMP_ROOT_ENV = "ACV_SITL_TEMP"  # the folder every temporary file of one run in the namespace lives in
+TEMP_PARENT_ENV = "ACV_SITL_TEMP_PARENT"  # the pid of the process that made it for its child
 
 
 def in_private_netns() -> bool:
@@ -52,7 +53,8 @@ def run_in_private_netns(command: list[str]) -> int:
     # the child gets SIGTERM if we are killed (its orderly stop: neutral, disarmed, the log closed, the folder gone)
     temp = os.environ.get(TEMP_ROOT_ENV) or tempfile.mkdtemp(prefix="acv-sitl-")
     child = subprocess.Popen(dying_with_parent(cmd, signal.SIGTERM), env={**os.environ, NETNS_ENV: "1",
-                                                                          TEMP_ROOT_ENV: temp})
+                                                                          TEMP_ROOT_ENV: temp,
+                                                                          TEMP_PARENT_ENV: str(os.getpid())})
     try:
         while True:
             try:
@@ -71,7 +73,7 @@ def run_namespaced(argv: list[str], flight: Callable[[tuple[str, int] | None], T
     and the command run again inside; its exit status. Inside: `flight(live)`, `live` the
     address the log's Foxglove server takes (None without --foxglove); what it returns."""
     inside = in_private_netns()
-    root = os.environ.get(TEMP_ROOT_ENV) if inside else tempfile.mkdtemp(prefix="acv-sitl-")
+    root = own_temp_root() if inside else tempfile.mkdtemp(prefix="acv-sitl-")
     if root:  # the inner process removes it too, for an outer one killed without a chance to
         os.environ[TEMP_ROOT_ENV] = tempfile.tempdir = root
     try:
@@ -88,6 +90,16 @@ def run_namespaced(argv: list[str], flight: Callable[[tuple[str, int] | None], T
     finally:
         if root:
             shutil.rmtree(root, ignore_errors=True)
+
+
+def own_temp_root() -> str | None:
+    """Inside a namespace, the run's temporary folder: the one the process that made the namespace
+    made for it, or, in a namespace shared by several runs (a bench that flies one after another
+    in its own), a folder of its own inside that one: a run removes only what is its own."""
+    shared = os.environ.get(TEMP_ROOT_ENV)
+    if shared and os.environ.get(TEMP_PARENT_ENV) == str(os.getppid()):
+        return shared
+    return tempfile.mkdtemp(prefix="acv-sitl-", dir=shared if shared and os.path.isdir(shared) else None)
 
 
 def _carry_live_view(port: int) -> None:
