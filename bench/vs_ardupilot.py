@@ -96,6 +96,18 @@ def _second_half(t: np.ndarray, ex: np.ndarray, ey: np.ndarray, duration: float)
     return float(np.sqrt(np.mean(ex[keep] ** 2 + ey[keep] ** 2)))
 
 
+def bridge_errors(ticks: np.ndarray, duration: float) -> tuple[float, float]:
+    """(RMS, radial RMS) over the second half of an `acv sitl` log's ticks with fresh telemetry (a
+    stale tick repeats the sample before), of the position as the bridge got it (the vehicle's
+    LOCAL_POSITION_NED; a controller's x_e, y_e may be of the state it predicted) against the
+    tick's reference: the measure of every row."""
+    keep = (ticks["t"] >= duration / 2) & (ticks["lateness_us"] >= 0)
+    x, y = ticks["x"][keep], ticks["y"][keep]
+    radial = np.hypot(x, y) - RADIUS
+    return (float(np.sqrt(np.mean((x - ticks["x_d"][keep]) ** 2 + (y - ticks["y_d"][keep]) ** 2))),
+            float(np.sqrt(np.mean(radial ** 2))))
+
+
 def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float, float, float]:
     """(RMS second half, the same of the radial error, peak thrust) of `acv sitl --scenario vehicle_sitl`."""
     log = work / "ours.mcap"
@@ -105,13 +117,7 @@ def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float,
     if run.returncode != 0:
         raise SystemExit(f"acv sitl failed ({run.returncode}):\n{run.stdout}\n{run.stderr}")
     ticks = read_run(log).ticks
-    fresh = ticks["lateness_us"] >= 0  # a stale tick (no new telemetry) repeats the previous sample
-    ticks = ticks[fresh]
-    # the measured position against the reference (x_e, y_e are of the state the controller predicted)
-    late = ticks["t"] >= duration / 2
-    radial = np.hypot(ticks["x"][late], ticks["y"][late]) - RADIUS
-    return (_second_half(ticks["t"], ticks["x"] - ticks["x_d"], ticks["y"] - ticks["y_d"], duration),
-            float(np.sqrt(np.mean(radial ** 2))), float(ticks["thrust"].max()))
+    return (*bridge_errors(ticks, duration), float(ticks["thrust"].max()))
 
 
 def corrected_velocity(ref, target: tuple[float, float], position) -> tuple[float, float]:

@@ -25,10 +25,17 @@ rudder turns it through the fan's thrust, not through wheels; (e) also bench/px4
 
 All errors come from PX4's own LOCAL_POSITION_NED (for (a) the bridge's ticks, else this ground
 station's samples at --rate), RMS over the second half: against the reference at the time, and
-as the radial error |p| - 3 m; printed with ours over PX4's best (goal <= 0.5).
+as the radial error |p| - 3 m; printed with ours over PX4's best (goal <= 0.25).
+
+Each route flies once per --seeds seed of the simulated sensors' noise (hil/px4/sensors.py: the
+GNSS's white noise and its wandering bias, the IMU's), the same seeds for every route, so a
+flight of ours and one of PX4's meet the same draw of the estimator's error; the table gives
+each route's mean over the seeds (and its spread), the ratio the mean of the per-seed ratios.
+One seed's flights are not independent samples: the noise is the same draw each time.
 
 Runs itself inside a private network namespace (PX4 listens on 0.0.0.0); needs root.
 usage: python bench/vs_px4.py [--px4 DIR] [--duration 60] [--rate 50] [--routes ours,b,c,d,e] [--spacing 1]
+                             [--seeds 1,2,3]
 """
 
 from __future__ import annotations
@@ -48,13 +55,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.vs_ardupilot import (
     POSITION_ONLY,
-    RADIUS,
     REFERENCE_SPEED,
     STALLED,
     TARGET_HZ,
     VELOCITY_ONLY,
     _acv,
     _tracking,
+    bridge_errors,
     corrected_velocity,
     fly_sampled,
     home,
@@ -82,20 +89,22 @@ ROUTES = {"ours": "(a) ours: acv sitl --autopilot px4 (FxTSMC, MANUAL)",
 OFFBOARD = 6  # PX4's main mode
 
 
-def ours(px4: Path, duration: float, rate: float, work: Path) -> tuple[float, float]:
+def ours(px4: Path, duration: float, rate: float, work: Path, seed: int = 1,
+         scenario: str = "vehicle_px4") -> tuple[float, float]:
     """(RMS second half, the same of the radial error) of `acv sitl --autopilot px4`."""
-    log = work / "ours.mcap"
-    run = subprocess.run(_acv("sitl", "--autopilot", "px4", "--px4", str(px4), "--duration", f"{duration:g}",
-                              "--rate", f"{rate:g}", "--out", str(log)), cwd=ROOT, capture_output=True, text=True,
-                         timeout=duration + 200)
+    log = work / f"ours-{Path(scenario).stem}-{seed}.mcap"
+    given = "--config" if scenario.endswith(".toml") else "--scenario"
+    try:
+        run = subprocess.run(_acv("sitl", "--autopilot", "px4", "--px4", str(px4), "--duration", f"{duration:g}",
+                                  "--rate", f"{rate:g}", "--seed", str(seed), given, scenario, "--out", str(log)),
+                             cwd=ROOT, capture_output=True, text=True, timeout=duration + 200)
+    except subprocess.TimeoutExpired as exc:
+        said = "".join(x.decode(errors="replace") if isinstance(x, bytes) else x or ""
+                       for x in (exc.stdout, exc.stderr))
+        raise SystemExit(f"acv sitl did not end within {duration + 200:g} s; it said:\n{said[-3000:]}") from None
     if run.returncode != 0:
         raise SystemExit(f"acv sitl failed ({run.returncode}):\n{run.stdout}\n{run.stderr}")
-    ticks = read_run(log).ticks
-    ticks = ticks[ticks["lateness_us"] >= 0]  # a stale tick repeats the previous sample
-    late = ticks["t"] >= duration / 2
-    err = np.hypot(ticks["x"] - ticks["x_d"], ticks["y"] - ticks["y_d"])[late]
-    radial = np.hypot(ticks["x"][late], ticks["y"][late]) - RADIUS
-    return float(np.sqrt(np.mean(err ** 2))), float(np.sqrt(np.mean(radial ** 2)))
+    return bridge_errors(read_run(log).ticks, duration)
 
 
 def _until(link: VehicleLink, send, ok, timeout: float, what: str) -> None:
@@ -108,14 +117,16 @@ def _until(link: VehicleLink, send, ok, timeout: float, what: str) -> None:
         link.pump(1.0 / TARGET_HZ)
 
 
-def _fly_px4(px4: Path, duration: float, rate: float, work: Path, route: str, spacing: float = 1.0) -> np.ndarray:
-    """Boot PX4 on `acv px4-physics`, stream OFFBOARD targets of `route` (b, c, d) or upload its
-    mission (e), arm; rows (t, north, east, vn, ve)."""
-    name = Path(tempfile.mkdtemp(dir=work, prefix=f"route-{route}-")).name  # a flight's own, when flown again
+def _fly_px4(px4: Path, duration: float, rate: float, work: Path, route: str, spacing: float = 1.0,
+             seed: int = 1) -> np.ndarray:
+    """Boot PX4 on `acv px4-physics` (its sensors' noise of `seed`), stream OFFBOARD targets of
+    `route` (b, c, d) or upload its mission (e), arm; rows (t, north, east, vn, ve)."""
+    name = Path(tempfile.mkdtemp(dir=work, prefix=f"route-{route}-{seed}-")).name  # a flight's own
     tuning = {**read_parm_file(TUNING), **(read_parm_file(MISSION) if route == "e" else {})}
     instance = free_instance()
     physics = subprocess.Popen(_acv("px4-physics", "--listen", f"127.0.0.1:{4560 + instance}", "--duration",
-                                    f"{duration + 300:g}", "--out", str(work / f"{name}-physics.mcap")), cwd=ROOT,
+                                    f"{duration + 300:g}", "--seed", str(seed),
+                                    "--out", str(work / f"{name}-physics.mcap")), cwd=ROOT,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(2.0)
     proc = start_px4(px4, work / f"{name}-root", work / f"{name}-px4.txt", instance, tuning)
@@ -203,48 +214,67 @@ def main() -> int:
     ap.add_argument("--only", choices=["ours"], help="fly row (a) alone")
     ap.add_argument("--routes", help=f"comma-separated, of {', '.join(ROUTES)} (default: all)")
     ap.add_argument("--spacing", type=float, default=1.0, help="seconds of the reference between (e)'s waypoints")
-    ap.add_argument("--repeat", type=int, default=1, help="fly each route this many times")
+    ap.add_argument("--seeds", default="1", help="the sensors' noise seeds, comma-separated: each route flies "
+                                                 "once per seed (default 1)")
+    ap.add_argument("--scenario", default="vehicle_px4",
+                    help="the scenario row (a) flies: a name or a TOML file (default vehicle_px4)")
     args = ap.parse_args()
     if os.environ.get("ACV_SITL_NETNS") != "1":
         return run_in_private_netns([sys.executable, *sys.argv])
-    px4 = default_px4(args.px4)
-    x0, y0 = load_scenario("vehicle").initial[:2]
     routes = args.routes.split(",") if args.routes else (["ours"] if args.only else list(ROUTES))
-    routes = [r for r in routes for _ in range(args.repeat)]
-    rows = {}  # a route flown again keeps its best flight
+    seeds = [int(x) for x in args.seeds.split(",")]
+    rows = _fly_all(default_px4(args.px4), routes, seeds, args)
+    _report(rows, seeds)
+    return 0
+
+
+def _fly_all(px4: Path, routes: list[str], seeds: list[int], args) -> dict[str, dict[int, tuple[float, float]]]:
+    """route -> seed -> (RMS, radial RMS) of each flight that flew the circle."""
+    x0, y0 = load_scenario("vehicle").initial[:2]
+    rows: dict[str, dict[int, tuple[float, float]]] = {}
     with tempfile.TemporaryDirectory(prefix="acv-vs-px4-") as tmp:
         work = Path(tmp)
-        for route in routes:
-            label = ROUTES[route]
-            try:
-                if route == "ours":
-                    rms, radial = ours(px4, args.duration, args.rate, work)
-                    speed = math.nan
-                else:
-                    rms, radial, speed = _tracking(_fly_px4(px4, args.duration, args.rate, work, route, args.spacing),
-                                                   args.duration, (x0, y0))
-            except SystemExit as exc:
-                print(f"{label}: failed: {exc}", flush=True)
-                continue
-            print(f"{label}: RMS {rms:.3f} m, radial {radial:.3f} m, mean speed {speed:.3f} m/s", flush=True)
-            if speed < STALLED * REFERENCE_SPEED:
-                print(f"  ({route} did not fly the circle: under {STALLED:g} of its speed, left out)", flush=True)
-                continue
-            best = rows.get(route, (rms, radial))
-            rows[route] = (min(rms, best[0]), min(radial, best[1]))
-    print(f"{'':72s} {'RMS 2nd half':>13s} {'radial RMS':>11s}")
-    for route, (rms, radial) in rows.items():
-        print(f"{ROUTES[route]:72s} {rms:10.3f} m {radial:9.3f} m")
+        for seed in seeds:
+            for route in routes:
+                label = f"{ROUTES[route]}, seed {seed}"
+                try:
+                    if route == "ours":
+                        rms, radial = ours(px4, args.duration, args.rate, work, seed, args.scenario)
+                        speed = math.nan
+                    else:
+                        rms, radial, speed = _tracking(_fly_px4(px4, args.duration, args.rate, work, route,
+                                                                args.spacing, seed), args.duration, (x0, y0))
+                except SystemExit as exc:
+                    print(f"{label}: failed: {exc}", flush=True)
+                    continue
+                print(f"{label}: RMS {rms:.3f} m, radial {radial:.3f} m, mean speed {speed:.3f} m/s", flush=True)
+                if speed < STALLED * REFERENCE_SPEED:
+                    print(f"  ({route} did not fly the circle: under {STALLED:g} of its speed, left out)", flush=True)
+                    continue
+                rows.setdefault(route, {})[seed] = (rms, radial)
+    return rows
+
+
+def _report(rows: dict[str, dict[int, tuple[float, float]]], seeds: list[int]) -> None:
+    """Each route's mean over the seeds (min-max), and ours over PX4's best route, seed by seed."""
+    print(f"{'':72s} {'RMS 2nd half':>13s} {'radial RMS':>11s}   over seeds {','.join(map(str, seeds))}")
+    for route, flights in rows.items():
+        rms, radial = np.array(list(flights.values())).T
+        print(f"{ROUTES[route]:72s} {rms.mean():10.3f} m {radial.mean():9.3f} m   "
+              f"({rms.min():.3f}-{rms.max():.3f} m in {len(rms)})")
     theirs = {r: v for r, v in rows.items() if r != "ours"}
-    if "ours" in rows and theirs:
-        timed = {r: v for r, v in theirs.items() if r != "e"}  # a mission keeps no time
-        if timed:
-            best = min(timed, key=lambda r: timed[r][0])
-            print(f"ours / PX4's best on the timed reference ({best}): {rows['ours'][0] / timed[best][0]:.2f} "
-                  "(goal <= 0.5)")
-        best = min(theirs, key=lambda r: theirs[r][1])
-        print(f"ours / PX4's best on the radial error ({best}): {rows['ours'][1] / theirs[best][1]:.2f}")
-    return 0
+    if "ours" not in rows or not theirs:
+        return
+    for measure, routes, what in ((0, {r: v for r, v in theirs.items() if r != "e"}, "the timed reference"),
+                                  (1, theirs, "the radial error")):  # a mission keeps no time
+        if not routes:
+            continue
+        best = min(routes, key=lambda r: np.mean([f[measure] for f in routes[r].values()]))
+        ratios = [rows["ours"][s][measure] / routes[best][s][measure] for s in seeds
+                  if s in rows["ours"] and s in routes[best]]
+        if ratios:
+            print(f"ours / PX4's best on {what} ({best}): {np.mean(ratios):.2f} (seed by seed "
+                  f"{', '.join(f'{x:.2f}' for x in ratios)}; goal <= 0.25)")
 
 
 if __name__ == "__main__":

@@ -106,6 +106,8 @@ CASES = [  # (id, command, scenario file, exit status, message)
     ("vehicle-lat-91", ["vehicle", "--lat", "91"], None, 2, "argument --lat: must be a number in [-90, 90]"),
     ("vehicle-listen", ["vehicle", "--listen", "udpin:1.2.3"], None, 2, "argument --listen"),
     ("sitl-speedup", ["sitl", "--speedup", "0"], None, 2, "argument --speedup"),
+    ("sitl-seed-ardupilot", ["sitl", "--seed", "2"], None, 2, "--seed is for --autopilot px4"),
+    ("sitl-seed-negative", ["sitl", "--autopilot", "px4", "--seed", "-1"], None, 2, "argument --seed"),
     ("replay-missing", ["replay", "{tmp}/nothere.mcap"], None, 2, "no log file at"),
     ("replay-not-mcap", ["replay", "{cfg}"], "duration = 3", 2, "is not a readable MCAP log"),
     ("replay-port-0", ["replay", "{cfg}", "--foxglove", "--port", "0"], "", 2, "argument --port"),

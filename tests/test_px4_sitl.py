@@ -205,6 +205,7 @@ def test_acv_sitl_flies_px4_on_the_fmu(px4_flight):
         assert stage in run.stdout, run.stdout
     record = read_run(log)
     assert {"/acv/tick", "/sitl/plant", "/sitl/controls", "/mavlink/rx", "/mavlink/tx"} <= set(record.counts)
+    assert record.metadata["acv.run"]["sensor_seed"] == 1  # the simulated sensors' noise draw, for a rerun
     ticks, result = record.ticks, record.result()
     assert result["stale_ticks"] <= 0.05 * ticks.size
     late = ticks[ticks["t"] >= FLIGHT_S / 2]

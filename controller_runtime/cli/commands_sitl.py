@@ -110,9 +110,12 @@ def _sitl_scenario(args: argparse.Namespace, emulate):
 def _sitl_refusals(args: argparse.Namespace) -> None:
     """What `acv sitl --autopilot px4` does not take, refused before anything starts."""
     if args.autopilot != "px4":
-        if args.px4:
-            raise UserError("--px4 is for --autopilot px4; ArduPilot's binary is given by --ardupilot")
+        if args.px4 or args.seed is not None:
+            raise UserError(f"{'--px4' if args.px4 else '--seed'} is for --autopilot px4 (ArduPilot's binary is "
+                            "given by --ardupilot, and its SITL simulates its own sensors)")
         return
+    if args.seed is None:
+        args.seed = 1
     for given, name in ((args.ardupilot, "--ardupilot"), (args.emulate_link, "--emulate-link"),
                         (args.param_file, "--param-file"), (args.method == "rc_override", "--method rc_override")):
         if given:
@@ -137,7 +140,7 @@ def _sitl(args: argparse.Namespace) -> int:
                           ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout,
                           failsafe="set")  # the SITL is ours: its failsafe for a silent bridge is set
     config.check()  # every option is refused here, before a namespace or SITL is made
-    autopilot = (Px4Sitl(default_px4(args.px4)) if args.autopilot == "px4" else
+    autopilot = (Px4Sitl(default_px4(args.px4), args.seed) if args.autopilot == "px4" else
                  ArduPilotSitl(default_ardupilot(args.ardupilot), args.speedup, tuple(map(Path, args.param_file))))
     autopilot.check()  # and again inside the namespace, where it runs
 
@@ -164,6 +167,9 @@ def add(sub) -> None:
                           help="ardupilot (default): Rover SITL on the JSON backend; px4: PX4 SITL on "
                                "simulator_mavlink")
     sitl_cmd.add_argument("--px4", help="PX4 SITL folder, bin/px4 and etc/ (default: $ACV_PX4, ../shared/px4-sitl)")
+    sitl_cmd.add_argument("--seed", type=opt.integer(0, 2**31 - 1),
+                          help="px4: the simulated sensors' noise seed (default 1; logged as sensor_seed): flights "
+                               "with other seeds are other draws of the GNSS's and the IMU's noise")
     sitl_cmd.add_argument("--ardupilot", help="ArduPilot Rover SITL binary (default: $ACV_ARDUPILOT, "
                                               "../shared/ardupilot-sitl/ardurover)")
     sitl_cmd.add_argument("--scenario",

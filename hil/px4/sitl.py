@@ -121,9 +121,13 @@ class Px4Sitl(Autopilot):
     channels: ClassVar[list[tuple]] = [sitl_outputs.CONTROLS_CHANNEL]
     url = GCS_URL
 
-    def __init__(self, px4: Path) -> None:
+    def __init__(self, px4: Path, seed: int = 1) -> None:
         self.px4 = Path(px4)
+        self.seed = seed  # of the simulated sensors' noise and biases (hil/px4/sensors.py)
         self.instance: int | None = None
+
+    def metadata(self) -> dict:
+        return {"sensor_seed": self.seed}
 
     @property
     def path(self) -> Path:
@@ -134,7 +138,7 @@ class Px4Sitl(Autopilot):
 
     def serve(self, fmu, scenario, calibration, frames, flags: PhysicsFlags):
         """PX4 served at 1x the wall clock, each step logged with the wall clock."""
-        physics = Px4Physics(fmu, scenario, calibration)
+        physics = Px4Physics(fmu, scenario, calibration, seed=self.seed)
         c = physics.counters
 
         def on_step(t: float, thrust: float, delta: float, out) -> None:
