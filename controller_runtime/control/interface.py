@@ -34,6 +34,8 @@ class Controller(Protocol):
 
     def step(self, t: float, state: list[float], ref: list[float]) -> tuple[float, float, Diagnostics]: ...
 
+    def report(self) -> dict[str, float]: ...
+
 
 class GuidedController:
     """What the controllers share: the control period, the nominal model of eq. (3), the actuator
@@ -49,6 +51,10 @@ class GuidedController:
         self.limits = limits or ActuatorLimits()
         self.guidance = self.make_guidance(params)
         self.diag = Diagnostics()
+
+    def report(self) -> dict[str, float]:
+        """What the run's result says of the controller besides its ticks (the NMPC: its solves)."""
+        return {}
 
     def make_guidance(self, params: Any) -> Any:
         """The guidance law: eqs. (4)-(9) unless a controller brings its own."""

@@ -116,7 +116,7 @@ def run_cosim(scenario: Scenario, out: Path | None = None, realtime: bool = Fals
     control_result = {"status": status, "message": message, "ticks": ticks, "wall_s": wall, "scheduler": rt_note,
                       "tick_loop": executive.tick_loop if executive else "",
                       **stats, "overruns": {t.name: t.overruns for t in executive.tasks} if executive else {}}
-    if executive and hasattr(loop.controller, "report"):
+    if executive:
         control_result.update(loop.controller.report())  # the NMPC's solves: count, failures, time
     result = sink.close(control_result)
     if result.get("error") and status in ("completed", "log_failed"):  # the writer's own words: disk full, ...

@@ -338,7 +338,7 @@ class HilBridge:
                                "counts": dict(self.link.tel.counts) if self.link is not None else {}}
         if self.executive is not None:
             self.control_result["overruns"] = {t.name: t.overruns for t in self.executive.tasks}
-        if self.loop is not None and hasattr(self.loop.controller, "report"):  # the NMPC's solves and plans
+        if self.loop is not None:  # the NMPC's solves and plans
             self.control_result.update(self.loop.controller.report())
         result = self.control_result
         if self.log is not None:
