@@ -2,9 +2,16 @@
 the scenario flown by runtime.link_emulation (the link's delays and EKF3's velocity gain as
 measured, the heading in [-pi, pi], the NMPC's solve taking exactly its plan_budget) and, with
 `--fly N`, N times by `acv sitl` through the real SITL (its solves in the planner process beside
-the 50 Hz loop). RMS position error over the second half, two ways: of the position the controller
-got (the vehicle's own LOCAL_POSITION_NED, its age old, against the reference of the tick: the
-measure of every SITL figure in the docs) and of the plant's true position (/sitl/plant).
+the 50 Hz loop; PX4's flights on sensor noise seeds 1..N). RMS position error over the second
+half, two ways: of the position the controller got (the vehicle's own LOCAL_POSITION_NED, its age
+old, against the reference of the tick: the measure of every SITL figure in the docs) and of the
+plant's true position (/sitl/plant).
+
+Each flight also gets its twin: the same scenario over the same link on the simulated clock with
+that flight's own estimate error replayed tick by tick (log.estimate_error: the autopilot's state
+less the plant's, its ages, noise and bias in it). The twin differs from the flight only in the
+clock, the planner's process and the estimator's response to the flight's own motion, so the
+flight over its twin is what the wall clock costs.
 
 usage: python bench/link_emulation.py [--duration S] [--fly N] [--autopilot ardupilot|px4 ...]
                                       [--controller fxtsmc|nmpc ...] [--write-page]
@@ -20,8 +27,10 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from vs_ardupilot import bridge_errors
 
 from controller_runtime.log import sitl_plant
+from controller_runtime.log.estimate_error import estimate_error
 from controller_runtime.log.reader import read_run
 from controller_runtime.runtime.link_emulation import LINKS, fly
 from controller_runtime.scenario import load_scenario, with_overrides
@@ -32,27 +41,27 @@ SCENARIOS = {("ardupilot", "fxtsmc"): "vehicle_sitl", ("ardupilot", "nmpc"): "ve
              ("px4", "fxtsmc"): "vehicle_px4", ("px4", "nmpc"): "vehicle_px4_nmpc"}
 
 
-def sitl_flight(autopilot: str, scenario: str, duration: float, log: Path) -> dict:
-    """One `acv sitl` flight: both RMS figures over its second half, and its counts."""
+def sitl_flight(autopilot: str, scenario: str, duration: float, log: Path, seed: int = 1) -> dict:
+    """One `acv sitl` flight (PX4's sensors on their noise seed `seed`): both RMS figures over its
+    second half, its counts, and its twin's."""
     cmd = [sys.executable, "-m", "controller_runtime.cli", "sitl", "--autopilot", autopilot, "--scenario", scenario,
-           "--duration", str(duration), "--out", str(log)]
+           "--duration", str(duration), "--out", str(log), *(["--seed", str(seed)] if autopilot == "px4" else [])]
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=duration + 300)
     if done.returncode != 0:
         return {"failed": f"exit {done.returncode}: {done.stdout.strip().splitlines()[-1:]}"}
     record = read_run(log)
     ticks, r = record.ticks, record.result()
-    # the state as the bridge got it (x, y; a controller's x_e, y_e may be of its predicted state), on
-    # the ticks with fresh telemetry (a stale tick repeats the sample before)
+    measured, _ = bridge_errors(ticks, duration)
     keep = (ticks["t"] >= duration / 2) & (ticks["lateness_us"] >= 0)
-    ex, ey = (ticks["x"] - ticks["x_d"])[keep], (ticks["y"] - ticks["y_d"])[keep]
-    measured = math.sqrt(float(np.mean(ex ** 2 + ey ** 2)))
     plant = sitl_plant.table(record.messages.get(sitl_plant.TOPIC, []))
     true = math.nan
     if len(plant):  # the plant's state at each tick's wall-clock time, against the tick's reference
         i = np.clip(np.searchsorted(plant[:, 0], record.tick_log_ns), 0, len(plant) - 1)
         ex, ey = (plant[i, 2] - ticks["x_d"])[keep], (plant[i, 3] - ticks["y_d"])[keep]
         true = math.sqrt(float(np.mean(ex ** 2 + ey ** 2)))
-    return {"measured": measured, "true": true, "missed": r.get("missed_cycles", 0),
+    twin = fly(with_overrides(load_scenario(scenario), rate=RATE, duration=duration), LINKS[autopilot],
+               state_error=estimate_error(record, RATE))
+    return {"measured": measured, "true": true, "twin": twin, "missed": r.get("missed_cycles", 0),
             "overruns": r.get("cycle_overruns", 0), "longest_ms": float(ticks["compute_us"].max()) / 1e3,
             "plans": (f"{r['nmpc_plans_flown']:.0f} flown, {r['nmpc_late_plans']:.0f} late, solve "
                       f"{r['nmpc_solve_mean_us'] / 1e3:.0f} ms mean" if "nmpc_plans_flown" in r else "")}
@@ -81,11 +90,16 @@ def main() -> None:
                 print(f"{row} emulated link, simulated clock | {emulated.rms_as_measured:.3f} | {emulated.rms:.3f} | "
                       f"| {plans} |", flush=True)
                 for k in range(args.fly):
-                    f = sitl_flight(autopilot, name, args.duration, Path(tmp) / f"{autopilot}-{controller}-{k}.mcap")
+                    f = sitl_flight(autopilot, name, args.duration, Path(tmp) / f"{autopilot}-{controller}-{k}.mcap",
+                                    seed=k + 1)
                     if "failed" in f:
                         print(f"{row} acv sitl {k + 1} | {f['failed']} | | | |", flush=True)
                         continue
-                    ratio = f"{f['measured'] / emulated.rms_as_measured:.2f}x, {f['true'] / emulated.rms:.2f}x"
+                    twin = f["twin"]
+                    print(f"{row} its twin (simulated clock, its estimate error replayed) | "
+                          f"{twin.rms_as_measured:.3f} | {twin.rms:.3f} | | |", flush=True)
+                    ratio = (f"{f['measured'] / twin.rms_as_measured:.2f}x its twin, "
+                             f"{f['measured'] / emulated.rms_as_measured:.2f}x the emulated link")
                     print(f"{row} acv sitl {k + 1} ({ratio}) | {f['measured']:.3f} | {f['true']:.3f} | {f['overruns']} "
                           f"overruns, {f['missed']} missed, longest {f['longest_ms']:.1f} ms | {f['plans']} |",
                           flush=True)

@@ -65,8 +65,12 @@ class LinkFlight:
     report: dict = field(default_factory=dict)
 
 
-def fly(scenario: Scenario, link: Link, duration: float | None = None) -> LinkFlight:
-    """The scenario's closed loop over `link` for `duration` s (the scenario's when None)."""
+def fly(scenario: Scenario, link: Link, duration: float | None = None,
+        state_error: np.ndarray | None = None) -> LinkFlight:
+    """The scenario's closed loop over `link` for `duration` s (the scenario's when None);
+    `state_error` (a row of x, y, theta, u, v, r per control tick: log.estimate_error of a
+    flight) is added to the plant's current state in place of the link's ages and velocity gain,
+    which that error holds already."""
     duration = scenario.duration if duration is None else duration
     loop = ClosedLoop(scenario)
     loop.reset()
@@ -76,7 +80,8 @@ def fly(scenario: Scenario, link: Link, duration: float | None = None) -> LinkFl
         raise ValueError(f"the physics rate ({link.physics_hz:g} Hz) must be a whole multiple of the control rate "
                          f"({scenario.rate:g} Hz)")
     sub = round(sub)
-    ages = [round(link.ages[c] * link.physics_hz) for c in COMPONENTS]
+    ages = [0 if state_error is not None else round(link.ages[c] * link.physics_hz) for c in COMPONENTS]
+    speed_gain = 1.0 if state_error is not None else link.speed_gain
     seen: collections.deque = collections.deque(maxlen=max(ages) + 1)  # the plant's past, newest last
     queues: tuple[collections.deque, collections.deque] = (collections.deque(), collections.deque())
     applied, errors, measured_errors, at_limit = [0.0, 0.0], [], [], 0
@@ -88,9 +93,11 @@ def fly(scenario: Scenario, link: Link, duration: float | None = None) -> LinkFl
             seen.append(out)
             if k % sub == 0:
                 state = [seen[max(0, len(seen) - 1 - age)][i] for i, age in enumerate(ages)]
-                measured = complex(state[3], state[4]) * link.speed_gain
+                measured = complex(state[3], state[4]) * speed_gain
                 state[2] = math.remainder(state[2], math.tau)  # a heading as an autopilot reports it, in [-pi, pi]
                 state[3], state[4] = measured.real, measured.imag
+                if state_error is not None and k // sub < len(state_error):
+                    state = [a + b for a, b in zip(state, state_error[k // sub].tolist(), strict=True)]
                 thrust, delta, _ = loop.command(k // sub, t, state)
                 queues[0].append((t + link.thrust_late, thrust))
                 queues[1].append((t + link.rudder_late, delta))
@@ -103,7 +110,7 @@ def fly(scenario: Scenario, link: Link, duration: float | None = None) -> LinkFl
                     applied[i] = queue.popleft()[1]
             plant.set_inputs(*applied)
             plant.advance_to((k + 1) * h)
-    report = loop.controller.report() if hasattr(loop.controller, "report") else {}
+    report = loop.controller.report()
     return LinkFlight(_rms(errors), _rms(measured_errors), at_limit / len(errors), report)
 
 
