@@ -101,10 +101,10 @@ def bridge_errors(ticks: np.ndarray, duration: float) -> tuple[float, float]:
     stale tick repeats the sample before), of the position as the bridge got it (the vehicle's
     LOCAL_POSITION_NED; a controller's x_e, y_e may be of the state it predicted) against the
     tick's reference: the measure of every row."""
-    keep = (ticks["t"] >= duration / 2) & (ticks["lateness_us"] >= 0)
-    x, y = ticks["x"][keep], ticks["y"][keep]
-    radial = np.hypot(x, y) - RADIUS
-    return (float(np.sqrt(np.mean((x - ticks["x_d"][keep]) ** 2 + (y - ticks["y_d"][keep]) ** 2))),
+    t = ticks[ticks["lateness_us"] >= 0]
+    late = t["t"] >= duration / 2
+    radial = np.hypot(t["x"][late], t["y"][late]) - RADIUS
+    return (_second_half(t["t"], t["x"] - t["x_d"], t["y"] - t["y_d"], duration),
             float(np.sqrt(np.mean(radial ** 2))))
 
 

@@ -32,26 +32,21 @@ def _replay(path, capsys) -> tuple[int, str]:
     return status, out + err
 
 
-def _chunk_data_spans(path) -> list[tuple[int, int]]:
-    with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
-    return [(i.chunk_start_offset + 60, i.chunk_start_offset + i.chunk_length) for i in summary.chunk_indexes]
-
-
-def _tick_chunks(path) -> list[tuple[int, int]]:
-    """The data spans of the chunks that hold ticks: which chunks do depends on when the writer
-    flushed, so on the machine's load (a middle chunk of scenes and transforms alone was seen)."""
+def _chunk_data_spans(path, ticks: bool = False) -> list[tuple[int, int]]:
+    """The data spans of the log's chunks (with `ticks`, of those that hold ticks: which do depends
+    on when the writer flushed, so on the machine's load; a middle chunk of scenes and transforms
+    alone was seen)."""
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
     tick = next(c.id for c in summary.channels.values() if c.topic == "/acv/tick")
     return [(i.chunk_start_offset + 60, i.chunk_start_offset + i.chunk_length) for i in summary.chunk_indexes
-            if tick in i.message_index_offsets]
+            if not ticks or tick in i.message_index_offsets]
 
 
 def _flip_in_middle_chunk(path, out, ticks: bool = False) -> int:
     """A copy of the log at `out` with one bit flipped inside its middle chunk (of those that hold
     ticks, with `ticks`); how many such chunks the log has."""
-    spans = _tick_chunks(path) if ticks else _chunk_data_spans(path)
+    spans = _chunk_data_spans(path, ticks)
     start, end = spans[len(spans) // 2]
     flipped = bytearray(path.read_bytes())
     flipped[(start + end) // 2] ^= 0x10
@@ -174,7 +169,7 @@ def test_a_skipped_chunk_is_a_gap_in_verify_not_a_false_divergence(log, tmp_path
     it held are read from the summary's copies; the damage is named once, as the chunk's."""
     path, data, original = log
     bad = tmp_path / "gap.mcap"
-    spans, ticks = _chunk_data_spans(path), _tick_chunks(path)
+    spans, ticks = _chunk_data_spans(path), _chunk_data_spans(path, ticks=True)
     assert len(spans) > len(ticks) >= 1  # the first chunk holds the schemas and channels, no ticks
     for span in spans:
         flipped = bytearray(data)

@@ -114,8 +114,6 @@ def _sitl_refusals(args: argparse.Namespace) -> None:
             raise UserError(f"{'--px4' if args.px4 else '--seed'} is for --autopilot px4 (ArduPilot's binary is "
                             "given by --ardupilot, and its SITL simulates its own sensors)")
         return
-    if args.seed is None:
-        args.seed = 1
     for given, name in ((args.ardupilot, "--ardupilot"), (args.emulate_link, "--emulate-link"),
                         (args.param_file, "--param-file"), (args.method == "rc_override", "--method rc_override")):
         if given:
@@ -140,7 +138,7 @@ def _sitl(args: argparse.Namespace) -> int:
                           ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout,
                           failsafe="set")  # the SITL is ours: its failsafe for a silent bridge is set
     config.check()  # every option is refused here, before a namespace or SITL is made
-    autopilot = (Px4Sitl(default_px4(args.px4), args.seed) if args.autopilot == "px4" else
+    autopilot = (Px4Sitl(default_px4(args.px4), 1 if args.seed is None else args.seed) if args.autopilot == "px4" else
                  ArduPilotSitl(default_ardupilot(args.ardupilot), args.speedup, tuple(map(Path, args.param_file))))
     autopilot.check()  # and again inside the namespace, where it runs
 

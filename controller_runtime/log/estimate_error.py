@@ -22,15 +22,14 @@ def estimate_error(record: RunRecord, rate: float) -> np.ndarray:
     log's last tick; ticks without fresh telemetry (and any the run skipped) take the error of
     the tick before. The heading's error is wrapped to [-pi, pi)."""
     plant = sitl_plant.table(record.messages.get(sitl_plant.TOPIC, []))
-    ticks = record.ticks[record.ticks["lateness_us"] != STALE]
-    fresh = record.tick_log_ns[record.ticks["lateness_us"] != STALE]
+    fresh = record.ticks["lateness_us"] != STALE
+    ticks, log_ns = record.ticks[fresh], record.tick_log_ns[fresh]
     if len(plant) < 2 or not ticks.size:
         raise UserError(f"{record.path}: the estimate's error needs an `acv sitl` log (ticks and /sitl/plant)")
-    truth = np.column_stack([np.interp(fresh, plant[:, 0], plant[:, 2 + i]) for i in range(6)])
+    truth = np.column_stack([np.interp(log_ns, plant[:, 0], plant[:, 2 + i]) for i in range(6)])
     err = np.column_stack([ticks[name] for name in sitl_plant.FIELDS[1:7]]) - truth  # x, y, theta, u, v, r
     err[:, 2] = np.remainder(err[:, 2] + math.pi, 2.0 * math.pi) - math.pi
     k = np.round(ticks["t"] * rate).astype(np.int64)
-    rows = np.zeros((int(k.max()) + 1, 6))
-    rows[k] = err
-    held = np.maximum.accumulate(np.where(np.isin(np.arange(len(rows)), k), np.arange(len(rows)), 0))
-    return rows[held]
+    rows, seen = np.zeros((int(k.max()) + 1, 6)), np.zeros(int(k.max()) + 1, dtype=bool)
+    rows[k], seen[k] = err, True
+    return rows[np.maximum.accumulate(np.where(seen, np.arange(len(rows)), 0))]  # each tick the last fresh one

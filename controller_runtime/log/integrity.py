@@ -48,10 +48,14 @@ def summary_damage(f, size: int) -> str:
     return "" if zlib.crc32(covered) == stored else "summary CRC mismatch: the summary section is damaged"
 
 
+def chunk_key(chunk) -> ChunkKey:
+    """What identifies a chunk, read from its Chunk record or from its Chunk Index."""
+    return chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size
+
+
 def chunk_keys(summary) -> list[ChunkKey]:
     """The chunks of the summary's Chunk Index records, in the order they lie in the file."""
-    return [(c.message_start_time, c.message_end_time, c.uncompressed_size)
-            for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)]
+    return [chunk_key(c) for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)]
 
 
 def against_summary(path: Path, summary, summary_error: str, indexed: list[ChunkKey], chunks: list[ChunkKey],

@@ -22,7 +22,7 @@ from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from zstandard import ZstdError
 
 from controller_runtime.errors import UserError
-from controller_runtime.log.integrity import against_summary, chunk_keys
+from controller_runtime.log.integrity import against_summary, chunk_key, chunk_keys
 from controller_runtime.log.messages import CDR_LE, TICK_DTYPE, TICK_TOPIC
 
 RECORD_SIZE_LIMIT = 256 << 20  # no record of ours comes near this; a corrupt length must not allocate GBs
@@ -171,7 +171,7 @@ class LogStream:
             self.damaged.append(f"{size - end} bytes after the end of the log ({what}: appended, not read)")
 
     def _chunk(self, chunk: Chunk) -> Iterator[Ticks | Other]:
-        key, at = (chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size), len(self._chunks)
+        key, at = chunk_key(chunk), len(self._chunks)
         self._chunks.append(key)
         if self._indexed is not None and (at >= len(self._indexed) or self._indexed[at] != key) and \
                 not self._misplaced:  # said once, as it is met
@@ -194,8 +194,7 @@ class LogStream:
         if self._summary is None:
             return True
         ticks = {cid for cid, ch in self._summary.channels.items() if ch.topic == TICK_TOPIC}
-        found = [c for c in self._summary.chunk_indexes
-                 if (c.message_start_time, c.message_end_time, c.uncompressed_size) == key]
+        found = [c for c in self._summary.chunk_indexes if chunk_key(c) == key]
         return len(found) != 1 or not ticks or bool(ticks & set(found[0].message_index_offsets))
 
     def _records_of(self, records) -> Iterator[Ticks | Other]:

@@ -92,7 +92,7 @@ def run_namespaced(argv: list[str], flight: Callable[[tuple[str, int] | None], T
             shutil.rmtree(root, ignore_errors=True)
 
 
-def own_temp_root() -> str | None:
+def own_temp_root() -> str:
     """Inside a namespace, the run's temporary folder: the one the process that made the namespace
     made for it, or, in a namespace shared by several runs (a bench that flies one after another
     in its own), a folder of its own inside that one: a run removes only what is its own."""
