@@ -10,6 +10,9 @@ usage: python bench/loop_export.py [--scenario paper_circle --scenario paper ...
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import re
 import tempfile
 from pathlib import Path
 
@@ -39,6 +42,14 @@ def _row(master: str, name: str, ticks, x, y, shift: int) -> str:
             f"{np.sqrt(np.mean(track[half] ** 2)):.2g} m (acv sim {np.sqrt(np.mean(sim_track ** 2)):.2g} m) |")
 
 
+def _ended(fmu_log: str, exc: Exception) -> str:
+    """How a master's run ended, from the controller FMU's log (it names the time of a diverged loop)."""
+    diverged = re.search(r"the command at t = ([0-9.]+) s .*the loop diverged", fmu_log)
+    if diverged:
+        return f"diverges at t = {float(diverged.group(1)):g} s (the controller FMU refuses the command)"
+    return f"{exc}: {fmu_log.strip().splitlines()[-1] if fmu_log.strip() else 'the FMUs logged nothing'}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", action="append", help="built-in scenario (default: paper and paper_circle)")
@@ -56,11 +67,13 @@ def main() -> None:
             res = simulate_fmu(str(loop), stop_time=scenario.duration, output_interval=h, output=["plant.x", "plant.y"])
             print(_row("FMPy container", name, ticks, res["plant.x"], res["plant.y"], 0))
             ssp = write_ssp(scenario, work / f"{name}.ssp")
+            fmu_log = io.StringIO()  # fmpy prints the FMUs' log messages
             try:
-                res = simulate_ssp(str(ssp), stop_time=scenario.duration, step_size=h,
-                                   parameter_set=read_ssv(str(ssp), resource=PARAMETERS))
+                with contextlib.redirect_stdout(fmu_log):
+                    res = simulate_ssp(str(ssp), stop_time=scenario.duration, step_size=h,
+                                       parameter_set=read_ssv(str(ssp), resource=PARAMETERS))
             except FMICallException as exc:
-                print(f"| FMPy SSP master (Jacobi) | {name} | {exc} (the controller FMU's log says when) | | |")
+                print(f"| FMPy SSP master (Jacobi) | {name} | {_ended(fmu_log.getvalue(), exc)} | | | | |")
                 continue
             print(_row("FMPy SSP master (Jacobi)", name, ticks, res["plant.x"], res["plant.y"], 1))
 

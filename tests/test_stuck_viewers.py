@@ -1,5 +1,5 @@
 """A viewer never costs a run anything (log/live.py, log/replay.py): Foxglove clients that
-subscribe to everything and then never read (tests/helpers/stuck_viewer.py) watch a 120 s wall-clock run
+subscribe to everything and then never read (tests/helpers/stuck_viewer.py) watch a 30 s wall-clock run
 and a replay. The live run completes with its log whole and the clients counted in acv.result;
 the replay ends within 30 s of the log's end, and at once on Ctrl-C."""
 
@@ -21,7 +21,7 @@ from controller_runtime.log.reader import read_run
 
 pytestmark = pytest.mark.slow  # real-time runs of tens of seconds
 
-LIVE_S = 120.0
+LIVE_S = 30.0  # s: the 4 KiB receive window backs the server up within a second; 30 s is many backlogs over
 
 
 def _stuck(port: int, hold: float) -> subprocess.Popen:
