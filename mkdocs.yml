@@ -64,6 +64,7 @@ nav:
       - Replay speed: results/replay.md
       - Sweeps on Dask: results/sweep.md
       - Other exporters' plant FMUs: results/plant_fmus.md
+      - The RK4 step inside acv identify: results/identify_step.md
       - Where Theorem 3 holds: region_of_attraction.md
   - Developing: development.md
   - Changelog: changelog.md

@@ -39,7 +39,7 @@ IDENTIFIABLE = 0.2  # a 95 % half-width beyond 20 % of the value: not determined
 NOISE_FLOOR = 1e-3  # of each state's spread: the least noise level the weights and the intervals assume
 NOISE_FLOOR_SI = 1e-4  # m, rad, m/s, rad/s: and at least this (a state that never moves has no spread)
 Z95 = 1.959964
-FIT_STEP = 1e-3  # s: the largest RK4 step the plant FMU takes inside the fit's simulations
+FIT_STEP = 5e-3  # s: the plant FMU's RK4 step inside the fit's simulations (bench/identify_step.py)
 
 
 @dataclass
@@ -181,7 +181,7 @@ def simulate(fmu_path, base: dict, values: dict[str, float], win: Window, x0: np
     from controller_runtime.runtime.plant_fmu import PlantFMU
 
     params = {**base, **values, **{f"{n}0": float(x) for n, x in zip(STATE_NAMES, x0, strict=True)}}
-    if "h_internal" in params:  # the plant FMU's own RK4 step: 1 ms agrees with 0.1 ms to 1e-13 here, 13 x faster
+    if "h_internal" in params:  # 5 ms agrees with the scenario's 0.1 ms to 2e-11 m here, 7 x faster
         params["h_internal"] = max(params["h_internal"], FIT_STEP)
     out = np.empty_like(win.state)
     change_t, cmd = win.change_t, win.change_cmd
