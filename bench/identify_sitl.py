@@ -4,7 +4,13 @@ know (mass x1.3, friction x0.7), then `acv identify` fits its log, ArduPilot's E
 measurement. Prints each parameter against the plant's, and the validation. Needs ArduPilot SITL
 (ACV_ARDUPILOT or ../shared/ardupilot-sitl) and a network namespace (root).
 
-usage: python bench/identify_sitl.py [--duration S] [--coast S --coast-every S] [--keep DIR]"""
+Then the fitted plant open loop: driven by the flight's last OPEN_LOOP_S seconds of commands (as
+sent, each the run's command delay later) from the plant's true state, against the path the plant
+flew (/sitl/plant); beside it the nominal plant and the true one (what the command path alone costs).
+`--log LOG --fitted CRAFT.toml` does that part alone on a kept flight.
+
+usage: python bench/identify_sitl.py [--duration S] [--coast S --coast-every S] [--keep DIR]
+       python bench/identify_sitl.py --log LOG.mcap --fitted CRAFT.toml"""
 
 from __future__ import annotations
 
@@ -28,17 +34,64 @@ yaw_rate = 0.05
 mass = 1.3
 friction = 0.7
 """
+OPEN_LOOP_S = 20.0
 TRUTH = {"m": 0.585 * 1.3, "J": 0.01 * 1.3, "d_u": 0.07, "d_v": 0.14, "d_r": 0.0035, "d_us": 0.007, "d_vs": 0.007,
          "d_rs": 0.00035}
 
 
+def open_loop(log: Path, fitted: Path, seconds: float = OPEN_LOOP_S) -> None:
+    """Each plant driven open loop by the log's last `seconds` of commands from the true state."""
+    import numpy as np
+
+    from controller_runtime.identify import fit, report
+    from controller_runtime.identify.flight_data import Flight, Segment, read_flight
+    from controller_runtime.log import sitl_plant
+    from controller_runtime.log.reader import read_run
+    from controller_runtime.runtime.plants import plant_fmu_path
+    from controller_runtime.scenario import load_scenario
+
+    flight = read_flight([log])
+    seg = flight.segments[-1]
+    last = seg.t >= seg.t[-1] - seconds
+    part = Segment(seg.t[last], seg.state[last], seg.commands[last], seg.source)
+    win = fit.windows(Flight(flight.scenario, [part], flight.command_delay, flight.rate), seconds + 1.0)[0]
+    record = read_run(log)
+    table = sitl_plant.table(record.messages[sitl_plant.TOPIC])
+    log_ns = record.tick_log_ns[np.isin(record.ticks["t"], win.t)]
+    truth = np.column_stack([np.interp(log_ns, table[:, 0], table[:, 2 + i]) for i in range(6)])
+    # the inputs the plant had: each physics row's (thrust, delta) over the step that ends at it, in tick time
+    tick_t = table[:, 1] - np.median(np.interp(record.tick_log_ns, table[:, 0], table[:, 1]) - record.ticks["t"])
+    inside = np.flatnonzero((tick_t > win.t[0]) & (tick_t <= win.t[-1] + 0.1))
+    applied = fit.Window(win.t, win.state, np.concatenate([[win.t[0]], tick_t[inside[:-1]]]), table[inside, 8:10])
+    plants = {"fitted": load_scenario(config=fitted), "nominal": report.nominal_scenario(flight.scenario),
+              "true (the flown plant)": flight.scenario}
+    print(f"open loop over the last {win.t[-1] - win.t[0]:.1f} s of commands, from the true state, against the "
+          "flown path (largest position error; RMS):")
+    print(f"  {'plant':<24}{'the commands applied':>24}{'the commands sent':>24}")
+    for name, scenario in plants.items():
+        row = []
+        for w in (applied, win):
+            sim = fit.simulate(plant_fmu_path(scenario), scenario.plant_parameters(), {}, w, truth[0])
+            d = np.hypot(sim[:, 0] - truth[:, 0], sim[:, 1] - truth[:, 1])
+            row.append(f"{d.max():.3f} m; {np.sqrt(np.mean(d ** 2)):.3f} m")
+        print(f"  {name:<24}{row[0]:>24}{row[1]:>24}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--log", type=Path, help="a kept flight: only the open-loop check (with --fitted)")
+    parser.add_argument("--fitted", type=Path, help="the scenario acv identify wrote for --log")
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--coast", type=float, default=0.0, help="[excitation] coast: coast-downs of S seconds")
     parser.add_argument("--coast-every", type=float, default=12.0, help="[excitation] coast_every [s] (default 12)")
     parser.add_argument("--keep", type=Path, help="a folder to keep the flight's log and the fitted scenario in")
     args = parser.parse_args()
+    sys.path.insert(0, str(ROOT))
+    if args.log or args.fitted:
+        if not (args.log and args.fitted):
+            parser.error("--log and --fitted go together")
+        open_loop(args.log, args.fitted)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
@@ -63,6 +116,7 @@ def main() -> None:
         for name, truth in TRUTH.items():
             value = getattr(fitted, name)
             print(f"{name:<10}{truth:>12.5g}{value:>12.5g}{(value - truth) / truth:>+10.1%}")
+        open_loop(folder / "flight.mcap", folder / "craft.toml")
 
 
 if __name__ == "__main__":
