@@ -2,9 +2,9 @@
 over the second half of the run: the true speed, the speed of the estimate's own positions
 (LOCAL_POSITION_NED x, y differenced), the velocity it reports (vx, vy), and the angle between
 those two, and GPS_RAW_INT's speed where it was streamed (in whole cm/s, as ArduPilot sends it);
-then what the controller was given: its u, v, r against the plant's at each tick's log time
-(the spread of the difference about its mean: the estimate's noise), and the rudder's share of
-the ticks at a stop.
+its yaw (ATTITUDE) against the plant's heading, mean and spread; then what the controller was
+given: its u, v, r against the plant's at each tick's log time (the spread of the difference about
+its mean: the estimate's noise), and the rudder's share of the ticks at a stop.
 
     python bench/ekf_velocity.py LOG.mcap
 """
@@ -39,13 +39,15 @@ def main(path: str) -> int:
         return 2
     parser = mavlink.MAVLink(None)
     parser.robust_parsing = True
-    lpn, gps = [], []
-    for _, data in record.messages.get("/mavlink/rx", []):
+    lpn, gps, yaw = [], [], []
+    for log_ns, data in record.messages.get("/mavlink/rx", []):
         for m in parser.parse_buffer(mavlink_frames.decode(data)[1]) or []:
             if m.get_type() == "LOCAL_POSITION_NED":
                 lpn.append((m.time_boot_ms / 1e3, m.x, m.y, m.vx, m.vy))
             elif m.get_type() == "GPS_RAW_INT":
                 gps.append(m.vel / 100.0)
+            elif m.get_type() == "ATTITUDE":
+                yaw.append((log_ns, m.yaw))
     lpn = np.array(lpn)
     dt = np.diff(lpn[:, 0])
     ok = dt > 0
@@ -64,6 +66,11 @@ def main(path: str) -> int:
     if gps:
         print(f"  GPS_RAW_INT's speed                     {np.median(gps[len(gps) // 2:]):.4f} m/s (whole cm/s: "
               "ArduPilot truncates, so up to 0.01 low)")
+    if yaw:
+        y = np.array(yaw[len(yaw) // 2:], dtype=float)  # log ns, NED yaw (clockwise from north)
+        heading = np.interp(y[:, 0], table[:, 0], np.unwrap(table[:, 4]))  # counter-clockwise from east
+        err = np.degrees(np.angle(np.exp(1j * (y[:, 1] - (np.pi / 2 - heading)))))
+        print(f"  its yaw (ATTITUDE) less the plant's    {err.mean():+.2f} deg, spread {err.std():.2f} deg")
     ticks = record.ticks
     fresh = (ticks["t"] >= 0.5 * (ticks["t"][0] + ticks["t"][-1])) & (ticks["lateness_us"] >= 0)
     spread = {name: float(np.std((ticks[name] - np.interp(record.tick_log_ns, table[:, 0], table[:, col]))[fresh]))
