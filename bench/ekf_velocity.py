@@ -51,8 +51,8 @@ def _against_truth(record, table: np.ndarray, yaw: np.ndarray) -> None:
         print(f"  its yaw (ATTITUDE) less the plant's     {err.mean():+.2f} deg, spread {err.std():.2f} deg")
     ticks = record.ticks
     fresh = (ticks["t"] >= 0.5 * (ticks["t"][0] + ticks["t"][-1])) & (ticks["lateness_us"] >= 0)
-    spread = {name: float(np.std((ticks[name] - np.interp(record.tick_log_ns, table[:, 0], table[:, col]))[fresh]))
-              for name, col in (("u", 5), ("v", 6), ("r", 7))}
+    truth = sitl_plant.state_at(table, record.tick_log_ns)
+    spread = {name: float(np.std((ticks[name] - truth[:, col])[fresh])) for name, col in (("u", 3), ("v", 4), ("r", 5))}
     print(f"  the controller's u, v, r less the plant's: spread {spread['u']:.4f}, {spread['v']:.4f} m/s, "
           f"{spread['r']:.4f} rad/s; the rudder at +-0.5 rad (the vehicle scenarios' stop) on "
           f"{np.mean(np.abs(ticks['delta'][fresh]) >= 0.5 - 1e-9):.1%} of the ticks")

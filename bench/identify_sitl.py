@@ -58,7 +58,7 @@ def open_loop(log: Path, fitted: Path, seconds: float = OPEN_LOOP_S) -> None:
     record = read_run(log)
     table = sitl_plant.table(record.messages[sitl_plant.TOPIC])
     log_ns = record.tick_log_ns[np.isin(record.ticks["t"], win.t)]
-    truth = np.column_stack([np.interp(log_ns, table[:, 0], table[:, 2 + i]) for i in range(6)])
+    truth = sitl_plant.state_at(table, log_ns)
     # the inputs the plant had: each physics row's (thrust, delta) over the step that ends at it, in tick time
     tick_t = table[:, 1] - np.median(np.interp(record.tick_log_ns, table[:, 0], table[:, 1]) - record.ticks["t"])
     inside = np.flatnonzero((tick_t > win.t[0]) & (tick_t <= win.t[-1] + 0.1))

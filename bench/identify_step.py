@@ -12,7 +12,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import msgspec
 import numpy as np
 
 from controller_runtime.identify import fit, report
@@ -33,7 +32,6 @@ def main() -> None:
                                                         "model_mismatch.friction": 0.7})
         flight = read_flight([run_cosim(scenario, Path(tmp) / "identify.mcap").log_path])
     nominal_sc = report.nominal_scenario(flight.scenario)
-    values = {k: v for k, v in msgspec.structs.asdict(nominal_sc.vehicle).items() if k in fit.PARAMETERS}
     base, fmu = nominal_sc.plant_parameters(), plant_fmu_path(nominal_sc)
     wins = fit.windows(flight)[:args.windows]
     x0 = [fit.initial_state(w, flight.ages) for w in wins]
@@ -44,7 +42,7 @@ def main() -> None:
     for step in STEPS:
         fit.FIT_STEP = step
         started = time.perf_counter()
-        states = np.vstack([fit.simulate(fmu, base, values, w, x) for w, x in zip(wins, x0, strict=True)])
+        states = np.vstack([fit.simulate(fmu, base, {}, w, x) for w, x in zip(wins, x0, strict=True)])
         took = (time.perf_counter() - started) / len(wins)
         reference = states if reference is None else reference
         print(f"| {step * 1e3:g} ms | {took * 1e3:.1f} | {np.abs(states - reference).max():.1e} |")

@@ -26,7 +26,7 @@ def estimate_error(record: RunRecord, rate: float) -> np.ndarray:
     ticks, log_ns = record.ticks[fresh], record.tick_log_ns[fresh]
     if len(plant) < 2 or not ticks.size:
         raise UserError(f"{record.path}: the estimate's error needs an `acv sitl` log (ticks and /sitl/plant)")
-    truth = np.column_stack([np.interp(log_ns, plant[:, 0], plant[:, 2 + i]) for i in range(6)])
+    truth = sitl_plant.state_at(plant, log_ns)
     err = np.column_stack([ticks[name] for name in sitl_plant.FIELDS[1:7]]) - truth  # x, y, theta, u, v, r
     err[:, 2] = np.remainder(err[:, 2] + math.pi, 2.0 * math.pi) - math.pi
     k = np.round(ticks["t"] * rate).astype(np.int64)

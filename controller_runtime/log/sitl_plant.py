@@ -35,3 +35,8 @@ def table(messages: Iterable[tuple[int, bytes]]) -> np.ndarray:
     """(log ns, *FIELDS) a row per (log ns, data) message, as floats."""
     rows = [(ns, *decode(data)) for ns, data in messages]
     return np.array(rows, dtype=float).reshape(len(rows), 1 + len(FIELDS))
+
+
+def state_at(plant: np.ndarray, log_ns: np.ndarray) -> np.ndarray:
+    """The plant's true (x, y, theta, u, v, r) at each of `log_ns`, interpolated in a `table`."""
+    return np.column_stack([np.interp(log_ns, plant[:, 0], plant[:, 2 + i]) for i in range(6)])
