@@ -51,9 +51,10 @@ fmitools:
 		    DEBIAN_FRONTEND=noninteractive apt-get install -y -q $(FMUSIM_LIBS) >> $(VENV)/apt-fmitools.log 2>&1) \
 		|| echo "fmusim's libraries could not be installed: the tests that run fmusim will skip"; } || true
 
-# Two pytest workers, each module on one (a module's autopilot boots once): most of the suite
-# waits on wall-clock flights, so two halve its time even on two CPUs. The 20 slowest tests are listed.
-TEST_WORKERS ?= 2
+# Three pytest workers, each module on one (a module's autopilot boots once): most of the suite
+# waits on wall-clock flights, so on a 2-CPU VM two workers keep 1.2 CPUs busy and three 1.6
+# (16.2 against 12.9 minutes, /usr/bin/time on the whole suite). The 20 slowest tests are listed.
+TEST_WORKERS ?= 3
 test: fmu lint jsdeps fmitools
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope --durations=20
 
