@@ -77,6 +77,16 @@ def open_loop(log: Path, fitted: Path, seconds: float = OPEN_LOOP_S) -> None:
         print(f"  {name:<24}{row[0]:>24}{row[1]:>24}")
 
 
+def _intervals(report: str) -> dict[str, float]:
+    """Each fitted parameter's 95 % half-width from acv identify's table (held ones have none)."""
+    out = {}
+    for line in report.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[0] in TRUTH:
+            out[parts[0]] = float(parts[2])
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--log", type=Path, help="a kept flight: only the open-loop check (with --fitted)")
@@ -112,10 +122,12 @@ def main() -> None:
         from controller_runtime.scenario import load_scenario
 
         fitted = load_scenario(config=folder / "craft.toml").vehicle
-        print(f"{'parameter':<10}{'plant':>12}{'fitted':>12}{'error':>10}")
+        half = _intervals(fit.stdout)
+        print(f"{'parameter':<10}{'plant':>12}{'fitted':>12}{'error':>10}  the plant within the 95 % interval")
         for name, truth in TRUTH.items():
             value = getattr(fitted, name)
-            print(f"{name:<10}{truth:>12.5g}{value:>12.5g}{(value - truth) / truth:>+10.1%}")
+            within = "held" if name not in half else ("yes" if abs(value - truth) <= half[name] else "no")
+            print(f"{name:<10}{truth:>12.5g}{value:>12.5g}{(value - truth) / truth:>+10.1%}  {within}")
         open_loop(folder / "flight.mcap", folder / "craft.toml")
 
 

@@ -54,29 +54,62 @@ def test_a_sim_flight_gives_the_plants_parameters_and_a_scenario_that_flies(flow
     assert sim.returncode == 0, sim.stderr
 
 
-def _noisy(flight, seed: int = 3, delay: float = 0.04):
+def _wander(rng, n: int, dt: float, sigma: float, seconds: float) -> np.ndarray:
+    """n samples of two Gauss-Markov processes: spread sigma, correlation time `seconds`."""
+    a = math.exp(-dt / seconds)
+    out, x = np.empty((n, 2)), rng.normal(0.0, sigma, 2)
+    for i in range(n):
+        x = a * x + math.sqrt(1.0 - a * a) * sigma * rng.normal(size=2)
+        out[i] = x
+    return out
+
+
+def _noisy(flight, seed: int = 3, delay: float = 0.04, wander: float = 0.0):
     """The flight as a SITL link measures it: the EKF's noise on each state (ArduPilot SITL, README:
-    velocity 0.0045 m/s) and a command that reaches the plant `delay` later than it was logged."""
+    velocity 0.0045 m/s) and a command that reaches the plant `delay` later than it was logged; with
+    `wander`, the body velocities also wander by that much over about 10 s, as EKF3's do on SITL
+    (docs/guide/identify.md)."""
     rng = np.random.default_rng(seed)
     sigma = np.array([0.005, 0.005, math.radians(0.3), 0.0045, 0.0045, 0.003])
     segments = []
     for s in flight.segments:
-        shift = round(delay / np.median(np.diff(s.t)))
+        dt = float(np.median(np.diff(s.t)))
+        shift = round(delay / dt)
         commands = np.vstack([s.commands[shift:], np.repeat(s.commands[-1:], shift, axis=0)])  # logged earlier
-        segments.append(Segment(s.t, s.state + rng.normal(0.0, sigma, s.state.shape), commands, s.source))
+        state = s.state + rng.normal(0.0, sigma, s.state.shape)
+        if wander:
+            state[:, 3:5] += _wander(rng, s.t.size, dt, wander, 10.0)
+        segments.append(Segment(s.t, state, commands, s.source))
     flight.segments, flight.command_delay = segments, delay
     return flight
 
 
-def test_with_a_sitl_flights_noise_and_delay_the_linear_terms_stay_within_5_percent(flown):
-    flight = _noisy(read_flight([flown]))
+def _fit(flight):
     nominal_sc = nominal_scenario(flight.scenario)
     nominal = {k: getattr(nominal_sc.vehicle, k) for k in ("m", "J", "a", "b_f", "d_u", "d_v", "d_r", "d_us",
                                                            "d_vs", "d_rs")}
-    result = fit(_split(flight)[0], None, plant_fmu_path(nominal_sc), nominal_sc.plant_parameters(), nominal)
+    return fit(_split(flight)[0], None, plant_fmu_path(nominal_sc), nominal_sc.plant_parameters(), nominal)
+
+
+def test_with_a_sitl_flights_noise_and_delay_the_linear_terms_stay_within_5_percent(flown):
+    result = _fit(_noisy(read_flight([flown])))
     for name in LINEAR:
         assert result.values[name] == pytest.approx(TRUTH[name], rel=0.05), (name, result.values[name])
         assert result.interval[name] > 0
+
+
+def test_a_velocity_that_wanders_as_ekf3s_widens_the_surge_and_sway_intervals_to_cover_the_plant(flown):
+    """A wander of 1.4 cm/s over 10 s, EKF3's on SITL, moves d_u and d_us apart as on SITL. With every
+    tick's residual taken as independent the 95 % intervals miss the plant's values on this draw (d_u
+    9.0 % off at +-2.1 %, d_v 2.6 % at +-1.7 %, d_us 24 % at +-14 %); with each window one draw they
+    are +-13, +-18 and +-119 % and cover them."""
+    result = _fit(_noisy(read_flight([flown]), wander=0.014))
+    for name in ("m", "d_u", "d_v", "d_us"):
+        if name in result.fitted:
+            error = abs(result.values[name] - TRUTH[name])
+            assert error <= result.interval[name], (name, result.values[name], result.interval[name])
+    assert "m" in result.fitted and "d_u" in result.fitted
+    assert result.interval["d_u"] > 0.05 * result.values["d_u"]  # the white-noise fit's is 1.7 %
 
 
 @pytest.mark.parametrize(("names", "words"), [

@@ -12,8 +12,10 @@ by its noise level, estimated from a first fit weighted by the states' spread.
 What a flight can determine: eq. (3) holds m, d_u, d_us, d_v, d_vs only over b_f (the thrust's
 scale, the calibration's), and J, d_r, d_rs only over a * b_f. So b_f and one of J and a are held
 (by default a, a length one measures); a fit of both J and a is refused. A parameter whose 95 %
-interval is wider than IDENTIFIABLE of its value is not determined by these data: asked for by
-name it is refused, named; in the default set it is held at the scenario's value and said so.
+interval, with every tick's residual taken as independent, is wider than IDENTIFIABLE of its value
+is not excited by these data: asked for by name it is refused, named; in the default set it is held
+at the scenario's value and said so. The interval printed is the wider of that and the one with each
+window one independent draw (identify.uncertainty: an estimator's errors are correlated over seconds).
 
 The measurement's own errors are fitted beside them, nuisances (MEASUREMENT): an autopilot's
 estimator need not keep its velocity consistent with its positions (ArduPilot's EKF3 in SITL reads
@@ -31,14 +33,14 @@ import numpy as np
 
 from controller_runtime.errors import UserError
 from controller_runtime.identify.flight_data import Flight, Segment
+from controller_runtime.identify.uncertainty import Z95, covariance, half_width, window_variance
 
 PARAMETERS = ("m", "J", "a", "b_f", "d_u", "d_v", "d_r", "d_us", "d_vs", "d_rs")
 DEFAULT_FIT = ("m", "J", "d_u", "d_v", "d_r", "d_us", "d_vs", "d_rs")
 WINDOW_S = 5.0
-IDENTIFIABLE = 0.2  # a 95 % half-width beyond 20 % of the value: not determined
+IDENTIFIABLE = 0.2  # a 95 % half-width (ticks independent) beyond 20 % of the value: not excited
 NOISE_FLOOR = 1e-3  # of each state's spread: the least noise level the weights and the intervals assume
 NOISE_FLOOR_SI = 1e-4  # m, rad, m/s, rad/s: and at least this (a state that never moves has no spread)
-Z95 = 1.959964
 FIT_STEP = 5e-3  # s: the plant FMU's RK4 step inside the fit's simulations (bench/identify_step.py)
 
 
@@ -46,7 +48,7 @@ FIT_STEP = 5e-3  # s: the plant FMU's RK4 step inside the fit's simulations (ben
 class Fit:
     values: dict[str, float]  # every parameter of eq. (3): fitted or held
     fitted: list[str]
-    interval: dict[str, float]  # 95 % half-width of each fitted one
+    interval: dict[str, float]  # 95 % half-width of each fitted one (identify.uncertainty.half_width)
     correlation: np.ndarray
     held_undetermined: list[str] = field(default_factory=list)
     rms: float = 0.0  # of the normalized residuals
@@ -269,23 +271,6 @@ def _noise(fmu_path, base, values, meas, wins, ages, x0_wins) -> np.ndarray:
     return np.sqrt(np.mean(np.vstack(rows) ** 2, axis=0))
 
 
-def _covariance(jac, residual: np.ndarray) -> np.ndarray:
-    """s^2 (J^T J)^-1 through the SVD: a direction the data do not see (a singular value below
-    1e-9 of the largest) has an infinite variance, never the zero a pseudo-inverse gives it. The
-    residuals are over each state's noise level, itself at least NOISE_FLOOR of the state's spread,
-    so their variance is taken at least 1: a noiseless fit does not make every parameter look
-    determined."""
-    jac = jac.toarray() if hasattr(jac, "toarray") else np.asarray(jac)
-    dof = max(1, residual.size - jac.shape[1])
-    s2 = max(float(residual @ residual) / dof, 1.0)
-    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
-    seen = sv > 1e-9 * sv.max() if sv.size and sv.max() > 0 else np.zeros(sv.size, bool)
-    cov = (vt[seen].T / sv[seen] ** 2) @ vt[seen]
-    unseen = (np.abs(vt[~seen]) > 1e-6).any(axis=0)  # a parameter with a share in an unseen direction
-    cov[unseen, :] = cov[:, unseen] = np.inf
-    return s2 * cov
-
-
 def fit(flight: Flight, names: list[str] | None, fmu_path, base: dict, nominal: dict[str, float]) -> Fit:
     """Output error from the equation-error start (module docstring)."""
     explicit = names is not None
@@ -312,24 +297,24 @@ def fit(flight: Flight, names: list[str] | None, fmu_path, base: dict, nominal: 
     undetermined: list[str] = []
     while True:
         held, res = _solve(fmu_path, base, start, names, weights, wins, flight.ages, x0_wins, max_nfev=60)
-        cov = _covariance(res.jac, res.fun)
+        cov = covariance(res.jac, res.fun)
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))
-        half = Z95 * sd
-        n_fit = len(names)
-        wide = [n for n, h, x in zip(names, half[:n_fit], res.x[:n_fit], strict=True)
+        n_fit = len(names)  # held or refused by what the flight excites; the interval printed is the wider
+        wide = [n for n, h, x in zip(names, Z95 * sd[:n_fit], res.x[:n_fit], strict=True)
                 if not h <= IDENTIFIABLE * abs(x)]
         if not wide:
             break
         if explicit:
             n = wide[0]
             raise UserError(f"--fit {n}: these logs do not determine it (its 95 % interval is "
-                            f"+-{half[names.index(n)]:.3g} about {res.x[names.index(n)]:.3g}); fly a manoeuvre "
+                            f"+-{Z95 * sd[names.index(n)]:.3g} about {res.x[names.index(n)]:.3g}); fly a manoeuvre "
                             f"that excites it, or hold it")
         undetermined += wide
         names = [n for n in names if n not in wide]
         start.update({n: nominal[n] for n in wide})
         if not names:
             raise UserError("these logs determine none of the parameters: fly the built-in scenario identify")
+    half = half_width(cov, window_variance(res.jac, res.fun, [6 * w.t.size for w in wins]), len(wins))
     values = {**held, **dict(zip(names, (float(x) for x in res.x[:len(names)]), strict=True))}
     n = len(names)
     corr = cov[:n, :n] / np.outer(sd[:n] + 1e-300, sd[:n] + 1e-300)
