@@ -21,19 +21,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENARIO = """extends = "identify"
-name = "identify_sitl"
-[controller]
-command_delay = 0.045
-[controller.state_age]
-position = 0.135
-heading = 0.0
-velocity = 0.0
-yaw_rate = 0.05
-[model_mismatch]
-mass = 1.3
-friction = 0.7
-"""
+SCENARIO = (ROOT / "bench" / "identify_sitl.toml").read_text()
 OPEN_LOOP_S = 20.0
 TRUTH = {"m": 0.585 * 1.3, "J": 0.01 * 1.3, "d_u": 0.07, "d_v": 0.14, "d_r": 0.0035, "d_us": 0.007, "d_vs": 0.007,
          "d_rs": 0.00035}
