@@ -208,8 +208,15 @@ SLOW_TESTS = {
 }
 
 
+# The longest modules of a whole-suite run on 2 CPUs [s], run first: `make test` hands each module to
+# one worker, so a long one collected late ends the suite alone (longest first, the rest as collected).
+LONG_MODULES = {"test_ardupilot_sitl.py": 237, "test_hil_bridge.py": 177, "test_identify_sitl.py": 127,
+                "test_px4_sitl.py": 126, "test_identify.py": 110, "test_stop_signals.py": 100}
+
+
 def pytest_collection_modifyitems(items) -> None:
     for item in items:
         name = f"{item.path.name}::{item.originalname}"
         if item.path.name in SLOW_MODULES or name in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
+    items.sort(key=lambda item: -LONG_MODULES.get(item.path.name, 0))  # stable: each module's order kept
