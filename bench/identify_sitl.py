@@ -21,7 +21,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENARIO = (ROOT / "bench" / "identify_sitl.toml").read_text()
+SCENARIO_FILE = ROOT / "bench" / "identify_sitl.toml"  # tests/test_identify_sitl.py flies it too
 OPEN_LOOP_S = 20.0
 TRUTH = {"m": 0.585 * 1.3, "J": 0.01 * 1.3, "d_u": 0.07, "d_v": 0.14, "d_r": 0.0035, "d_us": 0.007, "d_vs": 0.007,
          "d_rs": 0.00035}
@@ -65,7 +65,7 @@ def open_loop(log: Path, fitted: Path, seconds: float = OPEN_LOOP_S) -> None:
         print(f"  {name:<24}{row[0]:>24}{row[1]:>24}")
 
 
-def _intervals(report: str) -> dict[str, float]:
+def intervals(report: str) -> dict[str, float]:
     """Each fitted parameter's 95 % half-width from acv identify's table (held ones have none)."""
     out = {}
     for line in report.splitlines():
@@ -94,7 +94,7 @@ def main() -> None:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
         coast = f"[excitation]\ncoast = {args.coast!r}\ncoast_every = {args.coast_every!r}\n" if args.coast else ""
-        (folder / "identify_sitl.toml").write_text(SCENARIO + coast)
+        (folder / "identify_sitl.toml").write_text(SCENARIO_FILE.read_text() + coast)
         acv = [sys.executable, "-m", "controller_runtime.cli"]
         fly = subprocess.run([*acv, "sitl", "--config", str(folder / "identify_sitl.toml"), "--duration",
                               f"{args.duration:g}", "--out", str(folder / "flight.mcap")], capture_output=True,
@@ -110,7 +110,7 @@ def main() -> None:
         from controller_runtime.scenario import load_scenario
 
         fitted = load_scenario(config=folder / "craft.toml").vehicle
-        half = _intervals(fit.stdout)
+        half = intervals(fit.stdout)
         print(f"{'parameter':<10}{'plant':>12}{'fitted':>12}{'error':>10}  the plant within the 95 % interval")
         for name, truth in TRUTH.items():
             value = getattr(fitted, name)
