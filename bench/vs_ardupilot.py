@@ -120,17 +120,18 @@ def ours(binary: Path, duration: float, rate: float, work: Path) -> tuple[float,
     return (*bridge_errors(ticks, duration), float(ticks["thrust"].max()))
 
 
-def corrected_velocity(ref, target: tuple[float, float], position) -> tuple[float, float]:
+def corrected_velocity(ref, target: tuple[float, float], position, gain: float = GAIN,
+                       limit: float = CORRECTION) -> tuple[float, float]:
     """(v_north, v_east): the reference's velocity plus this ground station's position loop
-    toward `target` (north, east), GAIN per second and CORRECTION at most; the reference's alone
+    toward `target` (north, east), `gain` per second and `limit` at most; the reference's alone
     while no position has come (`position`: the vehicle's north, east, ...)."""
     vn, ve = ref[3], ref[2]
     if position is None:
         return vn, ve
-    cn, ce = GAIN * (target[0] - position[0]), GAIN * (target[1] - position[1])
+    cn, ce = gain * (target[0] - position[0]), gain * (target[1] - position[1])
     size = math.hypot(cn, ce)
-    if size > CORRECTION:
-        cn, ce = cn * CORRECTION / size, ce * CORRECTION / size
+    if size > limit:
+        cn, ce = cn * limit / size, ce * limit / size
     return vn + cn, ve + ce
 
 

@@ -35,7 +35,7 @@ One seed's flights are not independent samples: the noise is the same draw each 
 
 Runs itself inside a private network namespace (PX4 listens on 0.0.0.0); needs root.
 usage: python bench/vs_px4.py [--px4 DIR] [--duration 60] [--rate 50] [--routes ours,b,c,d,e] [--spacing 1]
-                             [--seeds 1,2,3]
+                             [--seeds 1,2,3] [--gnss sbas|rtk]
 """
 
 from __future__ import annotations
@@ -54,6 +54,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.vs_ardupilot import (
+    CORRECTION,
+    GAIN,
     POSITION_ONLY,
     REFERENCE_SPEED,
     STALLED,
@@ -74,6 +76,7 @@ from hil.ardupilot.sitl import read_parm_file
 from hil.bridge.preflight import Preflight
 from hil.mavlink.dialect import mavlink, px4_custom_mode
 from hil.mavlink.link import VehicleLink
+from hil.px4.sensors import RECEIVERS
 from hil.px4.sitl import default_px4, free_instance, start_px4, stop_px4
 from hil.sitl.netns import run_in_private_netns
 
@@ -90,13 +93,14 @@ OFFBOARD = 6  # PX4's main mode
 
 
 def ours(px4: Path, duration: float, rate: float, work: Path, seed: int = 1,
-         scenario: str = "vehicle_px4") -> tuple[float, float]:
-    """(RMS second half, the same of the radial error) of `acv sitl --autopilot px4`."""
+         scenario: str = "vehicle_px4", gnss: str = "sbas") -> tuple[float, float, float]:
+    """(RMS second half, the same of the radial error, mean speed) of `acv sitl --autopilot px4`."""
     log = work / f"ours-{Path(scenario).stem}-{seed}.mcap"
     given = "--config" if scenario.endswith(".toml") else "--scenario"
     try:
         run = subprocess.run(_acv("sitl", "--autopilot", "px4", "--px4", str(px4), "--duration", f"{duration:g}",
-                                  "--rate", f"{rate:g}", "--seed", str(seed), given, scenario, "--out", str(log)),
+                                  "--rate", f"{rate:g}", "--seed", str(seed), "--gnss", gnss, given, scenario,
+                                  "--out", str(log)),
                              cwd=ROOT, capture_output=True, text=True, timeout=duration + 200)
     except subprocess.TimeoutExpired as exc:
         said = "".join(x.decode(errors="replace") if isinstance(x, bytes) else x or ""
@@ -104,7 +108,9 @@ def ours(px4: Path, duration: float, rate: float, work: Path, seed: int = 1,
         raise SystemExit(f"acv sitl did not end within {duration + 200:g} s; it said:\n{said[-3000:]}") from None
     if run.returncode != 0:
         raise SystemExit(f"acv sitl failed ({run.returncode}):\n{run.stdout}\n{run.stderr}")
-    return bridge_errors(read_run(log).ticks, duration)
+    ticks = read_run(log).ticks
+    late = ticks[(ticks["lateness_us"] >= 0) & (ticks["t"] >= duration / 2)]
+    return *bridge_errors(ticks, duration), float(np.hypot(late["u"], late["v"]).mean())
 
 
 def _until(link: VehicleLink, send, ok, timeout: float, what: str) -> None:
@@ -118,14 +124,16 @@ def _until(link: VehicleLink, send, ok, timeout: float, what: str) -> None:
 
 
 def _fly_px4(px4: Path, duration: float, rate: float, work: Path, route: str, spacing: float = 1.0,
-             seed: int = 1) -> np.ndarray:
-    """Boot PX4 on `acv px4-physics` (its sensors' noise of `seed`), stream OFFBOARD targets of
-    `route` (b, c, d) or upload its mission (e), arm; rows (t, north, east, vn, ve)."""
+             seed: int = 1, gnss: str = "sbas", loop: tuple[float, float] = (GAIN, CORRECTION)) -> np.ndarray:
+    """Boot PX4 on `acv px4-physics` (its sensors' noise of `seed`, its GNSS receiver `gnss`), stream
+    OFFBOARD targets of `route` (b, c, d; `loop` the gain and limit of (b)'s position loop) or upload
+    its mission (e), arm; rows (t, north, east, vn, ve)."""
     name = Path(tempfile.mkdtemp(dir=work, prefix=f"route-{route}-{seed}-")).name  # a flight's own
-    tuning = {**read_parm_file(TUNING), **(read_parm_file(MISSION) if route == "e" else {})}
+    tuning = {**read_parm_file(TUNING), **(read_parm_file(MISSION) if route == "e" else {}),
+              **dict(RECEIVERS[gnss].ekf2)}
     instance = free_instance()
     physics = subprocess.Popen(_acv("px4-physics", "--listen", f"127.0.0.1:{4560 + instance}", "--duration",
-                                    f"{duration + 300:g}", "--seed", str(seed),
+                                    f"{duration + 300:g}", "--seed", str(seed), "--gnss", gnss,
                                     "--out", str(work / f"{name}-physics.mcap")), cwd=ROOT,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(2.0)
@@ -145,7 +153,7 @@ def _fly_px4(px4: Path, duration: float, rate: float, work: Path, route: str, sp
                                                         mavlink.MAV_FRAME_LOCAL_NED, mask, north, east, 0,
                                                         vn, ve, 0, 0, 0, 0, 0, 0)
             return
-        vn, ve = corrected_velocity(ref, (north, east), link.tel.position)
+        vn, ve = corrected_velocity(ref, (north, east), link.tel.position, *loop)
         link.mav.set_position_target_local_ned_send(int(t * 1e3), link.target_system, link.target_component,
                                                     mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY, 0, 0, 0, vn, ve, 0,
                                                     0, 0, 0, 0, 0)
@@ -216,6 +224,12 @@ def main() -> int:
     ap.add_argument("--spacing", type=float, default=1.0, help="seconds of the reference between (e)'s waypoints")
     ap.add_argument("--seeds", default="1", help="the sensors' noise seeds, comma-separated: each route flies "
                                                  "once per seed (default 1)")
+    ap.add_argument("--gnss", choices=tuple(RECEIVERS), default="sbas",
+                    help="the simulated GNSS receiver every route flies on (hil/px4/sensors.py; default sbas)")
+    ap.add_argument("--position-gain", type=float, default=GAIN,
+                    help=f"(b): the ground station's position loop [1/s] (default {GAIN:g})")
+    ap.add_argument("--correction", type=float, default=CORRECTION,
+                    help=f"(b): the most that loop adds to the reference's velocity [m/s] (default {CORRECTION:g})")
     ap.add_argument("--scenario", default="vehicle_px4",
                     help="the scenario row (a) flies: a name or a TOML file (default vehicle_px4)")
     args = ap.parse_args()
@@ -223,6 +237,8 @@ def main() -> int:
         return run_in_private_netns([sys.executable, *sys.argv])
     routes = args.routes.split(",") if args.routes else (["ours"] if args.only else list(ROUTES))
     seeds = [int(x) for x in args.seeds.split(",")]
+    print(f"GNSS receiver {args.gnss}; (a) flies {args.scenario}; (b)'s position loop {args.position_gain:g}/s, "
+          f"at most {args.correction:g} m/s", flush=True)
     rows = _fly_all(default_px4(args.px4), routes, seeds, args)
     _report(rows, seeds)
     return 0
@@ -239,11 +255,13 @@ def _fly_all(px4: Path, routes: list[str], seeds: list[int], args) -> dict[str, 
                 label = f"{ROUTES[route]}, seed {seed}"
                 try:
                     if route == "ours":
-                        rms, radial = ours(px4, args.duration, args.rate, work, seed, args.scenario)
-                        speed = math.nan
+                        rms, radial, speed = ours(px4, args.duration, args.rate, work, seed, args.scenario,
+                                                  args.gnss)
                     else:
                         rms, radial, speed = _tracking(_fly_px4(px4, args.duration, args.rate, work, route,
-                                                                args.spacing, seed), args.duration, (x0, y0))
+                                                                args.spacing, seed, args.gnss,
+                                                                (args.position_gain, args.correction)), args.duration,
+                                                       (x0, y0))
                 except SystemExit as exc:
                     print(f"{label}: failed: {exc}", flush=True)
                     continue
@@ -280,5 +298,9 @@ def _report(rows: dict[str, dict[int, tuple[float, float]]], seeds: list[int]) -
 if __name__ == "__main__":
     from results_page import results_page
 
-    with results_page("vs_px4", "The circle: ours against PX4's own controllers"):
+    argv = " ".join(sys.argv[1:]).replace("--gnss=", "--gnss ").split()
+    gnss = argv[argv.index("--gnss") + 1] if "--gnss" in argv[:-1] else "sbas"
+    with results_page("vs_px4" if gnss == "sbas" else f"vs_px4_{gnss}",
+                      "The circle: ours against PX4's own controllers"
+                      + ("" if gnss == "sbas" else f", on the {gnss.upper()} receiver")):
         sys.exit(main())

@@ -107,6 +107,8 @@ CASES = [  # (id, command, scenario file, exit status, message)
     ("vehicle-listen", ["vehicle", "--listen", "udpin:1.2.3"], None, 2, "argument --listen"),
     ("sitl-speedup", ["sitl", "--speedup", "0"], None, 2, "argument --speedup"),
     ("sitl-seed-ardupilot", ["sitl", "--seed", "2"], None, 2, "--seed is for --autopilot px4"),
+    ("sitl-gnss-ardupilot", ["sitl", "--gnss", "rtk"], None, 2, "--gnss is for --autopilot px4"),
+    ("px4-physics-gnss", ["px4-physics", "--gnss", "dgps"], None, 2, "argument --gnss: invalid choice"),
     ("sitl-seed-negative", ["sitl", "--autopilot", "px4", "--seed", "-1"], None, 2, "argument --seed"),
     ("replay-missing", ["replay", "{tmp}/nothere.mcap"], None, 2, "no log file at"),
     ("replay-not-mcap", ["replay", "{cfg}"], "duration = 3", 2, "is not a readable MCAP log"),

@@ -21,7 +21,7 @@ from hil.craft.calibration import calibration_of
 from hil.craft.frames import GRAVITY, heading_from_yaw
 from hil.mavlink.dialect import mavlink
 from hil.px4.physics import ARMED, GPS_EVERY, STALL_S, STEP_US, Px4Physics
-from hil.px4.sensors import Home, SensorModel, SensorNoise
+from hil.px4.sensors import RECEIVERS, Home, SensorModel, SensorNoise
 from hil.px4.simulator import serve
 
 SCENARIO = load_scenario("vehicle")
@@ -157,9 +157,12 @@ def test_the_barometer_reads_the_standard_atmosphere():
     assert m.abs_pressure == pytest.approx(isa, abs=0.05) and m.pressure_alt == pytest.approx(alt)
 
 
-def test_gps_positions_scatter_and_wander_as_claimed():
-    noise = SensorNoise()
-    model = SensorModel(seed=5)
+@pytest.mark.parametrize("receiver", sorted(RECEIVERS))
+def test_gps_positions_scatter_and_wander_as_claimed(receiver):
+    noise = RECEIVERS[receiver].noise
+    model = SensorModel(noise=noise, seed=5)
+    step = 1e-7 * math.pi / 180 * 6_378_137.0  # HIL_GPS's latitude in 1e-7 deg: 1.1 cm steps...
+    white = math.hypot(noise.gps, step / math.sqrt(12))  # ...which add their own uniform noise
     out = at_rest(0.0)
     north = []
     for k in range(20000):  # 2000 s at 10 Hz
@@ -167,10 +170,10 @@ def test_gps_positions_scatter_and_wander_as_claimed():
         north.append((m.lat / 1e7 - Home().lat) * math.pi / 180 * 6_378_137.0 - out[1])
     north = np.array(north)
     assert m.fix_type == 3 and m.eph == round(noise.gps_eph * 100)
-    expected = math.hypot(noise.gps, noise.gps_wander)
+    expected = math.hypot(white, noise.gps_wander)
     assert north.std() == pytest.approx(expected, rel=0.35)  # one 2000 s record of a 120 s process
     diffs = np.diff(north)  # white noise dominates step to step
-    assert diffs.std() == pytest.approx(math.sqrt(2) * noise.gps, rel=0.1)
+    assert diffs.std() == pytest.approx(math.sqrt(2) * white, rel=0.1)
     lag = round(noise.gps_wander_tau * 10)
     smooth = np.convolve(north, np.ones(50) / 50, mode="valid")
     c = np.corrcoef(smooth[:-lag], smooth[lag:])[0, 1]
@@ -300,3 +303,11 @@ def test_the_pwm_of_no_thrust_is_read_from_px4s_output_functions(params, expecte
 
     got = Preflight(Params(), "px4", say=print).px4_neutral_pwm(3)
     assert got == expected if isinstance(expected, tuple) else got.startswith(expected)
+
+
+def test_the_gnss_receivers_the_cli_offers_are_the_simulators():
+    from controller_runtime.cli.commands_sitl import GNSS_RECEIVERS
+
+    assert set(GNSS_RECEIVERS) == set(RECEIVERS)
+    assert RECEIVERS["rtk"].noise.gps < RECEIVERS["sbas"].noise.gps / 5  # what makes it a receiver of its own
+    assert all(name.startswith("EKF2_") for r in RECEIVERS.values() for name, _ in r.ekf2)

@@ -30,6 +30,7 @@ from controller_runtime.log import sitl_plant
 from controller_runtime.log.mavlink_frames import decode as decode_frame
 from controller_runtime.log.reader import read_run
 from hil.mavlink.dialect import mavlink
+from hil.px4.sensors import RECEIVERS
 from hil.px4.sitl import PHYSICS_NAME, free_instance
 
 PX4 = px4_dir()
@@ -80,6 +81,18 @@ def test_integer_parameters_are_read_and_set_as_px4_encodes_them(px4):
     assert ns.acv_params.returncode == 0, ns.acv_params.stderr
     # PX4's default threshold (an int32 sent bytewise: 30, not the float 4.2e-44 its bits make)
     assert json.loads(ns.acv_params.stdout.splitlines()[-1]) == {"before": 30.0, "after": 0.0}
+
+
+def test_the_rtk_receivers_ekf2_floors_are_this_px4s_parameters_with_the_defaults_it_lowers(px4):
+    """hil/px4/sensors.py's rtk receiver lowers EKF2's GNSS noise floors from PX4's defaults."""
+    ns, _ = px4
+    defaults = {"EKF2_GPS_P_NOISE": 0.5, "EKF2_GPS_V_NOISE": 0.3}
+    assert {name for name, _ in RECEIVERS["rtk"].ekf2} == set(defaults)
+    for name, value in RECEIVERS["rtk"].ekf2:
+        run = ns.python("px4_gcs.py", ns.onboard, "param", name)
+        assert run.returncode == 0, run.stdout + run.stderr
+        assert json.loads(run.stdout.splitlines()[-1])["before"] == pytest.approx(defaults[name])
+        assert value < defaults[name]
 
 
 def test_acv_hil_drives_px4_in_manual(px4):
@@ -206,6 +219,7 @@ def test_acv_sitl_flies_px4_on_the_fmu(px4_flight):
     record = read_run(log)
     assert {"/acv/tick", "/sitl/plant", "/sitl/controls", "/mavlink/rx", "/mavlink/tx"} <= set(record.counts)
     assert record.metadata["acv.run"]["sensor_seed"] == 1  # the simulated sensors' noise draw, for a rerun
+    assert record.metadata["acv.run"]["gnss"] == "sbas"  # and the receiver they come from
     ticks, result = record.ticks, record.result()
     assert result["stale_ticks"] <= 0.05 * ticks.size
     late = ticks[ticks["t"] >= FLIGHT_S / 2]

@@ -11,6 +11,11 @@ from controller_runtime.cli.commands_hil import _host_port, _say, report_bridge
 from controller_runtime.errors import UserError
 from controller_runtime.exit_status import ExitStatus
 
+# hil.px4.sensors.RECEIVERS' names, here without importing hil for a command that is not PX4's
+GNSS_RECEIVERS = ("sbas", "rtk")
+GNSS_HELP = ("sbas, a hobby-grade receiver (0.1 m white noise, 0.2 m wandering bias); rtk, one with an RTK fix "
+             "(1 cm and 1 cm), with EKF2's GNSS noise floors set for it")
+
 
 def _physics_inputs(args: argparse.Namespace, default_port: int, kind: str):
     """What `acv sitl-physics` and `acv px4-physics` both take: (scenario, host, port,
@@ -61,7 +66,7 @@ def _px4_physics(args: argparse.Namespace) -> int:
           f"{calibration.steering.channel}, fan on output {calibration.throttle.channel}; Ctrl-C stops", flush=True)
     try:
         c, result = run_px4_physics(scenario, calibration, host, port, out, duration=args.duration, speed=args.speed,
-                                    seed=args.seed)
+                                    seed=args.seed, gnss=args.gnss)
     except OSError as exc:
         raise _cannot_listen(host, port, exc) from None
     print(f"steps {c.steps} ({c.steps * 0.004:.1f} s), controls {c.controls}, invalid {c.invalid_controls}, disarmed "
@@ -110,9 +115,11 @@ def _sitl_scenario(args: argparse.Namespace, emulate):
 def _sitl_refusals(args: argparse.Namespace) -> None:
     """What `acv sitl --autopilot px4` does not take, refused before anything starts."""
     if args.autopilot != "px4":
-        if args.px4 or args.seed is not None:
-            raise UserError(f"{'--px4' if args.px4 else '--seed'} is for --autopilot px4 (ArduPilot's binary is "
-                            "given by --ardupilot, and its SITL simulates its own sensors)")
+        given = next((name for name, value in (("--px4", args.px4), ("--seed", args.seed), ("--gnss", args.gnss))
+                      if value is not None), None)
+        if given:
+            raise UserError(f"{given} is for --autopilot px4 (ArduPilot's binary is given by --ardupilot, and its "
+                            "SITL simulates its own sensors)")
         return
     for given, name in ((args.ardupilot, "--ardupilot"), (args.emulate_link, "--emulate-link"),
                         (args.param_file, "--param-file"), (args.method == "rc_override", "--method rc_override")):
@@ -138,7 +145,8 @@ def _sitl(args: argparse.Namespace) -> int:
                           ready_timeout=args.ready_timeout, telemetry_timeout=args.telemetry_timeout,
                           failsafe="set")  # the SITL is ours: its failsafe for a silent bridge is set
     config.check()  # every option is refused here, before a namespace or SITL is made
-    autopilot = (Px4Sitl(default_px4(args.px4), 1 if args.seed is None else args.seed) if args.autopilot == "px4" else
+    autopilot = (Px4Sitl(default_px4(args.px4), 1 if args.seed is None else args.seed, args.gnss or "sbas")
+                 if args.autopilot == "px4" else
                  ArduPilotSitl(default_ardupilot(args.ardupilot), args.speedup, tuple(map(Path, args.param_file))))
     autopilot.check()  # and again inside the namespace, where it runs
 
@@ -168,6 +176,8 @@ def add(sub) -> None:
     sitl_cmd.add_argument("--seed", type=opt.integer(0, 2**31 - 1),
                           help="px4: the simulated sensors' noise seed (default 1; logged as sensor_seed): flights "
                                "with other seeds are other draws of the GNSS's and the IMU's noise")
+    sitl_cmd.add_argument("--gnss", choices=tuple(GNSS_RECEIVERS),
+                          help=f"px4: the simulated GNSS receiver (default sbas; logged as gnss): {GNSS_HELP}")
     sitl_cmd.add_argument("--ardupilot", help="ArduPilot Rover SITL binary (default: $ACV_ARDUPILOT, "
                                               "../shared/ardupilot-sitl/ardurover)")
     sitl_cmd.add_argument("--scenario",
@@ -221,6 +231,8 @@ def add(sub) -> None:
     px4.add_argument("--speed", type=opt.number(0.0, 100.0, low_inclusive=True), default=1.0,
                      help="times the wall clock (default 1; 0: as fast as PX4 answers)")
     px4.add_argument("--seed", type=opt.integer(0, 2**31 - 1), default=1, help="the sensors' noise seed (default 1)")
+    px4.add_argument("--gnss", choices=tuple(GNSS_RECEIVERS), default="sbas",
+                     help=f"the simulated GNSS receiver (default sbas): {GNSS_HELP}")
     px4.add_argument("--duration", type=opt.DURATION, help="stop after this many seconds (default: Ctrl-C)")
     px4.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-px4.mcap)")
     px4.set_defaults(func=_px4_physics)

@@ -10,7 +10,8 @@ white noise is the ADIS16448 default of the Gazebo IMU plugin PX4's Gazebo Class
 from (0.00034 rad/s and 0.004 m/s^2 per sqrt(Hz), at 250 Hz), about twice what PX4's own iris.sdf
 sets (0.00019, 0.0019); the biases, the compass's 2 mG and the barometer's 0.1 m are round
 values of a hobby-grade board; the GPS is a receiver with SBAS under open sky as assumed here (a
-slowly wandering bias, first-order Gauss-Markov, on top of white noise).
+slowly wandering bias, first-order Gauss-Markov, on top of white noise); RECEIVERS names it and a
+receiver with an RTK fix.
 
 The field at PX4's default home (Zurich, 47.397742 N 8.545594 E, 488 m) is what PX4's own SIH
 produces there from PX4's world magnetic model (read from `sensor_mag` of the shared PX4 SIH):
@@ -56,6 +57,27 @@ class SensorNoise:
     gps_velocity: float = 0.05  # m/s
     gps_eph: float = 0.5  # m, the accuracy the receiver reports (HIL_GPS.eph)
     gps_epv: float = 0.8  # m
+
+
+@dataclass(frozen=True)
+class Receiver:
+    """A GNSS receiver: its errors, and the EKF2 parameters a PX4 user sets for it."""
+
+    noise: SensorNoise
+    ekf2: tuple[tuple[str, float], ...] = ()
+
+
+# sbas: the hobby-grade receiver above, with PX4's own EKF2 defaults. rtk: a receiver with an RTK fix
+# (u-blox ZED-F9P class: 0.01 m + 1 ppm CEP horizontally, 0.05 m/s in velocity as its datasheet gives),
+# 1 cm of white noise and 1 cm of wandering bias an axis, the velocity's noise kept; EKF2's floors on the
+# GNSS's position and velocity noise (EKF2_GPS_P_NOISE 0.5 m, EKF2_GPS_V_NOISE 0.3 m/s by default; EKF2
+# takes the larger of each and what the receiver reports) lowered to 0.2, as PX4 users flying an F9P set
+# them. ArduPilot's SITL GNSS, which its JSON backend simulates itself, has no horizontal noise at all.
+RECEIVERS = {
+    "sbas": Receiver(SensorNoise()),
+    "rtk": Receiver(SensorNoise(gps=0.01, gps_wander=0.01, gps_eph=0.02, gps_epv=0.03),
+                    (("EKF2_GPS_P_NOISE", 0.2), ("EKF2_GPS_V_NOISE", 0.2))),
+}
 
 
 def pressure_hpa(alt: float) -> float:

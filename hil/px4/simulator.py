@@ -17,6 +17,7 @@ from controller_runtime.runtime.plants import plant_fmu_path
 from hil.mavlink.dialect import mavlink
 from hil.px4.airframe import AIRFRAME
 from hil.px4.physics import STEP_US, WAIT_S, Px4Physics
+from hil.px4.sensors import RECEIVERS
 from hil.sitl.physics_log import log_step, open_physics_log, served
 
 PORT = 4560
@@ -114,14 +115,15 @@ def serve(physics: Px4Physics, host: str = "127.0.0.1", port: int = PORT, speed:
 
 
 def run_px4_physics(scenario, calibration, host: str, port: int, out: Path, duration: float | None = None,
-                    speed: float = 1.0, seed: int = 1, stop=lambda: False, ready=None, fmu_path: Path | None = None):
+                    speed: float = 1.0, seed: int = 1, stop=lambda: False, ready=None, fmu_path: Path | None = None,
+                    gnss: str = "sbas"):
     """`acv px4-physics`: serve PX4 and log every step (/acv/tick with the plant's state and the
     applied commands, /sitl/controls with PX4's raw controls); the log is finished however it ends."""
     fmu = fmu_path or plant_fmu_path(scenario)
     log = open_physics_log(scenario, calibration, fmu, out, "driven by PX4's HIL_SENSOR clock",
                            "simulator of PX4 SITL (simulator_mavlink)", sitl_outputs.CONTROLS_CHANNEL,
-                           attachments=(AIRFRAME,), seed=seed)
-    physics = Px4Physics(fmu, scenario, calibration, seed=seed)
+                           attachments=(AIRFRAME,), seed=seed, gnss=gnss)
+    physics = Px4Physics(fmu, scenario, calibration, seed=seed, noise=RECEIVERS[gnss].noise)
     c, start_ns = physics.counters, log.spec.start_ns
     physics.on_step = lambda t, thrust, delta, outputs: log_step(log, t, thrust, delta, outputs, c.steps)
     physics.on_controls = lambda t, mode, controls: log.frame(sitl_outputs.CONTROLS_TOPIC, start_ns + round(t * 1e9),

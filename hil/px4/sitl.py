@@ -25,6 +25,7 @@ from controller_runtime.log import sitl_outputs, sitl_plant
 from hil.bridge.preflight import Refused
 from hil.px4.airframe import AIRFRAME, MODEL
 from hil.px4.physics import Px4Physics
+from hil.px4.sensors import RECEIVERS
 from hil.px4.simulator import PORT, serve
 from hil.sitl.flight import Autopilot, PhysicsFlags
 from hil.sitl.parent_death import dying_with_parent
@@ -121,13 +122,14 @@ class Px4Sitl(Autopilot):
     channels: ClassVar[list[tuple]] = [sitl_outputs.CONTROLS_CHANNEL]
     url = GCS_URL
 
-    def __init__(self, px4: Path, seed: int = 1) -> None:
+    def __init__(self, px4: Path, seed: int = 1, gnss: str = "sbas") -> None:
         self.px4 = Path(px4)
         self.seed = seed  # of the simulated sensors' noise and biases (hil/px4/sensors.py)
+        self.gnss = gnss  # the simulated receiver, a name of RECEIVERS
         self.instance: int | None = None
 
     def metadata(self) -> dict:
-        return {"sensor_seed": self.seed}
+        return {"sensor_seed": self.seed, "gnss": self.gnss}
 
     @property
     def path(self) -> Path:
@@ -138,7 +140,7 @@ class Px4Sitl(Autopilot):
 
     def serve(self, fmu, scenario, calibration, frames, flags: PhysicsFlags):
         """PX4 served at 1x the wall clock, each step logged with the wall clock."""
-        physics = Px4Physics(fmu, scenario, calibration, seed=self.seed)
+        physics = Px4Physics(fmu, scenario, calibration, seed=self.seed, noise=RECEIVERS[self.gnss].noise)
         c = physics.counters
 
         def on_step(t: float, thrust: float, delta: float, out) -> None:
@@ -153,8 +155,8 @@ class Px4Sitl(Autopilot):
 
     def start(self, work: Path, console: Path, say) -> subprocess.Popen:
         say(f"PX4: {self.px4 / 'bin' / 'px4'} (instance {self.instance}) in {work}, airframe {AIRFRAME.name}, on "
-            f"acv's physics (TCP {PORT + self.instance})")
-        return start_px4(self.px4, work, console, self.instance)
+            f"acv's physics (TCP {PORT + self.instance}), GNSS {self.gnss}")
+        return start_px4(self.px4, work, console, self.instance, dict(RECEIVERS[self.gnss].ekf2))
 
     def wait_connected(self, proc: subprocess.Popen, flags: PhysicsFlags, say) -> None:
         wait_connected(flags.connections, proc)

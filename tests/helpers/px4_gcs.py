@@ -4,7 +4,8 @@
                                  checked); prints "refused: ..." or "mode: ..."
   px4_gcs.py URL disarm          force a disarm (MAV_CMD_COMPONENT_ARM_DISARM, 21196), as a pilot
                                  with a second ground station would
-  px4_gcs.py URL param NAME V    set a parameter with our link; prints {"before": .., "after": ..}
+  px4_gcs.py URL param NAME [V]  read a parameter (and set it to V) with our link; prints
+                                 {"before": .., "after": ..} (after: null when only read)
   px4_gcs.py URL watch SECONDS   prints "watching", then a JSON line {t, armed, mode} (wall clock,
                                  HEARTBEAT's custom mode) for every HEARTBEAT
 
@@ -47,7 +48,7 @@ def main() -> int:
         print("ack", link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196))
     elif action == "param":
         before = link.read_param(args[0])
-        print(json.dumps({"before": before, "after": link.set_param(args[0], float(args[1]))}))
+        print(json.dumps({"before": before, "after": link.set_param(args[0], float(args[1])) if args[1:] else None}))
     link.close()
     return 0
 
