@@ -2,7 +2,8 @@
 (../shared/px4-sitl or --px4 / ACV_PX4) flying the plant FMU through `acv px4-physics`:
 
 (a) ours: `acv sitl --autopilot px4` (scenario vehicle_px4: `vehicle` with the link's delays
-    predicted over), the underactuated FxTSMC flying through `acv hil` in MANUAL;
+    predicted over; vehicle_px4_rtk on --gnss rtk), the underactuated FxTSMC flying through
+    `acv hil` in MANUAL;
 (b) PX4 OFFBOARD following velocity targets at 10 Hz (SET_POSITION_TARGET_LOCAL_NED, velocity
     only): the reference's velocity plus a position loop of this ground station's. PX4's
     Ackermann rover flies a velocity target as a speed and a bearing (its speed, attitude and
@@ -230,13 +231,14 @@ def main() -> int:
                     help=f"(b): the ground station's position loop [1/s] (default {GAIN:g})")
     ap.add_argument("--correction", type=float, default=CORRECTION,
                     help=f"(b): the most that loop adds to the reference's velocity [m/s] (default {CORRECTION:g})")
-    ap.add_argument("--scenario", default="vehicle_px4",
-                    help="the scenario row (a) flies: a name or a TOML file (default vehicle_px4)")
+    ap.add_argument("--scenario", help="the scenario row (a) flies: a name or a TOML file (default vehicle_px4, "
+                                       "vehicle_px4_rtk with --gnss rtk)")
     args = ap.parse_args()
     if os.environ.get("ACV_SITL_NETNS") != "1":
         return run_in_private_netns([sys.executable, *sys.argv])
     routes = args.routes.split(",") if args.routes else (["ours"] if args.only else list(ROUTES))
     seeds = [int(x) for x in args.seeds.split(",")]
+    args.scenario = args.scenario or ("vehicle_px4_rtk" if args.gnss == "rtk" else "vehicle_px4")
     print(f"GNSS receiver {args.gnss}; (a) flies {args.scenario}; (b)'s position loop {args.position_gain:g}/s, "
           f"at most {args.correction:g} m/s", flush=True)
     rows = _fly_all(default_px4(args.px4), routes, seeds, args)

@@ -108,7 +108,8 @@ def _sitl_scenario(args: argparse.Namespace, emulate):
     from controller_runtime.scenario import load_scenario, with_overrides
 
     if args.scenario is None and args.config is None:
-        args.scenario = "vehicle_px4" if args.autopilot == "px4" else "vehicle_sitl"
+        args.scenario = ("vehicle_sitl" if args.autopilot != "px4" else
+                         "vehicle_px4_rtk" if args.gnss == "rtk" else "vehicle_px4")
     return with_overrides(load_scenario(args.scenario, args.config, _with_link_delay(args, emulate)), None, args.rate)
 
 
@@ -183,7 +184,7 @@ def add(sub) -> None:
     sitl_cmd.add_argument("--scenario",
                           help="scenario (plant, controller, reference, calibration; default vehicle_sitl, or "
                                "vehicle_px4 with --autopilot px4: the vehicle scenario with that SITL's link delays "
-                               "predicted over)")
+                               "predicted over; vehicle_px4_rtk with --gnss rtk)")
     sitl_cmd.add_argument("--config", help="scenario TOML file (instead of --scenario)")
     sitl_cmd.add_argument("--duration", type=opt.DURATION, help="seconds to fly (default: the scenario's duration)")
     sitl_cmd.add_argument("--rate", type=opt.RATE, default=50.0, help="control rate [Hz] (default 50)")
