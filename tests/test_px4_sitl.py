@@ -196,13 +196,14 @@ def _px4_positions(record) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def px4_flight(tmp_path_factory):
-    """One flight, watched live by a Foxglove client in our namespace (`--foxglove` carries the
-    port out of acv sitl's: hil/sitl/netns_forward.py)."""
+    """One flight on the RTK receiver (`vehicle_px4_rtk`; the SBAS one, the default, is flown by
+    the killed-simulator test and the NMPC's), watched live by a Foxglove client in our namespace
+    (`--foxglove` carries the port out of acv sitl's: hil/sitl/netns_forward.py)."""
     work = tmp_path_factory.mktemp("px4-physics")
     log, port = work / "px4.mcap", free_port(socket.SOCK_STREAM)
     (work / "tmp").mkdir()  # its own TMPDIR, which the run must leave empty
-    proc = acv("sitl", "--autopilot", "px4", "--px4", str(PX4), "--duration", str(FLIGHT_S), "--foxglove", str(port),
-               "--out", str(log), env={**os.environ, "TMPDIR": str(work / "tmp")})
+    proc = acv("sitl", "--autopilot", "px4", "--gnss", "rtk", "--px4", str(PX4), "--duration", str(FLIGHT_S),
+               "--foxglove", str(port), "--out", str(log), env={**os.environ, "TMPDIR": str(work / "tmp")})
     try:
         live = foxglove_ticks(port, proc, 100, timeout=150)
     finally:
@@ -219,7 +220,8 @@ def test_acv_sitl_flies_px4_on_the_fmu(px4_flight):
     record = read_run(log)
     assert {"/acv/tick", "/sitl/plant", "/sitl/controls", "/mavlink/rx", "/mavlink/tx"} <= set(record.counts)
     assert record.metadata["acv.run"]["sensor_seed"] == 1  # the simulated sensors' noise draw, for a rerun
-    assert record.metadata["acv.run"]["gnss"] == "sbas"  # and the receiver they come from
+    assert record.metadata["acv.run"]["gnss"] == "rtk"  # and the receiver they come from
+    assert record.metadata["acv.run"]["scenario"]["name"] == "vehicle_px4_rtk"  # its default there
     ticks, result = record.ticks, record.result()
     assert result["stale_ticks"] <= 0.05 * ticks.size
     late = ticks[ticks["t"] >= FLIGHT_S / 2]
@@ -247,7 +249,8 @@ def test_px4s_estimate_follows_the_fmus_state(px4_flight):
                        (armed[-1, 2] - armed[0, 2]) - (east[-1] - east[0]))
     assert drift <= 0.5, f"PX4's estimate and the plant moved {drift:.2f} m apart start to end"
     err = np.hypot(armed[:, 1] - north - np.mean(armed[:, 1] - north), armed[:, 2] - east - np.mean(armed[:, 2] - east))
-    assert np.sqrt(np.mean(err ** 2)) < 0.5
+    # about its mean, on the RTK receiver: 0.015 m on two 30 s stretches, 0.053 m on the SBAS one
+    assert np.sqrt(np.mean(err ** 2)) < 0.035
 
 
 def test_a_foxglove_client_outside_watches_acv_sitl_inside_its_namespace(px4_flight):
