@@ -52,6 +52,7 @@ nav:
       - "The circle: ours against ArduPilot": results/vs_ardupilot.md
       - "The figure eight: ours against Rover AUTO and FOLLOW": results/vs_ardupilot_auto.md
       - "The circle: ours against PX4": results/vs_px4.md
+      - "The circle: ours against PX4, on an RTK GNSS": results/vs_px4_rtk.md
       - The vehicle scenarios: results/vehicle_table.md
       - The planner beside the control task: results/planner.md
       - "Through the autopilots, against the simulated clock": results/link_emulation.md
