@@ -14,7 +14,7 @@ from controller_runtime.exit_status import ExitStatus
 # hil.px4.sensors.RECEIVERS' names, here without importing hil for a command that is not PX4's
 GNSS_RECEIVERS = ("sbas", "rtk")
 GNSS_HELP = ("sbas, a hobby-grade receiver (0.1 m white noise, 0.2 m wandering bias); rtk, one with an RTK fix "
-             "(1 cm and 1 cm), with EKF2's GNSS noise floors set for it")
+             "(1 cm and 1 cm)")
 
 
 def _physics_inputs(args: argparse.Namespace, default_port: int, kind: str):
@@ -178,7 +178,9 @@ def add(sub) -> None:
                           help="px4: the simulated sensors' noise seed (default 1; logged as sensor_seed): flights "
                                "with other seeds are other draws of the GNSS's and the IMU's noise")
     sitl_cmd.add_argument("--gnss", choices=tuple(GNSS_RECEIVERS),
-                          help=f"px4: the simulated GNSS receiver (default sbas; logged as gnss): {GNSS_HELP}")
+                          help=f"px4: the simulated GNSS receiver (default sbas; logged as gnss): {GNSS_HELP}; "
+                               "with rtk EKF2_GPS_P_NOISE and EKF2_GPS_V_NOISE are set to 0.2 and the scenario "
+                               "is vehicle_px4_rtk")
     sitl_cmd.add_argument("--ardupilot", help="ArduPilot Rover SITL binary (default: $ACV_ARDUPILOT, "
                                               "../shared/ardupilot-sitl/ardurover)")
     sitl_cmd.add_argument("--scenario",
@@ -233,7 +235,8 @@ def add(sub) -> None:
                      help="times the wall clock (default 1; 0: as fast as PX4 answers)")
     px4.add_argument("--seed", type=opt.integer(0, 2**31 - 1), default=1, help="the sensors' noise seed (default 1)")
     px4.add_argument("--gnss", choices=tuple(GNSS_RECEIVERS), default="sbas",
-                     help=f"the simulated GNSS receiver (default sbas): {GNSS_HELP}")
+                     help=f"the simulated GNSS receiver (default sbas): {GNSS_HELP}; for rtk set PX4's "
+                          "EKF2_GPS_P_NOISE and EKF2_GPS_V_NOISE to 0.2")
     px4.add_argument("--duration", type=opt.DURATION, help="stop after this many seconds (default: Ctrl-C)")
     px4.add_argument("--out", help="MCAP log file (default logs/<time>-<scenario>-px4.mcap)")
     px4.set_defaults(func=_px4_physics)
