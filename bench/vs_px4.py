@@ -71,6 +71,7 @@ from bench.vs_ardupilot import (
     upload_mission,
     waypoint,
 )
+from controller_runtime.cli.commands_sitl import default_sitl_scenario
 from controller_runtime.log.reader import read_run
 from controller_runtime.scenario import load_scenario
 from hil.ardupilot.sitl import read_parm_file
@@ -238,7 +239,7 @@ def main() -> int:
         return run_in_private_netns([sys.executable, *sys.argv])
     routes = args.routes.split(",") if args.routes else (["ours"] if args.only else list(ROUTES))
     seeds = [int(x) for x in args.seeds.split(",")]
-    args.scenario = args.scenario or ("vehicle_px4_rtk" if args.gnss == "rtk" else "vehicle_px4")
+    args.scenario = args.scenario or default_sitl_scenario("px4", args.gnss)
     print(f"GNSS receiver {args.gnss}; (a) flies {args.scenario}; (b)'s position loop {args.position_gain:g}/s, "
           f"at most {args.correction:g} m/s", flush=True)
     rows = _fly_all(default_px4(args.px4), routes, seeds, args)
@@ -300,8 +301,9 @@ def _report(rows: dict[str, dict[int, tuple[float, float]]], seeds: list[int]) -
 if __name__ == "__main__":
     from results_page import results_page
 
-    argv = " ".join(sys.argv[1:]).replace("--gnss=", "--gnss ").split()
-    gnss = argv[argv.index("--gnss") + 1] if "--gnss" in argv[:-1] else "sbas"
+    peek = argparse.ArgumentParser(add_help=False)  # the page is named before main() parses the rest
+    peek.add_argument("--gnss", default="sbas")
+    gnss = peek.parse_known_args()[0].gnss
     with results_page("vs_px4" if gnss == "sbas" else f"vs_px4_{gnss}",
                       "The circle: ours against PX4's own controllers"
                       + ("" if gnss == "sbas" else f", on the {gnss.upper()} receiver")):

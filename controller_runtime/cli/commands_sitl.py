@@ -17,6 +17,13 @@ GNSS_HELP = ("sbas, a hobby-grade receiver (0.1 m white noise, 0.2 m wandering b
              "(1 cm and 1 cm)")
 
 
+def default_sitl_scenario(autopilot: str, gnss: str | None = None) -> str:
+    """The built-in scenario `acv sitl` flies without --scenario or --config."""
+    if autopilot != "px4":
+        return "vehicle_sitl"
+    return "vehicle_px4_rtk" if gnss == "rtk" else "vehicle_px4"
+
+
 def _physics_inputs(args: argparse.Namespace, default_port: int, kind: str):
     """What `acv sitl-physics` and `acv px4-physics` both take: (scenario, host, port,
     calibration with the channels asked for, log path)."""
@@ -108,8 +115,7 @@ def _sitl_scenario(args: argparse.Namespace, emulate):
     from controller_runtime.scenario import load_scenario, with_overrides
 
     if args.scenario is None and args.config is None:
-        args.scenario = ("vehicle_sitl" if args.autopilot != "px4" else
-                         "vehicle_px4_rtk" if args.gnss == "rtk" else "vehicle_px4")
+        args.scenario = default_sitl_scenario(args.autopilot, args.gnss)
     return with_overrides(load_scenario(args.scenario, args.config, _with_link_delay(args, emulate)), None, args.rate)
 
 
